@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 from gearml.datasets import load, write_dataset
-from gearml.datasets.generation import add_noise, signal_power
 from gearml.datasets.store import METADATA_FILE, SIGNALS_FILE, sha256_file
+from gearml.signals.noise import add_noise, signal_power
 
 
 def small_dataset(n_records=6, n_samples=64):

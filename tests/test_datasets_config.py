@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from gearml.datasets.config import GenerationConfig, config_from_dict, load_config
-from gearml.datasets.generation import add_noise, coloured_noise, crack_label, default_config_path, work_units
+from gearml.datasets.generation import crack_label, default_config_path, work_units
+from gearml.signals.noise import add_noise, coloured_noise
 
 
 def test_default_config_is_the_papers_grid():

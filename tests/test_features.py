@@ -28,7 +28,6 @@ from gearml.features import (
     RunHistory,
     classical_indicators,
     feature_frame,
-    one_sided_spectrum,
     paper_indicators,
     time_synchronous_average,
     tsa_components,
@@ -41,6 +40,7 @@ from gearml.features.examples import (
     two_tones,
     whole_period_sine,
 )
+from gearml.signals.spectrum import one_sided_spectrum
 
 FS = 5120.0
 COL = {f: i for i, f in enumerate(PAPER_FEATURES)}
@@ -86,7 +86,7 @@ def test_on_bin_tone_spectrum(spectrum):
     assert v["rms_frequency"] == pytest.approx(f0, rel=1e-9)
     # STDF = 0 up to the round-off floor of the FFT (~1e-16 relative lines spread over 2.5 kHz)
     assert v["std_frequency"] < 1e-2
-    freqs, s = one_sided_spectrum(x, FS, IndicatorConventions(spectrum=spectrum))
+    freqs, s = one_sided_spectrum(x[None, :], FS, spectrum=spectrum)
     k = int(np.argmax(s[0]))
     assert freqs[k] == pytest.approx(f0)
     assert s[0, k] == pytest.approx(2.0 if spectrum == "amplitude" else 2.0**2 / 2, rel=1e-12)
@@ -123,7 +123,7 @@ def test_rmsf_squared_is_fc_squared_plus_stdf_squared(conv):
 def test_lei2008_std_frequency_divides_by_the_number_of_lines():
     n = 4096
     x = two_tones(300 * FS / n, 1100 * FS / n, FS, n)
-    s = one_sided_spectrum(x, FS)[1][0]
+    s = one_sided_spectrum(x[None, :], FS)[1][0]
     w = indicators(x)["std_frequency"]
     lei = indicators(x, std_frequency="lei2008")["std_frequency"]
     assert lei == pytest.approx(w * math.sqrt(s.sum() / s.size), rel=1e-9)

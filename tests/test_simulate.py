@@ -14,12 +14,8 @@ import scipy.signal
 
 from gearml.cli import main
 from gearml.physics.presets import paper_gearset
-from gearml.physics.simulate import (
-    OperatingCondition,
-    SimulationOptions,
-    amplitude_spectrum,
-    simulate,
-)
+from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate
+from gearml.signals.spectrum import amplitude_spectrum, one_sided_spectrum
 
 FS = 5120.0
 F1, F2, FS2, FC = 168.0, 182.0, 18.2, 700 / 60 * 0.2
@@ -59,8 +55,6 @@ def _sideband_sum(result, sensor):
 
 
 def test_amplitude_spectrum_shows_a_sine_at_its_amplitude_and_is_the_feature_bank_spectrum():
-    from gearml.features import IndicatorConventions, one_sided_spectrum
-
     n = 10240  # 2 s at 5120 Hz: 0.5 Hz lines; 182 Hz and 18.2 Hz are not on bins
     t = np.arange(n) / FS
     x = 3.0 + 2.5 * np.sin(2 * np.pi * 200.0 * t) + 0.4 * np.cos(2 * np.pi * 50.0 * t)
@@ -72,7 +66,7 @@ def test_amplitude_spectrum_shows_a_sine_at_its_amplitude_and_is_the_feature_ban
     # Hann leakage: the adjacent lines carry half the amplitude, the rest (almost) nothing
     assert amp[399] == pytest.approx(1.25, rel=1e-12) and amp[401] == pytest.approx(1.25, rel=1e-12)
     assert np.delete(amp, [99, 100, 101, 399, 400, 401]).max() < 1e-10
-    ref = one_sided_spectrum(x, FS, IndicatorConventions(window="hann"))[1][0]
+    ref = one_sided_spectrum(x[None, :], FS, window="hann")[1][0]
     np.testing.assert_array_equal(amp, ref)
     with pytest.raises(ValueError, match="one record"):
         amplitude_spectrum(np.ones((2, 8)), FS)

@@ -35,7 +35,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-NOISE_COLORS = ("white", "pink", "brown")
+from gearml.signals.noise import NOISE_COLORS
+
 DESIGNS = ("grid", "random")
 
 

@@ -18,7 +18,6 @@ from .indicators import (
     TIME_FEATURES,
     FeatureWarning,
     IndicatorConventions,
-    one_sided_spectrum,
     paper_indicators,
 )
 from .transformer import FeatureExtractor, feature_frame
@@ -36,7 +35,6 @@ __all__ = [
     "RunHistory",
     "classical_indicators",
     "feature_frame",
-    "one_sided_spectrum",
     "paper_indicators",
     "time_synchronous_average",
     "tsa_components",

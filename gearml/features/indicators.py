@@ -30,7 +30,6 @@ __all__ = [
     "FeatureWarning",
     "IndicatorConventions",
     "paper_indicators",
-    "one_sided_spectrum",
     "check_records",
     "degenerate_records",
 ]
@@ -108,27 +107,6 @@ def check_records(X, *, min_samples: int = 2, name: str = "X") -> np.ndarray:
             f"{min_samples} samples per record"
         )
     return np.ascontiguousarray(X, dtype=np.float64)
-
-
-def one_sided_spectrum(X, fs_hz: float, conventions: IndicatorConventions | None = None):
-    """One-sided spectrum of each record: ``(freqs_hz (K,), s (n_records, K))``.
-
-    Amplitude: the amplitude of a sinusoid on its bin (2|X_k|/Σw); power: the mean power
-    (amplitude²/2 on the bin); DC and Nyquist lines are not doubled.
-    """
-    conv = conventions or IndicatorConventions()
-    X = check_records(X)
-    n = X.shape[1]
-    w = get_window(conv.window, n, fftbins=True)
-    y = X - X.mean(axis=1, keepdims=True) if conv.remove_mean else X
-    spec = np.abs(np.fft.rfft(y * w, axis=1)) / w.sum()
-    interior = slice(1, None) if n % 2 else slice(1, -1)
-    if conv.spectrum == "amplitude":
-        spec[:, interior] *= 2.0
-    else:
-        spec **= 2
-        spec[:, interior] *= 2.0
-    return np.fft.rfftfreq(n, d=1.0 / fs_hz), spec
 
 
 def paper_indicators(

@@ -409,15 +409,16 @@ def paper_section3_sweep(
     SimulationOptions(seed=s, duration_s=duration_s))`` per level and seed (the seed draws the mesh
     phase, i.e. where the cracked tooth starts), channels as in ``SimulationResult.sensors``, 5120 Hz.
     ``snr_db``: None for the noise-free responses of the paper's Section 3, else white (or
-    ``noise_color``) noise at that SNR added per record by ``gearml.datasets.generation.add_noise``.
+    ``noise_color``) noise at that SNR added per record by ``gearml.signals.noise.add_noise``.
     Defaults: the lead's correspondence to the paper (``SECTION3_*``: sun-2 rotational acceleration,
     600 N·m, 700 rpm, noise-free). About 1.5 s per simulation.
     """
     from tqdm.auto import tqdm
 
-    from gearml.datasets.generation import add_noise, crack_label
+    from gearml.datasets.generation import crack_label
     from gearml.physics.presets import paper_gearset
     from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate
+    from gearml.signals.noise import add_noise
 
     from .transformer import FeatureExtractor
 

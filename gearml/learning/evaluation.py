@@ -11,7 +11,7 @@ and :func:`check_disjoint_groups` checks it for every split (``ValueError``). Da
 - :func:`evaluate`: fit/predict an estimator on splits -> :class:`EvaluationResult`.
 - :func:`accuracy_by_noise`: accuracy of the out-of-fold predictions per SNR -> :class:`NoiseCurve`.
 - :func:`noise_robustness`: accuracy when white noise is added to the test records -> :class:`NoiseCurve`
-  (:func:`add_white_noise` = ``gearml.datasets.generation.add_noise`` per record and channel).
+  (:func:`add_white_noise` = ``gearml.signals.noise.add_noise`` per record and channel).
 - :func:`example_problem`: a small feature table from the example generator of ``gearml.tracking.examples``.
 """
 
@@ -520,9 +520,9 @@ def example_problem(
 
 def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Generator) -> np.ndarray:
     """``records`` (n, n_channels * n_samples, channel-major) plus white noise at ``snr_db`` (dB) against
-    each record's own power per channel: :func:`gearml.datasets.generation.add_noise` on the
+    each record's own power per channel: :func:`gearml.signals.noise.add_noise` on the
     (n, n_channels, n_samples) blocks, i.e. ``P_signal = mean(x²)`` of one record of one channel."""
-    from gearml.datasets.generation import add_noise
+    from gearml.signals.noise import add_noise
 
     x = np.asarray(records, dtype=float)
     if x.ndim != 2 or n_channels < 1 or x.shape[1] % n_channels:
@@ -547,7 +547,7 @@ def noise_robustness(
 ) -> NoiseCurve:
     """Accuracy against added noise: fit on the clean training features of every split, test on the
     split's raw test records with white noise added at each SNR (dB) by :func:`add_white_noise` (the
-    definition of ``gearml.datasets.generation.add_noise``, as in the generated datasets: per record and
+    definition of ``gearml.signals.noise.add_noise``, as in the generated datasets: per record and
     channel, ``P_signal = mean(x²)``), features extracted by ``extractor`` (fitted). ``snr_db`` inf in
     the table = no added noise."""
     rng = np.random.default_rng(seed)

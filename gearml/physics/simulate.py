@@ -151,6 +151,8 @@ class SimulationResult:
 
     def spectrum(self, sensor: str = "sun2_accel") -> tuple[np.ndarray, np.ndarray]:
         """Single-sided amplitude spectrum (Hann window, amplitude-corrected): (freq_hz, amplitude)."""
+        from gearml.signals.spectrum import amplitude_spectrum
+
         return amplitude_spectrum(self.sensors[sensor], self.fs_hz)
 
     def save_npz(self, path) -> None:
@@ -215,25 +217,6 @@ class SimulationResult:
         ax_f.set_title("(b) spectrum: f1, f2 and harmonics (dashed), sidebands k·f2 ± m·fs2 (dotted)")
         fig.tight_layout()
         return fig
-
-
-def amplitude_spectrum(signal: np.ndarray, fs_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Single-sided amplitude spectrum with a Hann window (a pure sine of amplitude A shows A).
-
-    The feature bank's ``one_sided_spectrum`` (amplitude, periodic Hann window, mean removed):
-    the plots and the frequency-domain indicators use one convention. ``signal``: one record
-    (n_samples,); returns (freq_hz (K,), amplitude (K,)) in the signal's units.
-    """
-    # imported here: the physics package does not load the feature bank (sklearn) at import time
-    from gearml.features.indicators import IndicatorConventions, one_sided_spectrum
-
-    x = np.asarray(signal, dtype=float)
-    if x.ndim != 1:
-        raise ValueError(f"signal must be one record (1-D), got shape {x.shape}")
-    freq, amp = one_sided_spectrum(
-        x, fs_hz, IndicatorConventions(spectrum="amplitude", window="hann", remove_mean=True)
-    )
-    return freq, amp[0]
 
 
 # ------------------------------------------------------------------------------------ set-up

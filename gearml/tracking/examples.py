@@ -5,7 +5,7 @@ gear-like records whose impulse amplitude grows with the damage level: a mesh to
 load-dependent amplitude plus one decaying resonance burst per fault period of height
 ``impulse_amplitude * level`` (times the load factor), on one or more channels, then white noise
 added per record and channel at that record's labelled ``snr_db`` by
-:func:`gearml.datasets.generation.add_noise` (``SNR_dB = 10·log10(mean(x²) / noise variance)`` of the
+:func:`gearml.signals.noise.add_noise` (``SNR_dB = 10·log10(mean(x²) / noise variance)`` of the
 record), so the ``snr_db`` column is the SNR the record really has. :func:`example_signals` and
 :func:`example_dataset` lay recordings out over levels × loads; ``gearml.learning.evaluation.example_problem``
 computes a small feature table from the same recordings. Levels are separable from the
@@ -42,7 +42,7 @@ def example_recording(
     """One synthetic recording cut into records: (channel -> (records_per_recording, n_samples), SNR per
     record in dB). Record k gets ``snr_db[k % len(snr_db)]`` (a number: every record); ``inf`` = no noise.
     """
-    from gearml.datasets.generation import add_noise
+    from gearml.signals.noise import add_noise
 
     if int(level) != level or level < 0:
         raise ValueError(f"level must be an integer >= 0, got {level!r}")
