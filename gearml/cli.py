@@ -1,14 +1,24 @@
 """Command-line entry: ``gearml <command> ...`` or ``python -m gearml <command> ...``.
 
-Each command lives in ``gearml.commands.<name>`` and exposes ``configure_parser(parser)``
-and ``run(args) -> int``; modules are imported only when their command runs.
+Each command lives in ``gearml.commands.<name>`` and exposes ``configure_parser(parser)`` and
+``run(args) -> int``; modules are imported only when their command runs. This module is the one place
+that turns failures into what a user sees, the same for every command:
+
+- exit 0: done; exit 2: usage error (argparse: unknown option, missing argument);
+- exit 1: an expected failure (bad value, missing or unreadable file, unusable store): one line
+  ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises);
+- exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import sqlite3
 import sys
+
+from gearml.errors import GearmlError
 
 COMMANDS: dict[str, str] = {
     "stiffness": "time-varying mesh stiffness of the paper preset vs the paper's values",
@@ -17,8 +27,13 @@ COMMANDS: dict[str, str] = {
     "dataset": "generate, import and inspect labelled datasets",
     "sensitivity": "change-percentage sensitivity of the feature bank on a dataset",
     "train": "train and track the learning pipelines (same as python -m gearml.train)",
-    "predict": "apply an exported classifier to a recording (same as python -m gearml.predict)",
+    "predict": "apply an exported classifier to recordings (same as python -m gearml.predict)",
 }
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+#: Failures a user can act on: reported in one line. Anything else is a bug and keeps its traceback.
+EXPECTED_ERRORS = (GearmlError, ValueError, OSError, KeyError, sqlite3.Error)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,18 +47,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, KeyError) and exc.args:
+        return str(exc.args[0])
+    text = str(exc).strip() or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in text:
+        text = f"{exc.filename}: {text}"
+    return text
+
+
+def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
+    """Parse ``argv`` for command ``name`` and run it, with the error handling of the module docstring."""
+    prog = prog or f"gearml {name}"
+    module = importlib.import_module(f"gearml.commands.{name}")
+    parser = argparse.ArgumentParser(prog=prog, description=COMMANDS[name])
+    module.configure_parser(parser)
+    args = parser.parse_args(argv)  # exits 2 on a usage error
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except EXPECTED_ERRORS as exc:
+        if os.environ.get("GEARML_DEBUG"):
+            raise
+        first, *rest = _message(exc).splitlines() or [""]
+        print(f"{prog}: error: {first}", file=sys.stderr)
+        for line in rest:  # a multi-line message (e.g. a migration command) stays readable
+            print(f"  {line}" if line.strip() else "", file=sys.stderr)
+        return EXIT_FAILURE
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     if not argv or argv[0] not in COMMANDS:
-        parser.parse_args(argv)  # prints usage / error and exits
-        return 2
-    name, rest = argv[0], argv[1:]
-    module = importlib.import_module(f"gearml.commands.{name}")
-    sub_parser = argparse.ArgumentParser(prog=f"gearml {name}", description=COMMANDS[name])
-    module.configure_parser(sub_parser)
-    args = sub_parser.parse_args(rest)
-    return int(module.run(args) or 0)
+        parser.parse_args(argv)  # prints usage / error and exits 2
+        return EXIT_USAGE
+    return run_command(argv[0], argv[1:])
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """The paper's Section 3 conclusions, checked from computed numbers on a simulated crack sweep.
 
-Sweep: ``gearml.features.sensitivity.paper_section3_sweep()``: ``paper_gearset(crack_level)`` for
+Sweep: ``gearml.features.section3.paper_section3_sweep()``: ``paper_gearset(crack_level)`` for
 crack levels 0-70 % in steps of 10 %, 700 rpm and 600 N·m (middle of the paper's load range), 2 s at
 5120 Hz, two seeded simulations per level (the seed draws where the cracked tooth starts), channel
 ``sun2_torsional_accel`` (the sun-2 rotational acceleration: in our model the in-phase planets cancel
@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gearml.features.sensitivity import (
+from gearml.features.section3 import (
     EARLY_LEVELS,
     RMS_STD_MAX_CHANGE_AT_70,
     SHAPE_MAX_CHANGE,

@@ -1,0 +1,19 @@
+"""Exceptions for expected failures: what the command line turns into one line on stderr and exit 1.
+
+Library code raises these (or plain ``ValueError`` / ``OSError`` for bad values and missing files);
+anything else reaching the command line is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class GearmlError(Exception):
+    """An expected failure with a message for the user (bad input, unusable file or store)."""
+
+
+class InputError(GearmlError, ValueError):
+    """A value, name or file given by the user cannot be used; the message names it."""
+
+
+class StoreError(GearmlError):
+    """A tracking store or dataset folder exists but cannot be used (corrupt, unwritable, foreign)."""
