@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from gearml.datasets import load, write_dataset
+from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
 from gearml.datasets.store import METADATA_FILE, SIGNALS_FILE, sha256_file
 from gearml.signals.noise import add_noise, signal_power
 
@@ -20,19 +21,23 @@ def small_dataset(n_records=6, n_samples=64):
         "sun2_accel": rng.standard_normal((n_records, n_samples)),
         "housing_accel": rng.standard_normal((n_records, n_samples)),
     }
-    meta = pd.DataFrame(
-        {
-            "recording_id": [f"r{i // 2}" for i in range(n_records)],
-            "label": ["crack_00", "crack_00", "crack_10", "crack_10", "crack_20", "crack_20"][:n_records],
-            "damage_level": [0, 0, 1, 1, 2, 2][:n_records],
-            "crack_level": [0.0, 0.0, 0.1, 0.1, 0.2, 0.2][:n_records],
-            "load_nm": 200.0,
-            "speed_rpm": 700.0,
-            "snr_db": 20.0,
-            "repeat": 0,
-            "source": "simulation",
-        }
-    )
+    frames = [
+        record_metadata(
+            RecordingInfo(
+                f"r{r}",
+                f"crack_{10 * r:02d}",
+                r,
+                "simulation",
+                crack_level=0.1 * r,
+                speed_rpm=700.0,
+                load_nm=200.0,
+                snr_db=20.0,
+            ),
+            [0.0, 1.0],
+        )
+        for r in range(n_records // 2)
+    ]
+    meta = metadata_table(frames)
     return signals, meta
 
 

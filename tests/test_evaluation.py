@@ -157,7 +157,7 @@ def test_accuracy_by_noise():
 
 
 def test_example_problem_records_carry_their_labelled_snr():
-    from gearml.tracking.examples import example_recording
+    from gearml.datasets.examples import example_recording
 
     # the same recording without and with noise (same seed: the same burst start), per record
     clean, _ = example_recording(2, 40.0, np.random.default_rng(5), snr_db=np.inf, records_per_recording=6)
@@ -197,9 +197,9 @@ def test_ranking_scores_and_stability(problem):
 
 
 def test_noise_robustness_accuracy_falls_with_added_noise():
+    from gearml.datasets.examples import example_signals
     from gearml.features import FeatureExtractor
     from gearml.learning.evaluation import add_white_noise, noise_robustness
-    from gearml.tracking.examples import example_signals
 
     signals, meta = example_signals(seed=2)
     X = np.concatenate([signals[c] for c in signals], axis=1)

@@ -19,7 +19,8 @@ import urllib.request
 
 import pytest
 
-from gearml.tracking.examples import example_config, example_dataset
+from gearml.datasets.examples import example_dataset
+from gearml.tracking.examples import example_config
 from gearml.train import config_from_dict, train
 
 START_TIMEOUT_S = 120

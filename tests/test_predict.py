@@ -16,7 +16,8 @@ import pandas as pd
 import pytest
 
 from gearml import predict
-from gearml.tracking.examples import example_config, example_signals
+from gearml.datasets.examples import example_signals
+from gearml.tracking.examples import example_config
 from gearml.tracking.pyfunc import RawRecordClassifier, load_classifier, save_raw_record_model
 from gearml.tracking.store import LegacyFileStoreError, ensure_store
 

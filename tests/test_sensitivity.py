@@ -138,6 +138,7 @@ def _wave(amplitude, n_samples=N_SAMPLES, shift=0):
 
 def test_sensitivity_command_table_matches_analytic_changes(tmp_path, capsys):
     from gearml.cli import main
+    from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
     from gearml.datasets.store import write_dataset
 
     levels = (0.0, 0.1, 0.3, 0.7)
@@ -148,24 +149,22 @@ def test_sensitivity_command_table_matches_analytic_changes(tmp_path, capsys):
         for c in levels:
             for r in range(2):
                 records.append(_wave(a0 * (1 + growth * c), shift=7 * r))
-                rows.append(
-                    {
-                        "recording_id": f"L{load:g}-c{c}",
-                        "label": f"crack_{round(100 * c)}",
-                        "damage_level": levels.index(c),
-                        "crack_level": c,
-                        "load_nm": load,
-                        "speed_rpm": 700.0,
-                        "snr_db": np.nan,
-                        "repeat": r,
-                        "source": "synthetic",
-                    }
+                info = RecordingInfo(
+                    f"L{load:g}-c{c}-r{r}",
+                    f"crack_{round(100 * c)}",
+                    levels.index(c),
+                    "synthetic",
+                    crack_level=c,
+                    speed_rpm=700.0,
+                    load_nm=load,
+                    run=r,
                 )
+                rows.append(record_metadata(info, [0.0]))
     records = np.array(records)
     write_dataset(
         tmp_path / "ds" / "tones",
         {"sun2_accel": records, "housing_accel": records[::-1].copy()},
-        pd.DataFrame(rows),
+        metadata_table(rows),
         FS_HZ,
     )
     out = tmp_path / "out"

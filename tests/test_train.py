@@ -13,7 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gearml.tracking.examples import example_config, example_dataset
+from gearml.datasets.examples import example_dataset
+from gearml.tracking.examples import example_config
 from gearml.tracking.store import ensure_store
 from gearml.train import (
     DEFAULT_CONFIG,

@@ -31,6 +31,7 @@ from threadpoolctl import threadpool_limits
 from gearml.signals.noise import add_noise
 
 from .config import GenerationConfig, load_config
+from .metadata import RecordingInfo, metadata_table, record_metadata
 from .segment import segment_channels
 from .store import MANIFEST_FILE, Dataset, datasets_root, load, write_dataset
 
@@ -48,7 +49,7 @@ class WorkUnit:
     speed_rpm: float
     snr_db: float
     noise_color: str
-    repeat: int
+    run: int
     damage_level: int
 
     @property
@@ -59,7 +60,7 @@ class WorkUnit:
     def recording_id(self) -> str:
         return (
             f"sim{self.index:05d}_c{round(100 * self.crack_level):02d}_l{self.load_nm:g}"
-            f"_s{self.speed_rpm:g}_r{self.repeat}"
+            f"_s{self.speed_rpm:g}_r{self.run}"
         )
 
     @property
@@ -96,8 +97,8 @@ def work_units(config: GenerationConfig) -> list[WorkUnit]:
             points.append((crack, load_nm, speed, snr, color))
     units = []
     for crack, load_nm, speed, snr, color in points:
-        for repeat in range(g.repeats):
-            units.append(WorkUnit(len(units), crack, load_nm, speed, snr, color, repeat, levels[crack]))
+        for run in range(g.repeats):
+            units.append(WorkUnit(len(units), crack, load_nm, speed, snr, color, run, levels[crack]))
     return units
 
 
@@ -329,33 +330,29 @@ class GenerationReport:
         }
 
 
-def _metadata(config: GenerationConfig, units: list[WorkUnit], results: dict[int, dict]) -> pd.DataFrame:
+def _metadata(units: list[WorkUnit], results: dict[int, dict]) -> pd.DataFrame:
     frames = []
     for unit in units:
         res = results[unit.index]
-        n = len(res["start_s"])
-        frames.append(
-            pd.DataFrame(
-                {
-                    "recording_id": unit.recording_id,
-                    "label": unit.label,
-                    "damage_level": np.full(n, unit.damage_level, dtype=np.int64),
-                    "crack_level": unit.crack_level,
-                    "load_nm": unit.load_nm,
-                    "speed_rpm": unit.speed_rpm,
-                    "speed_actual_rpm": res["speed_actual_rpm"],
-                    "snr_db": unit.snr_db,
-                    "noise_color": unit.noise_color,
-                    "repeat": np.full(n, unit.repeat, dtype=np.int64),
-                    "source": "simulation",
-                    "unit_index": np.full(n, unit.index, dtype=np.int64),
-                    "segment_index": np.arange(n, dtype=np.int64),
-                    "start_s": res["start_s"],
-                    "contact_loss_fraction": res["contact_loss_fraction"],
-                }
-            )
+        info = RecordingInfo(
+            recording_id=unit.recording_id,
+            label=unit.label,
+            damage_level=unit.damage_level,
+            source="simulation",
+            crack_level=unit.crack_level,
+            speed_rpm=unit.speed_rpm,
+            load_nm=unit.load_nm,
+            snr_db=unit.snr_db,
+            run=unit.run,
+            extra={
+                "noise_color": unit.noise_color,
+                "speed_actual_rpm": res["speed_actual_rpm"],
+                "unit_index": unit.index,
+                "contact_loss_fraction": res["contact_loss_fraction"],
+            },
         )
-    return pd.concat(frames, ignore_index=True)
+        frames.append(record_metadata(info, res["start_s"]))
+    return metadata_table(frames)
 
 
 def run_generation(
@@ -444,7 +441,7 @@ def run_generation(
     dataset = write_dataset(
         target,
         signals,
-        _metadata(config, units, results),
+        _metadata(units, results),
         config.recording.fs_hz,
         units={c: SIGNAL_UNIT for c in channels},
         config=config.to_dict(),

@@ -1,8 +1,9 @@
 """Import recorded signals into the dataset format: read, label, cut into records, write.
 
 Labels come from a regular expression on the file name (named groups ``label`` and optionally
-``load_percent``, ``load_nm``, ``speed_rpm``, ``speed_hz``, ``repeat``) or from a manifest CSV with a
-``file`` column (path relative to the CSV) and a ``label`` column plus any of the same optional columns.
+``load_percent``, ``load_nm``, ``load_class``, ``speed_rpm``, ``speed_hz``, ``run``) or from a manifest
+CSV with a ``file`` column (path relative to the CSV) and a ``label`` column plus any of the same
+optional columns.
 """
 
 from __future__ import annotations
@@ -16,12 +17,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .metadata import RecordingInfo, metadata_table, record_metadata
 from .readers import SUFFIXES, read_recording, recording_id_from_path
 from .segment import record_length, segment_channels
 from .store import Dataset, datasets_root, write_dataset
 
 #: Label columns a file-name pattern or manifest may provide besides ``label``.
-LABEL_FIELDS = ("load_percent", "load_nm", "speed_rpm", "speed_hz", "repeat", "damage_level")
+LABEL_FIELDS = ("load_percent", "load_nm", "load_class", "speed_rpm", "speed_hz", "run", "damage_level")
 
 #: SpectraQuest file names: ``{h,b}30hz{load %}.csv.gz``.
 SPECTRAQUEST_PATTERN = (
@@ -112,7 +114,7 @@ def _typed_labels(frame: pd.DataFrame, source: str) -> pd.DataFrame:
             frame[column] = pd.to_numeric(frame[column], errors="raise").astype(np.float64)
     if "speed_hz" in frame:
         frame["speed_rpm"] = frame.pop("speed_hz") * 60.0
-    for column in ("repeat", "damage_level"):
+    for column in ("run", "damage_level"):
         if column in frame:
             frame[column] = pd.to_numeric(frame[column], errors="raise").astype(np.int64)
     if "load_percent" in frame and (
@@ -201,31 +203,25 @@ def import_recordings(
         for channel, records in cut.items():
             signals.setdefault(channel, []).append(records)
         recording_id = str(label_row.get("recording_id", "") or recording_id_from_path(file))
-        meta = pd.DataFrame(
-            {
-                "recording_id": recording_id,
-                "label": label_row["label"],
-                "damage_level": int(label_row["damage_level"])
-                if "damage_level" in label_row and pd.notna(label_row["damage_level"])
-                else levels[label_row["label"]],
-                "crack_level": np.nan,
-                "speed_rpm": float(label_row.get("speed_rpm", np.nan)),
-                "snr_db": np.nan,
-                "repeat": int(label_row["repeat"]) if pd.notna(label_row.get("repeat", np.nan)) else 0,
-                "source": source_tag,
-                "file": file.name,
-                "segment_index": np.arange(len(starts), dtype=np.int64),
-                "start_s": starts / rec.fs_hz,
-            }
+        level = (
+            int(label_row["damage_level"])
+            if "damage_level" in label_row and pd.notna(label_row["damage_level"])
+            else levels[label_row["label"]]
         )
-        for column in ("load_percent", "load_nm"):
-            if column in labels:
-                meta[column] = float(label_row[column])
-        rows.append(meta)
-    if "load_percent" not in labels and "load_nm" not in labels:
-        for meta in rows:
-            meta["load_percent"] = np.nan
-    metadata = pd.concat(rows, ignore_index=True)
+        info = RecordingInfo(
+            recording_id=recording_id,
+            label=label_row["label"],
+            damage_level=level,
+            source=source_tag,
+            speed_rpm=float(label_row.get("speed_rpm", np.nan)),
+            load_nm=float(label_row.get("load_nm", np.nan)),
+            load_percent=float(label_row.get("load_percent", np.nan)),
+            load_class=str(label_row.get("load_class", "") or ""),
+            run=int(label_row["run"]) if pd.notna(label_row.get("run", np.nan)) else 0,
+            extra={"file": file.name},
+        )
+        rows.append(record_metadata(info, starts / rec.fs_hz))
+    metadata = metadata_table(rows)
     fs = fs_seen[0]
     config = {
         "kind": "import",

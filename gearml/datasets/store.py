@@ -29,24 +29,12 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from .metadata import check_metadata, condition_column
+
 SIGNALS_FILE = "signals.h5"
 METADATA_FILE = "metadata.parquet"
 MANIFEST_FILE = "manifest.json"
 FORMAT_VERSION = 1
-
-#: Columns every dataset's metadata has (docs/design.md, "Datasets -> features/learning").
-REQUIRED_COLUMNS = (
-    "record_id",
-    "recording_id",
-    "label",
-    "damage_level",
-    "crack_level",
-    "speed_rpm",
-    "snr_db",
-    "repeat",
-    "source",
-)
-
 
 def datasets_root(datasets_dir: str | os.PathLike | None = None) -> Path:
     """Folder holding the datasets: the argument, else ``$GEARML_DATASETS_DIR``, else ``./datasets``."""
@@ -151,7 +139,10 @@ class Dataset:
 
     def summary(self) -> pd.DataFrame:
         """Records per label and load (the table ``gearml dataset info`` prints)."""
-        load_col = "load_nm" if "load_nm" in self.metadata else "load_percent"
+        try:
+            load_col = condition_column(self.metadata, "load")
+        except ValueError:
+            load_col = "load_nm"
         return (
             self.metadata.groupby(["damage_level", "label", load_col], dropna=False)
             .agg(records=("record_id", "size"), recordings=("recording_id", "nunique"))
@@ -239,8 +230,8 @@ def write_dataset(
     """Write a dataset folder atomically and return it loaded back.
 
     ``signals``: channel name -> (n_records, n_samples) array; ``metadata``: one row per record with at
-    least :data:`REQUIRED_COLUMNS` (``record_id`` is (re)set to 0..n-1). An existing folder is replaced
-    only with ``overwrite=True`` and only once the new one is complete.
+    least the standard columns of :mod:`gearml.datasets.metadata` (``record_id`` is (re)set to 0..n-1).
+    An existing folder is replaced only with ``overwrite=True`` and only once the new one is complete.
     """
     from gearml import __version__
 
@@ -248,12 +239,7 @@ def write_dataset(
     if not np.isfinite(fs_hz) or fs_hz <= 0:
         raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz}")
     n_records, n_samples = _check_signals(signals, len(metadata))
-    missing = [c for c in REQUIRED_COLUMNS if c not in metadata.columns and c != "record_id"]
-    if missing or not ({"load_nm", "load_percent"} & set(metadata.columns)):
-        raise ValueError(
-            f"metadata: columns {missing + ['load_nm or load_percent']} required, "
-            f"got {list(metadata.columns)}"
-        )
+    check_metadata(metadata)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
     metadata = metadata.reset_index(drop=True).copy()

@@ -72,23 +72,22 @@ def synthetic_fault_sweep(
 
 
 def synthetic_fault_metadata(levels, loads_nm=(0.0,), speed_rpm: float = 700.0) -> pd.DataFrame:
-    """Dataset-contract metadata (docs/design.md) for records of ``synthetic_fault_sweep`` x loads."""
-    rows = []
+    """Dataset metadata (:mod:`gearml.datasets.metadata`) for records of ``synthetic_fault_sweep`` x loads."""
+    from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
+
     uniq = sorted(set(np.asarray(levels).tolist()))
+    frames = []
     for load in loads_nm:
         for i, level in enumerate(levels):
-            rows.append(
-                {
-                    "record_id": len(rows),
-                    "recording_id": f"synthetic-L{load:g}-c{level:.2f}",
-                    "label": f"crack_{round(100 * level):d}",
-                    "damage_level": uniq.index(level),
-                    "crack_level": float(level),
-                    "load_nm": float(load),
-                    "speed_rpm": speed_rpm,
-                    "snr_db": np.nan,
-                    "repeat": i,
-                    "source": "synthetic",
-                }
+            info = RecordingInfo(
+                recording_id=f"synthetic-L{load:g}-c{level:.2f}",
+                label=f"crack_{round(100 * level):d}",
+                damage_level=uniq.index(level),
+                source="synthetic",
+                crack_level=float(level),
+                speed_rpm=speed_rpm,
+                load_nm=float(load),
+                run=i,
             )
-    return pd.DataFrame(rows)
+            frames.append(record_metadata(info, [0.0]))
+    return metadata_table(frames)

@@ -158,7 +158,7 @@ def paper_section3_sweep(
                     "load_nm": float(load_torque_nm),
                     "speed_rpm": float(input_speed_rpm),
                     "snr_db": np.nan if snr_db is None else float(snr_db),
-                    "repeat": seed,
+                    "run": seed,
                     "source": "simulated",
                 }
             )

@@ -12,7 +12,7 @@ and :func:`check_disjoint_groups` checks it for every split (``ValueError``). Da
 - :func:`accuracy_by_noise`: accuracy of the out-of-fold predictions per SNR -> :class:`NoiseCurve`.
 - :func:`noise_robustness`: accuracy when white noise is added to the test records -> :class:`NoiseCurve`
   (:func:`add_white_noise` = ``gearml.signals.noise.add_noise`` per record and channel).
-- :func:`example_problem`: a small feature table from the example generator of ``gearml.tracking.examples``.
+- :func:`example_problem`: a small feature table from the example generator of ``gearml.datasets.examples``.
 """
 
 from __future__ import annotations
@@ -462,13 +462,14 @@ def example_problem(
     """Small synthetic feature table + metadata for tests and docs, from the one example generator.
 
     Recording ``r`` of each damage level runs at load ``(0, 20, 40, 60, 80)[r % n_loads]`` % and is made
-    by :func:`gearml.tracking.examples.example_recording` (one channel ``ch``: mesh tone + resonance
+    by :func:`gearml.datasets.examples.example_recording` (one channel ``ch``: mesh tone + resonance
     bursts growing with the level + white noise at each record's labelled ``snr_db``, records cycling
     through ``snr_db``). Features per record: ``ch__kurtosis`` (m4 / m2², 3 for a Gaussian),
     ``ch__crest`` (peak / RMS) — both rise with the level and fall as the noise grows — and
     ``ch__noise``, a standard normal draw unrelated to the records. Returns ``(features, metadata)``.
     """
-    from gearml.tracking.examples import example_recording
+    from gearml.datasets.examples import example_recording
+    from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
 
     loads = (0, 20, 40, 60, 80)
     if not 1 <= n_loads <= len(loads):
@@ -493,16 +494,8 @@ def example_problem(
                 channels=("ch",),
             )
             blocks.append(records["ch"])
-            for k in range(records_per_recording):
-                rows.append(
-                    {
-                        "recording_id": f"rec{rec:03d}",
-                        "damage_level": level,
-                        "label": f"level{level}",
-                        "load_percent": float(load),
-                        "snr_db": float(record_snr[k]),
-                    }
-                )
+            info = RecordingInfo(f"rec{rec:03d}", f"level{level}", level, "example", load_percent=float(load))
+            rows.append(record_metadata(info, np.arange(records_per_recording), snr_db=record_snr))
     x = np.concatenate(blocks, axis=0)
     centred = x - x.mean(axis=1, keepdims=True)
     m2 = np.mean(centred**2, axis=1)
@@ -513,9 +506,7 @@ def example_problem(
             "ch__noise": rng.standard_normal(len(x)),
         }
     )
-    metadata = pd.DataFrame(rows)
-    metadata.insert(0, "record_id", np.arange(len(metadata)))
-    return features, metadata
+    return features, metadata_table(rows)
 
 
 def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Generator) -> np.ndarray:
