@@ -33,7 +33,7 @@ from gearml.signals.noise import add_noise
 from .config import GenerationConfig, load_config
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .segment import segment_channels
-from .store import MANIFEST_FILE, Dataset, datasets_root, load, write_dataset
+from .store import MANIFEST_FILE, Dataset, dataset_dir, datasets_root, load, write_dataset
 
 UNIT_SUFFIX = ".npz"
 SIGNAL_UNIT = "m/s^2"
@@ -377,7 +377,7 @@ def run_generation(
         config = load_config(config)
     t0 = time.perf_counter()
     root = datasets_root(datasets_dir)
-    target = root / config.name
+    target = dataset_dir(config.name, datasets_dir)
     config_hash = config.config_hash()
     units = work_units(config)
     n_workers: int | str = (

@@ -20,7 +20,7 @@ import pandas as pd
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .readers import SUFFIXES, read_recording, recording_id_from_path
 from .segment import record_length, segment_channels
-from .store import Dataset, datasets_root, write_dataset
+from .store import Dataset, dataset_dir, write_dataset
 
 #: Label columns a file-name pattern or manifest may provide besides ``label``.
 LABEL_FIELDS = ("load_percent", "load_nm", "load_class", "speed_rpm", "speed_hz", "run", "damage_level")
@@ -236,7 +236,7 @@ def import_recordings(
         "label_order": list(levels),
     }
     return write_dataset(
-        datasets_root(datasets_dir) / name,
+        dataset_dir(name, datasets_dir),
         {c: np.concatenate(v, axis=0) for c, v in signals.items()},
         metadata,
         fs,

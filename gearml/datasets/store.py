@@ -29,6 +29,8 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from gearml.paths import child_path
+
 from .metadata import check_metadata, condition_column
 
 SIGNALS_FILE = "signals.h5"
@@ -41,6 +43,12 @@ def datasets_root(datasets_dir: str | os.PathLike | None = None) -> Path:
     if datasets_dir is not None:
         return Path(datasets_dir)
     return Path(os.environ.get("GEARML_DATASETS_DIR", "datasets"))
+
+
+def dataset_dir(name: str, datasets_dir: str | os.PathLike | None = None) -> Path:
+    """Folder of the dataset ``name`` under :func:`datasets_root`; ``name`` is checked by
+    :func:`gearml.paths.child_path` (one folder name: no separators, no ``.``/``..``, not absolute)."""
+    return child_path(datasets_root(datasets_dir), name, "dataset name")
 
 
 def resolve_dataset_path(

@@ -1,9 +1,11 @@
 """Classical gear indicators on the time-synchronous average (Lebold et al. 2000; Samuel & Pines 2005).
 
-All rest on the time-synchronous average (TSA) of a record over revolutions of the shaft whose
-speed is known (``GearSpec.rotation_frequency_hz``), resampled to ``samples_per_rev`` points per
-revolution, so FFT bin k of the TSA is shaft order k. With Z the mesh order (tooth count of the
-gear on that shaft) and the sideband spacing q (fault frequency / rotation frequency):
+All rest on the time-synchronous average (TSA) of a record over revolutions of the rotation the gear
+follows (``GearSpec.rotation_frequency_hz``, or a sampled angle), resampled to ``samples_per_rev``
+points per revolution, so FFT bin k of the TSA is order k of that rotation. The signal processing
+(TSA, regular / residual / difference signals, envelope) is ``gearml.signals.tsa``; this module
+computes the indicators on it. With Z the mesh order (tooth count of the gear) and the sideband
+spacing q (fault frequency / rotation frequency):
 
 - regular signal: shaft orders 1..``shaft_orders`` and mesh harmonics h·Z (h = 1..``n_harmonics``);
 - residual r = TSA − mean − regular;
@@ -21,16 +23,25 @@ A(·) is the one-sided amplitude of the TSA at an order.
 Degenerate records: every indicator here is a ratio of the TSA's AC content, so on a constant
 record (σ = 0, the same test as ``paper_indicators``) or an all-zero one all of them are
 undefined: they are NaN and a ``FeatureWarning`` names the records (never inf, never a finite 0).
-Records with NaN/inf raise ``ValueError`` naming them. ``GearSpec.paper_sun2()`` builds the
-spec of the paper's cracked sun gear s2 from ``gearml.physics``.
+Records with NaN/inf raise ``ValueError`` naming them.
+
+Any gear of a ``gearml.physics.gearbox.Gearbox``: ``GearSpec.from_gearbox(gearbox, gear, speed_rpm)``
+(TSA over the gear's own rotation, relative to the carrier for planetary gears; sideband spacing its
+local-fault order), and :func:`gear_indicators` for several gears of a gearbox at once, at a given
+input speed (one per record allowed) or from the input shaft's angle θ(t) (a tachometer).
+``GearSpec.paper_sun2(speed_rpm)`` is the paper's cracked sun gear s2 (``paper_gearbox()``).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
+
+from gearml.signals import tsa as _tsa
+from gearml.signals.order_tracking import default_samples_per_rev
+from gearml.signals.tsa import TSAComponents
 
 from .indicators import _warn_bad, check_records, degenerate_records
 
@@ -42,6 +53,7 @@ __all__ = [
     "time_synchronous_average",
     "tsa_components",
     "classical_indicators",
+    "gear_indicators",
     "normalised_moment",
     "RunHistory",
 ]
@@ -145,99 +157,58 @@ class GearSpec:
         )
 
     @classmethod
-    def paper_sun2(cls, input_speed_rpm: float = 700.0, **kwargs) -> GearSpec:
-        """The paper's cracked sun gear s2 at a drive (sun-1) speed, from ``gearml.physics.paper_design``
-        (at 700 rpm: mesh 182 Hz, fault 18.2 Hz, TSA over the sun-2 turn relative to the carrier)."""
-        from gearml.physics.paper_design import paper_design
+    def from_gearbox(cls, gearbox, gear: str, speed_rpm: float, **kwargs) -> GearSpec:
+        """Gear ``gear`` of a ``gearml.physics.gearbox.Gearbox`` at input speed ``speed_rpm``
+        (checked against the gearbox's range): TSA over its rotation (relative to the carrier for
+        planetary gears), mesh order = its teeth, sideband order = its local-fault order over that."""
+        lines = gearbox.gear_lines
+        if gear not in lines:
+            raise ValueError(f"gearbox {gearbox.name!r} has no gear {gear!r}; gears are {list(lines)}")
+        g = lines[gear]
+        speed_hz = float(gearbox.check_speed(speed_rpm)) / 60.0
+        return cls(g.sync_order * speed_hz, g.teeth, g.sideband_order, **kwargs)
 
-        kin = paper_design(drive_speed_rpm=float(input_speed_rpm)).kinematics.stages["stage2"]
-        return cls.sun_of_stage(kin, **kwargs)
+    @classmethod
+    def paper_sun2(cls, speed_rpm: float = 700.0, **kwargs) -> GearSpec:
+        """The paper's cracked sun gear s2 at a drive (sun-1, input) speed (``paper_gearbox()``,
+        gear ``stage2_sun``; at 700 rpm: mesh 182 Hz, fault 18.2 Hz, TSA over the sun-2 turn relative
+        to the carrier)."""
+        from gearml.physics.gearbox import paper_gearbox
 
-
-def _resample_plan(n_samples: int, fs_hz: float, spec: GearSpec):
-    samples_per_rev_raw = fs_hz / spec.rotation_frequency_hz
-    spr = spec.samples_per_rev or int(2 ** math.ceil(math.log2(samples_per_rev_raw)))
-    n_rev = int(math.floor((n_samples - 1) / samples_per_rev_raw + 1e-9))
-    if n_rev < 1:
-        raise ValueError(
-            f"records of {n_samples} samples are shorter than one revolution "
-            f"({samples_per_rev_raw:.1f} samples at {spec.rotation_frequency_hz:g} Hz); "
-            "time-synchronous averaging needs at least one"
-        )
-    if spr < 2 * (spec.n_harmonics * spec.mesh_order + spec.n_sidebands * spec.sideband_order) + 2:
-        raise ValueError(
-            f"samples_per_rev={spr} cannot hold mesh harmonic {spec.n_harmonics} and its sidebands"
-        )
-    pos = (np.arange(n_rev)[:, None] + np.arange(spr)[None, :] / spr).ravel() * samples_per_rev_raw
-    i0 = np.minimum(np.floor(pos).astype(np.int64), n_samples - 2)
-    return spr, n_rev, i0, pos - i0
+        return cls.from_gearbox(paper_gearbox(), "stage2_sun", float(speed_rpm), **kwargs)
 
 
-def time_synchronous_average(X, fs_hz: float, spec: GearSpec) -> np.ndarray:
+def _samples_per_rev(fs_hz: float, spec: GearSpec) -> int:
+    return spec.samples_per_rev or default_samples_per_rev(fs_hz, spec.rotation_frequency_hz)
+
+
+def time_synchronous_average(X, fs_hz: float, spec: GearSpec, *, angle_rev=None, speed_hz=None) -> np.ndarray:
     """TSA of each record: (n_records, samples_per_rev), averaged over the whole revolutions.
 
-    The speed is taken constant over a record; each revolution is resampled (linear
-    interpolation) to ``samples_per_rev`` points (default: next power of two above fs/f_rot).
+    ``gearml.signals.tsa.time_synchronous_average`` over the rotation of ``spec``: at the constant
+    ``spec.rotation_frequency_hz`` by default, at ``speed_hz`` (one per record) or along the sampled
+    angle ``angle_rev`` (revolutions of that rotation). ``samples_per_rev`` default: next power of
+    two above fs / f_rot.
     """
     X = check_records(X)
-    spr, n_rev, i0, w = _resample_plan(X.shape[1], fs_hz, spec)
-    out = np.empty((X.shape[0], spr))
-    for s in range(0, X.shape[0], 256):
-        x = X[s : s + 256]
-        y = x[:, i0] * (1.0 - w) + x[:, i0 + 1] * w
-        out[s : s + 256] = y.reshape(len(x), n_rev, spr).mean(axis=1)
-    return out
-
-
-@dataclass
-class TSAComponents:
-    """Signals derived from a batch of TSAs (n_records, samples_per_rev) and the line amplitudes."""
-
-    tsa: np.ndarray
-    regular: np.ndarray
-    residual: np.ndarray
-    difference: np.ndarray
-    envelope: np.ndarray
-    mesh_amplitudes: np.ndarray  # (n_records, n_harmonics)
-    sideband_amplitudes: np.ndarray  # (n_records, n_harmonics, 2*n_sidebands)
-    spec: GearSpec = field(repr=False)
-
-
-def _orders(spec: GearSpec, spr: int):
-    mesh = spec.mesh_order * np.arange(1, spec.n_harmonics + 1)
-    m = spec.sideband_order * np.arange(1, spec.n_sidebands + 1)
-    side = np.concatenate([mesh[:, None] - m[None, ::-1], mesh[:, None] + m[None, :]], axis=1)
-    shaft = np.arange(1, spec.shaft_orders + 1)
-    if side.min() < 0 or side.max() >= spr // 2:
-        raise ValueError("sideband orders fall outside the TSA spectrum; lower n_sidebands or n_harmonics")
-    return mesh, side, shaft
+    if angle_rev is None and speed_hz is None:
+        speed_hz = spec.rotation_frequency_hz
+    return _tsa.time_synchronous_average(
+        X, fs_hz, speed_hz=speed_hz, angle_rev=angle_rev, samples_per_rev=_samples_per_rev(fs_hz, spec)
+    )
 
 
 def tsa_components(tsa: np.ndarray, spec: GearSpec) -> TSAComponents:
-    """Regular, residual, difference and envelope signals of TSAs, and line amplitudes."""
-    tsa = np.atleast_2d(np.asarray(tsa, dtype=float))
-    spr = tsa.shape[1]
-    mesh, side, shaft = _orders(spec, spr)
-    F = np.fft.rfft(tsa, axis=1)
-    amp = 2.0 * np.abs(F) / spr
-    keep_regular = np.zeros(F.shape[1], bool)
-    keep_regular[mesh] = True
-    keep_regular[shaft] = True
-    keep_side = np.zeros(F.shape[1], bool)
-    keep_side[side.ravel()] = True
-    keep_side &= ~keep_regular
-    regular = np.fft.irfft(np.where(keep_regular, F, 0), n=spr, axis=1)
-    residual_F = np.where(keep_regular, 0, F)
-    residual_F[:, 0] = 0
-    residual = np.fft.irfft(residual_F, n=spr, axis=1)
-    difference = np.fft.irfft(np.where(keep_side, 0, residual_F), n=spr, axis=1)
-    # Envelope of the band Z ± Z/2 around the mesh fundamental (analytic signal via one-sided FFT).
-    half = max(1, spec.mesh_order // 2)
-    band = np.zeros(spr)
-    band[max(1, spec.mesh_order - half) : min(spr // 2, spec.mesh_order + half + 1)] = 2.0
-    full = np.fft.fft(tsa, axis=1) * band
-    envelope = np.abs(np.fft.ifft(full, axis=1))
-    return TSAComponents(tsa, regular, residual, difference, envelope, amp[:, mesh], amp[:, side], spec)
+    """Regular, residual, difference and envelope signals of TSAs, and line amplitudes
+    (``gearml.signals.tsa.tsa_components`` with the orders of ``spec``)."""
+    return _tsa.tsa_components(
+        tsa,
+        spec.mesh_order,
+        sideband_order=spec.sideband_order,
+        n_harmonics=spec.n_harmonics,
+        n_sidebands=spec.n_sidebands,
+        shaft_orders=spec.shaft_orders,
+    )
 
 
 def normalised_moment(x: np.ndarray, k: int) -> np.ndarray:
@@ -299,6 +270,8 @@ def classical_indicators(
     history: RunHistory | None = None,
     baseline: tuple[float, float] | None = None,
     record_offset: int = 0,
+    angle_rev=None,
+    speed_hz=None,
 ) -> np.ndarray:
     """Classical indicators of each record: (n_records, len(features)).
 
@@ -306,7 +279,8 @@ def classical_indicators(
     calls; a fresh one is used otherwise). ``baseline`` = (residual variance, envelope variance)
     for ``na4_star``/``nb4_star``; default: the batch's own mean (the batch as the reference run).
     Constant and all-zero records get NaN for every indicator and a ``FeatureWarning`` naming
-    them (indices plus ``record_offset``).
+    them (indices plus ``record_offset``). ``angle_rev`` / ``speed_hz``: the rotation's sampled angle
+    or per-record speed instead of ``spec.rotation_frequency_hz`` (see ``time_synchronous_average``).
     """
     features = tuple(features)
     allowed = set(CLASSICAL_FEATURES) | set(STATELESS_CLASSICAL_FEATURES)
@@ -317,7 +291,9 @@ def classical_indicators(
     if not np.isfinite(X).all():
         rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
         raise ValueError(f"X contains NaN or inf in record(s) {rows[:10].tolist()}")
-    comps = tsa_components(time_synchronous_average(X, fs_hz, spec), spec)
+    comps = tsa_components(
+        time_synchronous_average(X, fs_hz, spec, angle_rev=angle_rev, speed_hz=speed_hz), spec
+    )
     res: dict[str, np.ndarray] = {}
     with np.errstate(divide="ignore", invalid="ignore"):
         mesh_sum = comps.mesh_amplitudes.sum(axis=1)
@@ -331,7 +307,7 @@ def classical_indicators(
         res["sideband_level"] = np.where(
             mesh_sum > 0, comps.sideband_amplitudes.sum(axis=(1, 2)) / mesh_sum, np.nan
         )
-        ns = comps.spec.n_sidebands
+        ns = comps.n_sidebands
         first = comps.sideband_amplitudes[:, 0, ns - 1] + comps.sideband_amplitudes[:, 0, ns]
         sd = comps.tsa.std(axis=1)
         res["sideband_level_factor"] = np.where(sd > 0, first / sd, np.nan)
@@ -352,3 +328,56 @@ def classical_indicators(
         }
         _warn_bad(bad, features, undefined_on={"constant": undefined, "zero": undefined})
     return out
+
+
+def gear_indicators(
+    X,
+    fs_hz: float,
+    gearbox,
+    gears=None,
+    *,
+    speed_rpm=None,
+    angle_rev=None,
+    features=STATELESS_CLASSICAL_FEATURES,
+    baselines: dict | None = None,
+    **spec_options,
+) -> pd.DataFrame:
+    """Classical indicators of several gears of a ``Gearbox``: columns ``<gear>__<indicator>``.
+
+    X: records (n_records, n_samples) of one channel; ``gears``: gear names (default: every gear
+    of the gearbox); the input shaft's speed ``speed_rpm`` (scalar or one per record, checked
+    against the gearbox's range) or its angle ``angle_rev`` (revolutions at every sample, e.g.
+    ``gearml.signals.shaft_angle_from_tachometer``); each gear's TSA follows its own rotation
+    (sync order × the input's). ``baselines``: gear -> (residual, envelope variance) for
+    NA4*/NB4* (default: the batch's own); ``spec_options``: ``GearSpec`` fields (n_harmonics, ...).
+    """
+    lines = gearbox.gear_lines
+    gears = list(lines) if gears is None else list(gears)
+    unknown = [g for g in gears if g not in lines]
+    if unknown:
+        raise ValueError(f"gearbox {gearbox.name!r} has no gear(s) {unknown}; gears are {list(lines)}")
+    if (speed_rpm is None) == (angle_rev is None):
+        raise ValueError("give exactly one of speed_rpm (input shaft) and angle_rev (input shaft angle)")
+    X = check_records(X)
+    if speed_rpm is not None:
+        speed_hz = np.broadcast_to(gearbox.check_speed(speed_rpm), (len(X),)) / 60.0
+        nominal_hz = float(speed_hz.mean())
+    else:
+        angle_rev = np.asarray(angle_rev, dtype=float)
+        a2 = np.atleast_2d(angle_rev)
+        nominal_hz = float(np.mean(a2[:, -1] - a2[:, 0]) / (a2.shape[1] - 1) * fs_hz)
+        gearbox.check_speed(60.0 * nominal_hz)
+    cols = {}
+    for g in gears:
+        gl = lines[g]
+        spec = GearSpec(gl.sync_order * nominal_hz, gl.teeth, gl.sideband_order, **spec_options)
+        kw = (
+            {"speed_hz": gl.sync_order * speed_hz}
+            if speed_rpm is not None
+            else {"angle_rev": gl.sync_order * angle_rev}
+        )
+        vals = classical_indicators(
+            X, fs_hz, spec, features=features, baseline=(baselines or {}).get(g), **kw
+        )
+        cols.update({f"{g}__{f}": vals[:, i] for i, f in enumerate(features)})
+    return pd.DataFrame(cols)
