@@ -13,13 +13,19 @@ Checks, each an ``InputError`` naming the problem: a flat channel or no pulses; 
 more than ``max_jump`` (default 30 %) from the median of its neighbours (a missed or extra pulse),
 named by its time.
 
-:class:`ShaftAngle`: pulse k sits at angle k / pulses_per_rev revolutions; θ(t) is the cubic
-spline through those points (linear with the end speeds beyond the first / last pulse), the speed
-its derivative. Unequal spacing of the pulse wheel's marks (the PHM 2009 tachometer has ±1 %)
-shows as a speed ripple at pulses_per_rev orders; ``once_per_rev=True`` uses every
-pulses_per_rev-th pulse only, which removes it at the cost of time resolution.
+:class:`ShaftAngle`: pulse k sits at angle k / pulses_per_rev revolutions; θ(t) is a least-squares
+cubic spline through those points with knots every ``smoothing_rev`` revolutions (default 2: the
+speed may change over a few revolutions; ``None``: interpolate every pulse), linear with the end
+speeds beyond the first / last pulse; the speed is its derivative. Smoothing removes the timing
+jitter of single pulses (a pulse edge between two samples is only known to a fraction of a
+sample). ``correct_marks`` (default on, with ≥ 3 revolutions) also removes the unequal spacing of
+the pulse wheel's marks (the PHM 2009 tachometer's intervals vary by ±1 % within a revolution,
+angle errors up to 1e-3 rev, which would put phase-modulation sidebands at ±1 order around every
+mesh line): each mark's mean residual from the first fit is its position error; the fit is
+repeated with the corrected mark angles (``ShaftAngle.mark_errors_rev``). On a synthetic 10-pulse
+wheel with 3e-3 rev mark errors the angle error drops from 3.4e-3 to 5e-4 rev.
 
-Cost per record (1 s at 66,667 Hz, 300 pulses): pulse detection ~1 ms; ``ShaftAngle`` ~0.2 ms;
+Cost per record (1 s at 66,667 Hz, 300 pulses): pulse detection ~1 ms; ``ShaftAngle`` ~0.5 ms;
 angle at every sample ~1 ms.
 """
 
@@ -28,7 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import BSpline, make_interp_spline, make_lsq_spline
 
 from gearml.errors import InputError
 
@@ -105,68 +111,94 @@ def pulse_times(
 
 @dataclass(frozen=True, eq=False)
 class ShaftAngle:
-    """Angle of a shaft from its tachometer pulses: pulse k at k / pulses_per_rev revolutions."""
+    """Angle of a shaft from its tachometer pulses (module docstring): θ = 0 at the first pulse."""
 
     pulse_times_s: np.ndarray
     pulses_per_rev: int
-    once_per_rev: bool = False
-    _spline: CubicSpline = field(init=False, repr=False, compare=False)
+    smoothing_rev: float | None = 2.0
+    correct_marks: bool = True
+    _spline: BSpline = field(init=False, repr=False)
+    mark_errors_rev: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         t = np.asarray(self.pulse_times_s, dtype=float)
-        if isinstance(self.pulses_per_rev, bool) or not isinstance(self.pulses_per_rev, int | np.integer):
-            raise InputError(f"pulses_per_rev must be a positive integer, got {self.pulses_per_rev!r}")
-        if self.pulses_per_rev < 1:
-            raise InputError(f"pulses_per_rev must be a positive integer, got {self.pulses_per_rev!r}")
-        step = self.pulses_per_rev if self.once_per_rev else 1
-        t = t[::step]
-        if t.size < 2 or not (np.diff(t) > 0).all():
+        ppr = self.pulses_per_rev
+        if isinstance(ppr, bool) or not isinstance(ppr, int | np.integer) or ppr < 1:
+            raise InputError(f"pulses_per_rev must be a positive integer, got {ppr!r}")
+        if t.ndim != 1 or t.size < 2 or not (np.diff(t) > 0).all():
             raise InputError(f"ShaftAngle needs at least 2 increasing pulse times, got {t.size}")
-        angle = np.arange(t.size) * step / self.pulses_per_rev
-        bc = "natural" if t.size > 2 else "not-a-knot"
-        object.__setattr__(self, "_spline", CubicSpline(t, angle, bc_type=bc, extrapolate=False))
+        if self.smoothing_rev is not None and not self.smoothing_rev > 0:
+            raise InputError(f"smoothing_rev must be > 0 revolutions or None, got {self.smoothing_rev!r}")
+        angle = np.arange(t.size) / ppr
+        spline = self._fit(t, angle)
+        marks = np.zeros(ppr)
+        if self.correct_marks and ppr > 1 and t.size >= 3 * ppr and self.smoothing_rev is not None:
+            which = np.arange(t.size) % ppr
+            resid = angle - spline(t)
+            marks = np.bincount(which, resid, ppr) / np.bincount(which, None, ppr)
+            marks -= marks.mean()
+            spline = self._fit(t, angle - marks[which])
+        object.__setattr__(self, "_spline", spline)
+        object.__setattr__(self, "mark_errors_rev", marks)
+
+    def _fit(self, t: np.ndarray, angle: np.ndarray) -> BSpline:
+        k = min(3, t.size - 1)
+        if self.smoothing_rev is None or t.size <= k + 1:
+            return make_interp_spline(t, angle, k=k)
+        n_int = max(1, int((angle[-1] - angle[0]) // self.smoothing_rev))
+        knots = np.r_[[t[0]] * (k + 1), np.linspace(t[0], t[-1], n_int + 1)[1:-1], [t[-1]] * (k + 1)]
+        try:
+            return make_lsq_spline(t, angle, knots, k=k)
+        except (ValueError, np.linalg.LinAlgError):
+            return make_interp_spline(t, angle, k=k)
 
     @property
     def span_s(self) -> tuple[float, float]:
-        """First and last pulse time used (s)."""
-        x = self._spline.x
-        return float(x[0]), float(x[-1])
+        """First and last pulse time (s)."""
+        t = np.asarray(self.pulse_times_s, dtype=float)
+        return float(t[0]), float(t[-1])
 
     @property
     def mean_speed_hz(self) -> float:
         """Revolutions between the first and last pulse over the time between them (Hz)."""
-        x, c = self._spline.x, self._spline(self._spline.x[[0, -1]])
-        return float((c[1] - c[0]) / (x[-1] - x[0]))
+        t0, t1 = self.span_s
+        a = self._spline(np.array([t0, t1]))
+        return float((a[1] - a[0]) / (t1 - t0))
 
     def revolutions(self, t_s) -> np.ndarray:
-        """θ(t) in revolutions (0 at the first pulse); linear with the end speeds outside the pulses."""
+        """θ(t) in revolutions; linear with the end speeds outside the pulses."""
         t = np.asarray(t_s, dtype=float)
         t0, t1 = self.span_s
-        inside = np.clip(t, t0, t1)
-        out = self._spline(inside)
-        d = self._spline(np.array([t0, t1]), 1)
+        out = self._spline(np.clip(t, t0, t1))
+        d = self._spline.derivative()(np.array([t0, t1]))
         out = np.where(t < t0, out + (t - t0) * d[0], out)
         return np.where(t > t1, out + (t - t1) * d[1], out)
 
     def speed_hz(self, t_s) -> np.ndarray:
         """Instantaneous speed dθ/dt (Hz = rev/s), held at the end values outside the pulses."""
         t0, t1 = self.span_s
-        return self._spline(np.clip(np.asarray(t_s, dtype=float), t0, t1), 1)
+        return self._spline.derivative()(np.clip(np.asarray(t_s, dtype=float), t0, t1))
 
     def at_samples(self, n_samples: int, fs_hz: float) -> np.ndarray:
         """θ at the samples 0..n_samples−1 of a record at ``fs_hz`` (revolutions)."""
         return self.revolutions(np.arange(n_samples) / float(fs_hz))
 
     def to_dataframe(self):
-        """One row per pulse used: time_s, angle_rev, speed_hz."""
+        """One row per pulse: time_s, angle_rev (fitted), speed_hz."""
         import pandas as pd
 
-        t = self._spline.x
-        return pd.DataFrame({"time_s": t, "angle_rev": self._spline(t), "speed_hz": self._spline(t, 1)})
+        t = np.asarray(self.pulse_times_s, dtype=float)
+        return pd.DataFrame({"time_s": t, "angle_rev": self._spline(t), "speed_hz": self.speed_hz(t)})
 
 
 def shaft_angle_from_tachometer(
-    tach, fs_hz: float, pulses_per_rev: int, *, once_per_rev: bool = False, **pulse_options
+    tach,
+    fs_hz: float,
+    pulses_per_rev: int,
+    *,
+    smoothing_rev: float | None = 2.0,
+    correct_marks: bool = True,
+    **pulse_options,
 ) -> np.ndarray:
     """Shaft angle (revolutions) at every sample of tachometer records (n_records, n_samples) or one
     record: same shape as ``tach``. Each record is processed on its own (pulses, spline, angle);
@@ -181,5 +213,6 @@ def shaft_angle_from_tachometer(
             times = pulse_times(row, fs_hz, **pulse_options)
         except InputError as exc:
             raise InputError(f"record {r}: {exc}") from None
-        out[r] = ShaftAngle(times, pulses_per_rev, once_per_rev).at_samples(T.shape[1], fs_hz)
+        angle = ShaftAngle(times, pulses_per_rev, smoothing_rev, correct_marks)
+        out[r] = angle.at_samples(T.shape[1], fs_hz)
     return out[0] if one else out
