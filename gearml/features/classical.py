@@ -376,8 +376,11 @@ def gear_indicators(
             if speed_rpm is not None
             else {"angle_rev": gl.sync_order * angle_rev}
         )
-        vals = classical_indicators(
-            X, fs_hz, spec, features=features, baseline=(baselines or {}).get(g), **kw
-        )
+        try:
+            vals = classical_indicators(
+                X, fs_hz, spec, features=features, baseline=(baselines or {}).get(g), **kw
+            )
+        except ValueError as exc:
+            raise type(exc)(f"gear {g!r}: {exc}") from None
         cols.update({f"{g}__{f}": vals[:, i] for i, f in enumerate(features)})
     return pd.DataFrame(cols)
