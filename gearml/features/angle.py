@@ -189,12 +189,12 @@ def choose_band(
     table = table[
         (table.f_lo_hz >= min_frequency_hz)
         & (table.f_hi_hz - table.f_lo_hz >= min_bandwidth_hz)
-        & np.isfinite(table.kurtosis)
+        & np.isfinite(table["kurtosis"])
     ]
     if table.empty:
         raise ValueError(
             f"no kurtogram band starts at or above min_frequency_hz={min_frequency_hz:g} with a width of "
             f"at least min_bandwidth_hz={min_bandwidth_hz:g}"
         )
-    best = table.loc[table.kurtosis.idxmax()]
+    best = table.loc[table["kurtosis"].idxmax()]
     return float(best.f_lo_hz), float(best.f_hi_hz)

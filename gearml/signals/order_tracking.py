@@ -7,8 +7,10 @@ speed, at 30 Hz as at 50 Hz and through a run-up.
 
 The angle is either a constant speed (``speed_hz``, one value or one per record: θ = f t) or
 sampled angles (``angle_rev``, shape (n_samples,) or (n_records, n_samples), e.g. from
-:mod:`gearml.signals.tachometer`). Interpolation is 4-point cubic convolution (Keys 1981, a = −1/2):
-error O(h³), a tone at 0.1 fs keeps its amplitude to ~0.1 % (linear interpolation loses ~3 %).
+:mod:`gearml.signals.tachometer`). Interpolation: the record is first upsampled 2× by FFT
+zero-padding (band-limited, exact for content below fs/2 away from the record's ends), then read
+by 4-point cubic convolution (Keys 1981, a = −1/2): a tone at 0.2 fs keeps its amplitude to 0.2 %
+(cubic alone loses 2.5 %, linear interpolation ~13 %).
 
 Anti-aliasing: where the angular grid is coarser than the time grid (samples_per_rev · f < fs at the
 record's lowest speed f_min), the record is first low-passed at 0.45 · samples_per_rev · f_min
@@ -21,10 +23,9 @@ changing signatures; MATLAB-only tools) are either licence-incompatible with gea
 Python; this is ~100 lines of numpy/scipy, vectorised over records and checked against analytic
 signals in ``tests/test_signals.py``.
 
-Cost per record (1 s at 5120 Hz, 6 revolutions at 1024 samples/rev, constant speed): ~0.1 ms;
-with an anti-alias filter add one rFFT/irFFT pair (~0.1 ms); with ``angle_rev`` add one
-``np.interp`` per record (~0.05 ms). Measured in ``benchmarks/bench_signals.py`` when present;
-see docs/signals.md.
+Cost per record (1 s at 5120 Hz, 6 revolutions at 1024 samples/rev, constant speed): ~0.15 ms
+(one rFFT/irFFT pair for the upsampling and filter, four gathers); with ``angle_rev`` add one
+``np.interp`` per record (~0.05 ms). Measured by the command in docs/signals.md.
 """
 
 from __future__ import annotations
@@ -172,14 +173,31 @@ def resample_positions(
     return pos, int(spr), n_rev, min_speed
 
 
-def _lowpass(X: np.ndarray, fs_hz: float, cutoff_hz: np.ndarray) -> np.ndarray:
-    """Zero-phase FFT low-pass per record, raised-cosine edge from 0.8 to 1.0 of the cutoff."""
+def _band_limited(X: np.ndarray, fs_hz: float, cutoff_hz: np.ndarray | None, upsample: int) -> np.ndarray:
+    """Records upsampled ``upsample``× by FFT zero-padding (band-limited interpolation) and, where
+    ``cutoff_hz`` (one per record, NaN = none) is set, low-passed with a raised-cosine edge from 0.8
+    to 1.0 of it; zero phase."""
     n = X.shape[1]
-    f = np.fft.rfftfreq(n, 1.0 / fs_hz)
-    c = np.asarray(cutoff_hz, dtype=float)[:, None]
-    edge = np.clip((f[None, :] - 0.8 * c) / (0.2 * c), 0.0, 1.0)
-    mask = 0.5 * (1.0 + np.cos(np.pi * edge))
-    return np.fft.irfft(np.fft.rfft(X, axis=1) * mask, n=n, axis=1)
+    F = np.fft.rfft(X, axis=1)
+    if cutoff_hz is not None and np.isfinite(cutoff_hz).any():
+        f = np.fft.rfftfreq(n, 1.0 / fs_hz)
+        rows = np.flatnonzero(np.isfinite(cutoff_hz))
+        c = np.asarray(cutoff_hz)[rows, None]
+        edge = np.clip((f[None, :] - 0.8 * c) / (0.2 * c), 0.0, 1.0)
+        F[rows] *= 0.5 * (1.0 + np.cos(np.pi * edge))
+    if upsample == 1:
+        return np.fft.irfft(F, n=n, axis=1)
+    if n % 2 == 0:
+        F[:, -1] *= 0.5  # the Nyquist line splits into +/- fs/2 of the longer record
+    return np.fft.irfft(F, n=upsample * n, axis=1) * upsample
+
+
+def _resample(X, fs_hz, pos, cutoff_hz, upsample):
+    """Cubic interpolation at ``pos`` after band-limited upsampling (and the anti-alias filter)."""
+    if upsample == 1 and cutoff_hz is None:
+        return cubic_interpolate(X, pos)
+    Y = _band_limited(X, fs_hz, cutoff_hz, upsample)
+    return cubic_interpolate(Y, pos * upsample)
 
 
 def angle_resample(
@@ -191,13 +209,15 @@ def angle_resample(
     samples_per_rev: int | None = None,
     n_revolutions: int | None = None,
     anti_alias: bool = True,
+    upsample: int = 2,
 ) -> tuple[np.ndarray, int]:
     """Records ``X`` (n_records, n_samples) on a uniform angle grid: ``(x_angle, samples_per_rev)``.
 
     ``x_angle`` is (n_records, n_revolutions · samples_per_rev), starting at each record's first
     sample; ``n_revolutions`` defaults to the whole revolutions of the shortest record. Give
     ``speed_hz`` (Hz of the rotation to follow: scalar or (n_records,)) or ``angle_rev`` (its angle
-    in revolutions at every sample). Records shorter than one revolution raise ``InputError``.
+    in revolutions at every sample). ``upsample``: band-limited (FFT) upsampling before the cubic
+    interpolation (1 = none). Records shorter than one revolution raise ``InputError``.
     """
     X = _records(X)
     fs_hz = _check_fs(fs_hz)
@@ -205,17 +225,21 @@ def angle_resample(
         X.shape[1], fs_hz, speed_hz=speed_hz, angle_rev=angle_rev, samples_per_rev=samples_per_rev,
         n_revolutions=n_revolutions, n_records=len(X),
     )  # fmt: skip
+    up = _check_upsample(upsample)
     cutoff = 0.45 * spr * min_speed
-    needs_filter = anti_alias & (cutoff < 0.5 * fs_hz)
+    cutoff = np.where(anti_alias & (cutoff < 0.5 * fs_hz), cutoff, np.nan)
     out = np.empty((len(X), pos.shape[-1]))
     for s in range(0, len(X), _CHUNK):
-        x = X[s : s + _CHUNK]
-        nf = needs_filter[s : s + _CHUNK]
-        if nf.any():
-            x = x.copy()
-            x[nf] = _lowpass(x[nf], fs_hz, cutoff[s : s + _CHUNK][nf])
-        out[s : s + _CHUNK] = cubic_interpolate(x, pos if pos.ndim == 1 else pos[s : s + _CHUNK])
+        p = pos if pos.ndim == 1 else pos[s : s + _CHUNK]
+        c = cutoff[s : s + _CHUNK]
+        out[s : s + _CHUNK] = _resample(X[s : s + _CHUNK], fs_hz, p, c if np.isfinite(c).any() else None, up)
     return out, spr
+
+
+def _check_upsample(upsample) -> int:
+    if isinstance(upsample, bool) or not isinstance(upsample, int | np.integer) or upsample < 1:
+        raise InputError(f"upsample must be a positive integer, got {upsample!r}")
+    return int(upsample)
 
 
 def order_spectrum(

@@ -10,8 +10,8 @@ Resolution: the record's spectral bin is fs / n_samples Hz, so the speed is reso
 hundredths of a bin for a clean line (``tests/test_signals.py`` checks 0.1 bin). A higher order
 gives a finer resolution, but a range wide enough to hold a neighbouring strong line (another mesh
 harmonic, a sideband) can catch it: keep ``order · (speed_max − speed_min)`` below the spacing of
-the strong lines. Peaks on the range's edge are flagged (``at_range_edge``): the true line may lie
-outside.
+the strong lines. Peaks within two bins (the Hann main lobe) of the range's edges are flagged
+(``at_range_edge``): the true line may lie outside and only its skirt be inside.
 
 Cost per record: one rFFT of 2 · n_samples points (1 s at 5120 Hz: ~0.1 ms; at 66,667 Hz: ~3 ms).
 """
@@ -88,5 +88,6 @@ def speed_from_spectrum(
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(a - 2 * b + c < 0, 0.5 * (a - c) / (a - 2 * b + c), 0.0)
     f_line = (k_lo - 1 + k + np.clip(delta, -0.5, 0.5)) * df
-    edge = (k == 1) | (k == band.shape[1])
+    lobe = 2.0 * fs_hz / n  # Hann main-lobe half width: a peak this close to an edge may be a line outside
+    edge = (f_line - f_lo < lobe) | (f_hi - f_line < lobe)
     return SpeedEstimate(60.0 * f_line / order, f_line, float(order), 60.0 * fs_hz / (n * order), edge)

@@ -94,17 +94,17 @@ def pulse_times(
         )
     dt = np.diff(times)
     if dt.size >= 3:
-        pad = np.pad(dt, 2, mode="reflect")
-        windows = np.lib.stride_tricks.sliding_window_view(pad, 5)
-        neighbours = np.median(np.delete(windows, 2, axis=1), axis=1)
-        ratio = dt / neighbours
-        bad = np.flatnonzero(np.abs(ratio - 1.0) > max_jump)
-        if bad.size:
-            i = int(bad[0])
+        half = 4 if dt.size > 4 else 1  # the median of up to 8 neighbours: robust to one bad pulse
+        windows = np.lib.stride_tricks.sliding_window_view(np.pad(dt, half, mode="reflect"), 2 * half + 1)
+        ratio = dt / np.median(np.delete(windows, half, axis=1), axis=1)
+        bad = np.abs(ratio - 1.0) > max_jump
+        if bad.any():
+            i = int(np.argmax(np.where(bad, np.abs(np.log(ratio)), -1.0)))
             kind = "a missing pulse" if ratio[i] > 1 else "an extra pulse"
             raise InputError(
                 f"tachometer pulses are irregular: the interval at t = {times[i]:.4f} s is {ratio[i]:.2f} x "
-                f"its neighbours' median (allowed 1 ± {max_jump:g}; {kind}?); {bad.size} such interval(s)"
+                f"its neighbours' median (allowed 1 ± {max_jump:g}; {kind}?); {int(bad.sum())} such "
+                "interval(s)"
             )
     return times
 

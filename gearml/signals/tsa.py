@@ -14,8 +14,9 @@ in orders of the synchronising rotation), :func:`tsa_components` splits a TSA in
 - envelope: |analytic signal| of the TSA band-passed to Z ± Z/2 (for NB4);
 - line amplitudes A(h·Z) and A(h·Z ± m·q) (one-sided amplitude spectrum of the TSA).
 
-Cost per record (1 s at 5120 Hz synchronised to 6 Hz: 6 revolutions × 1024 points): TSA ~0.1 ms,
-components ~0.1 ms (three rFFTs of 1024 points); see docs/signals.md.
+Cost per record (1 s at 5120 Hz synchronised to 6 Hz: 6 revolutions × 1024 points): TSA ~0.15 ms
+(2× band-limited upsampling and cubic interpolation, as ``angle_resample``), components ~0.1 ms
+(three FFTs of 1024 points); measured by the command in docs/signals.md.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 
 from gearml.errors import InputError
 
-from .order_tracking import _CHUNK, _check_fs, _records, cubic_interpolate, resample_positions
+from .order_tracking import _CHUNK, _check_fs, _check_upsample, _records, _resample, resample_positions
 
 __all__ = ["TSAComponents", "time_synchronous_average", "tsa_components", "gear_line_orders"]
 
@@ -39,23 +40,31 @@ def time_synchronous_average(
     angle_rev=None,
     samples_per_rev: int | None = None,
     n_revolutions: int | None = None,
+    upsample: int = 2,
 ) -> np.ndarray:
     """TSA of each record over the whole revolutions of the rotation at ``speed_hz`` (scalar or per
     record) or with sampled angle ``angle_rev`` (revolutions): (n_records, samples_per_rev).
 
     ``samples_per_rev`` defaults to the next power of two ≥ fs / speed (no down-sampling, so no
-    anti-alias filter is needed); records shorter than one revolution raise ``InputError``.
+    anti-alias filter is needed; a smaller one is low-passed as in ``angle_resample``); ``upsample``
+    as there. Records shorter than one revolution raise ``InputError``.
     """
     X = _records(X)
     fs_hz = _check_fs(fs_hz)
-    pos, spr, n_rev, _ = resample_positions(
+    pos, spr, n_rev, min_speed = resample_positions(
         X.shape[1], fs_hz, speed_hz=speed_hz, angle_rev=angle_rev, samples_per_rev=samples_per_rev,
         n_revolutions=n_revolutions, n_records=len(X),
     )  # fmt: skip
+    up = _check_upsample(upsample)
+    cutoff = 0.45 * spr * min_speed
+    cutoff = np.where(cutoff < 0.5 * fs_hz, cutoff, np.nan)
     out = np.empty((len(X), spr))
     for s in range(0, len(X), _CHUNK):
         x = X[s : s + _CHUNK]
-        y = cubic_interpolate(x, pos if pos.ndim == 1 else pos[s : s + _CHUNK])
+        c = cutoff[s : s + _CHUNK]
+        y = _resample(
+            x, fs_hz, pos if pos.ndim == 1 else pos[s : s + _CHUNK], c if np.isfinite(c).any() else None, up
+        )
         out[s : s + _CHUNK] = y.reshape(len(x), n_rev, spr).mean(axis=1)
     return out
 
