@@ -116,7 +116,7 @@ def test_bad_files_name_the_file(tmp_path, channels):
     with pytest.raises(ValueError, match="junk.mat: unreadable"):
         read_recording(tmp_path / "junk.mat")
     (tmp_path / "text.csv").write_text("a,b\n1,2\n3,oops\n")
-    with pytest.raises(ValueError, match=r"text.csv: column 'b' is not numeric \(line 3"):
+    with pytest.raises(ValueError, match=r"text.csv: line 3, column 'b': 'oops' is not a number"):
         read_recording(tmp_path / "text.csv", fs_hz=FS)
     np.save(tmp_path / "nofs.npy", channels["a"])
     with pytest.raises(ValueError, match="nofs.npy: the file holds no sampling rate"):
@@ -227,7 +227,7 @@ def test_import_by_manifest_and_errors(tmp_path):
     ds = import_recordings(
         None,
         "man",
-        manifest_csv=manifest,
+        manifest=manifest,
         label_order=["new", "pitted", "broken"],
         record_duration_s=1.0,
         datasets_dir=tmp_path / "datasets",
@@ -245,24 +245,34 @@ def test_import_by_manifest_and_errors(tmp_path):
         ValueError, match=r"b_load0.npz\[x\]: recording of 2500 samples is shorter than one record of 3000"
     ):
         import_recordings(
-            folder, "bad", label_pattern=r"(?P<label>[hb])_", record_samples=3000, datasets_dir=root
+            folder,
+            "bad",
+            label_pattern=r"(?P<label>[hb])_",
+            label_order=["h", "b"],
+            record_samples=3000,
+            datasets_dir=root,
         )
     np.savez(folder / "h_load99.npz", fs_hz=2 * FS, x=np.zeros(3000), y=np.zeros(3000))
-    with pytest.raises(ValueError, match="h_load99.npz: sampling rate 2000.0 Hz differs from 1000.0 Hz"):
+    with pytest.raises(ValueError, match="h_load99.npz: sampling rate 2000 Hz differs from 1000 Hz"):
         import_recordings(
-            folder, "bad", label_pattern=r"(?P<label>[hb])_", record_samples=100, datasets_dir=root
+            folder,
+            "bad",
+            label_pattern=r"(?P<label>[hb])_",
+            label_order=["h", "b"],
+            record_samples=100,
+            datasets_dir=root,
         )
     assert not (root / "bad").exists()
     bad_manifest = tmp_path / "bad.csv"
     bad_manifest.write_text("file,label,colour\nrecs/h_load0.npz,new,red\n")
     with pytest.raises(ValueError, match=r"bad.csv: unknown columns \['colour'\]"):
-        import_recordings(None, "bad", manifest_csv=bad_manifest, record_samples=100, datasets_dir=root)
+        import_recordings(None, "bad", manifest=bad_manifest, record_samples=100, datasets_dir=root)
     # an existing dataset is never replaced silently, and stays loadable after a failed import
     with pytest.raises(FileExistsError):
         import_recordings(
             None,
             "man",
-            manifest_csv=manifest,
+            manifest=manifest,
             record_duration_s=1.0,
             datasets_dir=root,
             label_order=["new", "pitted", "broken"],
@@ -272,6 +282,7 @@ def test_import_by_manifest_and_errors(tmp_path):
             folder,
             "man",
             label_pattern=r"(?P<label>[hb])_",
+            label_order=["h", "b"],
             record_samples=3000,
             datasets_dir=root,
             overwrite=True,
@@ -324,5 +335,8 @@ def test_cli_import_and_info(tmp_path, capsys):
     assert main(["dataset", "info", "cli", "--datasets-dir", root, "--verify"]) == 0
     out = capsys.readouterr().out
     assert "8 records × 1000 samples, fs = 1000 Hz" in out and "checksums ok" in out and "broken" in out
-    assert main(args + ["--pattern", r"(?P<label>zz)"]) == 2
-    assert "matches no file name" in capsys.readouterr().err
+    args[args.index("cli")] = "cli2"
+    assert main(args + ["--pattern", r"(?P<label>zz)"]) == 1  # commands raise, the CLI prints one line
+    err = capsys.readouterr().err
+    assert err.startswith("gearml dataset: error: label_pattern") and "matches no file name" in err
+    assert err.count("\n") == 1

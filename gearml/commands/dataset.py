@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+from pathlib import Path
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -25,7 +25,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
     imp = sub.add_parser("import", help="read recordings, label them and cut them into records")
     imp.add_argument("source", nargs="?", default=None, help="folder, glob or file of recordings")
-    imp.add_argument("--name", required=True, help="dataset name (folder under the datasets dir)")
+    imp.add_argument("--name", required=True, help="dataset name (one folder name under the datasets dir)")
     imp.add_argument(
         "--spectraquest",
         action="store_true",
@@ -34,19 +34,27 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     imp.add_argument(
         "--pattern",
         default=None,
-        help="regex on file names with (?P<label>...), optional "
-        "(?P<load_percent>...), (?P<load_nm>...), (?P<speed_rpm>...), (?P<speed_hz>...), (?P<repeat>...)",
+        help="regex on file names with (?P<label>...), optional (?P<speed_rpm>...) or (?P<speed_hz>...), "
+        "(?P<load_nm>...), (?P<load_percent>...) or (?P<load>...) (a category), (?P<run>...)",
     )
     imp.add_argument(
         "--label-map", default=None, help="code=label pairs for the pattern's label, e.g. h=healthy,b=broken"
     )
     imp.add_argument(
-        "--manifest", default=None, help="CSV with columns file,label[,load_percent,load_nm,...]"
+        "--manifest",
+        default=None,
+        help="CSV with columns file,label[,speed_hz|speed_rpm][,load|load_nm|load_percent][,run] "
+        "(relative to the working directory; its file column relative to the CSV)",
     )
-    imp.add_argument("--label-order", default=None, help="labels from least to most damaged, comma separated")
+    imp.add_argument(
+        "--label-order",
+        default=None,
+        help="labels from least to most damaged, comma separated (needed beyond 'healthy' + one label)",
+    )
     imp.add_argument(
         "--fs-hz", type=float, default=None, help="sampling rate in Hz (if the files do not carry it)"
     )
+    imp.add_argument("--fs", type=float, dest="fs_hz", default=None, help=argparse.SUPPRESS)
     length = imp.add_mutually_exclusive_group()
     length.add_argument("--record-duration-s", type=float, default=2.0, help="record length in s (default 2)")
     length.add_argument("--record-samples", type=int, default=None, help="record length in samples")
@@ -56,8 +64,22 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     imp.add_argument(
         "--channels", default=None, help="channels to keep: names or 0-based indices, comma separated"
     )
+    imp.add_argument("--channel", action="append", default=None, dest="channel_list", help=argparse.SUPPRESS)
+    imp.add_argument(
+        "--channel-names",
+        default=None,
+        help="column names for files without names, comma separated (e.g. input_accel,output_accel,tach)",
+    )
+    imp.add_argument(
+        "--tachometer-channel", default=None, help="the channel that is a tachometer (it stays a channel)"
+    )
+    imp.add_argument(
+        "--units", default="recorder units", help="unit of the channels (default 'recorder units')"
+    )
     imp.add_argument("--datasets-dir", default=None)
-    imp.add_argument("--overwrite", action="store_true")
+    imp.add_argument(
+        "--overwrite", action="store_true", help="replace an existing dataset of that name (only a dataset)"
+    )
 
     info = sub.add_parser("info", help="summary of a dataset")
     info.add_argument("name", help="dataset name or path")
@@ -70,17 +92,13 @@ def _split(text: str | None) -> list[str] | None:
     return None if text is None else [t.strip() for t in text.split(",") if t.strip()]
 
 
-def _channels(text: str | None):
-    items = _split(text)
-    return None if items is None else [int(t) if t.isdigit() else t for t in items]
+def _channels(args: argparse.Namespace):
+    items = (_split(args.channels) or []) + [t.strip() for t in args.channel_list or [] if t.strip()]
+    return [int(t) if t.isdigit() else t for t in items] or None
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        return {"generate": _generate, "import": _import, "info": _info}[args.action](args)
-    except (ValueError, FileNotFoundError, FileExistsError, KeyError) as exc:
-        print(f"gearml dataset {args.action}: error: {exc}", file=sys.stderr)
-        return 2
+    return {"generate": _generate, "import": _import, "info": _info}[args.action](args)
 
 
 def _generate(args) -> int:
@@ -109,10 +127,24 @@ def _generate(args) -> int:
 
 def _import(args) -> int:
     from gearml.datasets import import_recordings, import_spectraquest
+    from gearml.errors import InputError
 
     record_samples = args.record_samples
     record_duration_s = None if record_samples is not None else args.record_duration_s
     if args.spectraquest:
+        given = [
+            option
+            for option, value in (
+                ("--pattern", args.pattern),
+                ("--manifest", args.manifest),
+                ("--label-order", args.label_order),
+                ("--channel-names", args.channel_names),
+                ("--tachometer-channel", args.tachometer_channel),
+            )
+            if value
+        ]
+        if given:
+            raise InputError(f"--spectraquest sets labels and channels itself; drop {', '.join(given)}")
         kwargs = {} if args.fs_hz is None else {"fs_hz": args.fs_hz}
         ds = import_spectraquest(
             args.source,
@@ -120,7 +152,7 @@ def _import(args) -> int:
             record_duration_s=record_duration_s,
             record_samples=record_samples,
             overlap=args.overlap,
-            channels=_channels(args.channels),
+            channels=_channels(args),
             datasets_dir=args.datasets_dir,
             overwrite=args.overwrite,
             **kwargs,
@@ -130,26 +162,30 @@ def _import(args) -> int:
         if args.label_map:
             pairs = [p.split("=", 1) for p in _split(args.label_map)]
             if any(len(p) != 2 for p in pairs):
-                raise ValueError(f"--label-map must be code=label pairs, got {args.label_map!r}")
+                raise InputError(f"--label-map must be code=label pairs, got {args.label_map!r}")
             label_map = dict(pairs)
         ds = import_recordings(
             args.source,
             args.name,
             label_pattern=args.pattern,
             label_map=label_map,
-            manifest_csv=args.manifest,
+            manifest=None if args.manifest is None else Path(args.manifest).absolute(),
             label_order=_split(args.label_order),
             fs_hz=args.fs_hz,
             record_duration_s=record_duration_s,
             record_samples=record_samples,
             overlap=args.overlap,
-            channels=_channels(args.channels),
+            channels=_channels(args),
+            channel_names=_split(args.channel_names),
+            tachometer_channel=args.tachometer_channel,
+            units=args.units,
             datasets_dir=args.datasets_dir,
             overwrite=args.overwrite,
         )
+    tach = f", tachometer {ds.tachometer_channel}" if ds.tachometer_channel else ""
     print(
         f"{ds.name}: {ds.n_records} records × {ds.n_samples} samples at {ds.fs_hz:g} Hz from "
-        f"{ds.metadata.recording_id.nunique()} recordings -> {ds.path}"
+        f"{ds.metadata.recording_id.nunique()} recordings{tach} -> {ds.path}"
     )
     return 0
 
@@ -168,7 +204,10 @@ def _info(args) -> int:
         f"  {ds.n_records} records × {ds.n_samples} samples, fs = {ds.fs_hz:g} Hz "
         f"({ds.n_samples / ds.fs_hz:g} s per record), {ds.metadata.recording_id.nunique()} recordings"
     )
-    channels = ", ".join(f"{c} [{ds.units.get(c, '')}]" for c in ds.channels)
+    channels = ", ".join(
+        f"{c} [{ds.units.get(c, '')}]" + (" (tachometer)" if c == ds.tachometer_channel else "")
+        for c in ds.channels
+    )
     print(f"  channels: {channels}")
     print(
         f"  kind: {ds.manifest.get('kind', '?')}, seed: {ds.manifest.get('seed')}, "

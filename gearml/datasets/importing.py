@@ -1,29 +1,54 @@
 """Import recorded signals into the dataset format: read, label, cut into records, write.
 
-Labels come from a regular expression on the file name (named groups ``label`` and optionally
-``load_percent``, ``load_nm``, ``load_class``, ``speed_rpm``, ``speed_hz``, ``run``) or from a manifest
-CSV with a ``file`` column (path relative to the CSV) and a ``label`` column plus any of the same
-optional columns.
+Labels come from a regular expression on the file name (named groups ``label`` and optionally the
+:data:`LABEL_FIELDS`) or from a manifest CSV with a ``file`` column (path relative to the CSV), a
+``label`` column and any of the same optional columns:
+
+| column | metadata | meaning |
+| --- | --- | --- |
+| ``speed_rpm`` / ``speed_hz`` | ``speed_rpm`` | input shaft speed (``speed_hz`` is converted, × 60) |
+| ``load_nm`` / ``load_percent`` | same | numeric load with its unit |
+| ``load`` / ``load_class`` | ``load_class`` | load as a category ("high", "low"); numbers here are refused |
+| ``run`` | ``run`` | repetition at one condition (integer) |
+| ``damage_level``, ``recording_id`` | same | override the level from ``label_order`` / the file-name id |
+
+Everything that can be checked without reading a recording (the dataset name, an existing folder,
+parameters, labels, that every file exists) is checked first; then every file is read and checked, and
+only then is anything written.
 """
 
 from __future__ import annotations
 
 import glob
+import math
 import os
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from gearml.errors import InputError
+
 from .metadata import RecordingInfo, metadata_table, record_metadata
-from .readers import SUFFIXES, read_recording, recording_id_from_path
-from .segment import record_length, segment_channels
-from .store import Dataset, dataset_dir, write_dataset
+from .readers import SUFFIXES, check_fs_hz, read_recording, recording_id_from_path
+from .segment import record_length, segment_channels, segment_starts
+from .store import Dataset, check_target, dataset_dir, write_dataset
 
 #: Label columns a file-name pattern or manifest may provide besides ``label``.
-LABEL_FIELDS = ("load_percent", "load_nm", "load_class", "speed_rpm", "speed_hz", "run", "damage_level")
+LABEL_FIELDS = (
+    "load_percent",
+    "load_nm",
+    "load",
+    "load_class",
+    "speed_rpm",
+    "speed_hz",
+    "run",
+    "damage_level",
+    "recording_id",
+)
 
 #: SpectraQuest file names: ``{h,b}30hz{load %}.csv.gz``.
 SPECTRAQUEST_PATTERN = (
@@ -60,9 +85,15 @@ def labels_from_pattern(
     try:
         regex = re.compile(pattern)
     except re.error as exc:
-        raise ValueError(f"label_pattern {pattern!r} is not a valid regular expression ({exc})") from exc
+        raise InputError(f"label_pattern {pattern!r} is not a valid regular expression ({exc})") from exc
     if "label" not in regex.groupindex:
-        raise ValueError(f"label_pattern {pattern!r} needs a named group (?P<label>...)")
+        raise InputError(f"label_pattern {pattern!r} needs a named group (?P<label>...)")
+    unknown = sorted(set(regex.groupindex) - {"label", *LABEL_FIELDS})
+    if unknown:
+        raise InputError(
+            f"label_pattern {pattern!r}: unknown groups {unknown}; allowed: label, {', '.join(LABEL_FIELDS)}"
+            + (" ('repeat' is now 'run')" if "repeat" in unknown else "")
+        )
     rows = []
     unmatched = []
     for file in files:
@@ -73,66 +104,146 @@ def labels_from_pattern(
         row = {"file": file, **{k: v for k, v in match.groupdict().items() if v is not None}}
         if label_map is not None:
             if row["label"] not in label_map:
-                raise ValueError(f"{file}: label code {row['label']!r} not in label_map {dict(label_map)}")
+                raise InputError(f"{file}: label code {row['label']!r} not in label_map {dict(label_map)}")
             row["label"] = label_map[row["label"]]
         rows.append(row)
     if unmatched:
-        raise ValueError(
+        raise InputError(
             f"label_pattern {pattern!r} matches {'no' if not rows else 'not every'} file name; "
             f"unmatched: {unmatched[:10]}{' ...' if len(unmatched) > 10 else ''}"
         )
-    return _typed_labels(pd.DataFrame(rows), source=f"label_pattern {pattern!r}")
+    frame = pd.DataFrame(rows)
+    return _typed_labels(frame, [f"file {Path(f).name!r}" for f in frame["file"]])
 
 
-def labels_from_manifest(manifest_csv: str | os.PathLike) -> pd.DataFrame:
-    """Labels from a CSV with columns ``file`` and ``label`` (plus optional :data:`LABEL_FIELDS`)."""
-    manifest_csv = Path(manifest_csv)
+def labels_from_manifest(manifest: str | os.PathLike) -> pd.DataFrame:
+    """Labels from a CSV with columns ``file`` and ``label`` (plus optional :data:`LABEL_FIELDS`);
+    ``file`` paths are relative to the CSV's folder."""
+    manifest = Path(manifest)
+    if not manifest.is_file():
+        raise FileNotFoundError(f"{manifest}: manifest CSV not found")
     try:
-        frame = pd.read_csv(manifest_csv)
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{manifest_csv}: unreadable manifest CSV ({exc})") from exc
+        frame = pd.read_csv(manifest, dtype=str, keep_default_na=False, skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(f"{manifest}: unreadable manifest CSV ({exc})") from exc
+    frame.columns = [str(c).strip() for c in frame.columns]
     missing = {"file", "label"} - set(frame.columns)
     if missing:
-        raise ValueError(f"{manifest_csv}: columns {sorted(missing)} missing (has {list(frame.columns)})")
-    unknown = set(frame.columns) - {"file", "label", "recording_id", *LABEL_FIELDS}
+        raise InputError(f"{manifest}: columns {sorted(missing)} missing (has {list(frame.columns)})")
+    unknown = set(frame.columns) - {"file", "label", *LABEL_FIELDS}
     if unknown:
-        raise ValueError(
-            f"{manifest_csv}: unknown columns {sorted(unknown)}; allowed: file, label, {LABEL_FIELDS}"
+        raise InputError(
+            f"{manifest}: unknown columns {sorted(unknown)}; allowed: file, label, {', '.join(LABEL_FIELDS)}"
         )
+    if frame.empty:
+        raise InputError(f"{manifest}: lists no recordings")
+    where = [f"{manifest} line {i + 2}" for i in range(len(frame))]
+    frame = frame.apply(lambda col: col.str.strip())
+    for column in ("file", "label"):
+        empty = np.flatnonzero(frame[column].to_numpy() == "")
+        if empty.size:
+            raise InputError(f"{where[empty[0]]}: empty {column!r}")
     frame["file"] = [
-        p if Path(p).is_absolute() else manifest_csv.parent / p for p in frame["file"].astype(str)
+        Path(p) if Path(p).is_absolute() else manifest.parent / p for p in frame["file"].astype(str)
     ]
-    frame["file"] = frame["file"].map(Path)
-    return _typed_labels(frame, source=str(manifest_csv))
+    return _typed_labels(frame, where)
 
 
-def _typed_labels(frame: pd.DataFrame, source: str) -> pd.DataFrame:
-    frame = frame.copy()
+def _numbers(frame: pd.DataFrame, column: str, where: Sequence[str]) -> pd.Series:
+    raw = frame[column].astype(str).str.strip()
+    values = pd.to_numeric(raw.where(raw != "", None), errors="coerce").astype(np.float64)
+    bad = np.flatnonzero(values.isna().to_numpy() & (raw != "").to_numpy())
+    if bad.size:
+        raise InputError(f"{where[bad[0]]}: {column} {raw.iloc[bad[0]]!r} is not a number")
+    return values
+
+
+def _typed_labels(frame: pd.DataFrame, where: Sequence[str]) -> pd.DataFrame:
+    """Labels with typed condition columns: speed_hz -> speed_rpm, load -> load_class, runs as ints.
+    ``where[i]`` names row ``i`` in messages (a manifest line or a file)."""
+    frame = frame.reset_index(drop=True).copy()
     frame["label"] = frame["label"].astype(str)
+    if "speed_hz" in frame and "speed_rpm" in frame:
+        raise InputError(f"{where[0]}: give speed_hz or speed_rpm, not both")
+    if "load" in frame and "load_class" in frame:
+        raise InputError(f"{where[0]}: give load or load_class, not both")
     for column in ("load_percent", "load_nm", "speed_rpm", "speed_hz"):
         if column in frame:
-            frame[column] = pd.to_numeric(frame[column], errors="raise").astype(np.float64)
+            frame[column] = _numbers(frame, column, where)
     if "speed_hz" in frame:
         frame["speed_rpm"] = frame.pop("speed_hz") * 60.0
+    if "load" in frame:
+        classes = frame.pop("load").fillna("").astype(str).str.strip()
+        numeric = np.flatnonzero(pd.to_numeric(classes, errors="coerce").notna().to_numpy())
+        if numeric.size:
+            raise InputError(
+                f"{where[numeric[0]]}: load {classes.iloc[numeric[0]]!r} is a number; 'load' holds "
+                "categories such as high/low: give numeric loads as load_nm (N·m) or load_percent (%)"
+            )
+        frame["load_class"] = classes
+    if "load_class" in frame:
+        frame["load_class"] = frame["load_class"].fillna("").astype(str).str.strip()
     for column in ("run", "damage_level"):
         if column in frame:
-            frame[column] = pd.to_numeric(frame[column], errors="raise").astype(np.int64)
+            values = _numbers(frame, column, where)
+            bad = np.flatnonzero(~np.isfinite(values) | (values != np.round(values)) | (values < 0))
+            if bad.size:
+                raise InputError(
+                    f"{where[bad[0]]}: {column} {frame[column].iloc[bad[0]]!r} is not an integer >= 0"
+                )
+            frame[column] = values.astype(np.int64)
     if "load_percent" in frame and (
-        frame["load_percent"].lt(0).any() or frame["load_percent"].gt(100 * 10).any()
+        frame["load_percent"].lt(0).any() or frame["load_percent"].gt(1000).any()
     ):
-        raise ValueError(f"{source}: load_percent out of range [0, 1000]")
+        raise InputError(f"{where[0]}: load_percent out of range [0, 1000]")
     return frame
 
 
 def damage_levels(labels: Sequence[str], label_order: Sequence[str] | None = None) -> dict[str, int]:
-    """Ordered damage level per label: ``label_order`` if given, else 'healthy' first then sorted."""
+    """Ordered damage level per label (0 = least damaged), following ``label_order``.
+
+    Without ``label_order`` the order is only taken as known for one label or for 'healthy' and one
+    other label; more labels need an explicit order (alphabetical is no damage order).
+    """
     unique = list(dict.fromkeys(labels))
     if label_order is None:
+        if len(unique) > 2 or (len(unique) == 2 and "healthy" not in unique):
+            raise InputError(
+                f"labels {unique}: give label_order, the labels from least to most damaged (only one "
+                "label, or 'healthy' and one other, are ordered without it)"
+            )
         label_order = sorted(unique, key=lambda s: (s != "healthy", s))
+    if isinstance(label_order, str):
+        label_order = [label_order]
+    label_order = [str(lab) for lab in label_order]
+    duplicated = sorted({lab for lab in label_order if label_order.count(lab) > 1})
+    if duplicated:
+        raise InputError(f"label_order {label_order} repeats {duplicated}")
     missing = [lab for lab in unique if lab not in label_order]
     if missing:
-        raise ValueError(f"label_order {list(label_order)} misses labels {missing}")
+        raise InputError(f"label_order {label_order} misses labels {missing}")
     return {lab: i for i, lab in enumerate(lab for lab in label_order if lab in unique)}
+
+
+def _check_exist(files: Sequence[str | os.PathLike], what: str) -> None:
+    absent = [str(f) for f in files if not Path(f).is_file()]
+    if absent:
+        raise FileNotFoundError(
+            f"{what} {len(absent)} recording(s) that do not exist: {absent[:5]}"
+            + (" ..." if len(absent) > 5 else "")
+        )
+
+
+def _manifest_path(manifest: str | os.PathLike, source) -> Path:
+    """A relative manifest path is looked up in the recordings' folder: ``source`` when it is a folder,
+    else the one folder every listed file is in; with neither it is relative to the working directory."""
+    path = Path(manifest)
+    if path.is_absolute() or source is None:
+        return path
+    if isinstance(source, (str, os.PathLike)):
+        return Path(source) / path if Path(source).is_dir() else path
+    parents = {Path(p).parent for p in source}
+    return next(iter(parents)) / path if len(parents) == 1 else path
 
 
 def import_recordings(
@@ -141,7 +252,7 @@ def import_recordings(
     *,
     label_pattern: str | None = None,
     label_map: Mapping[str, str] | None = None,
-    manifest_csv: str | os.PathLike | None = None,
+    manifest: str | os.PathLike | None = None,
     label_order: Sequence[str] | None = None,
     fs_hz: float | None = None,
     record_duration_s: float | None = 2.0,
@@ -149,106 +260,164 @@ def import_recordings(
     overlap: float = 0.0,
     max_records_per_recording: int | None = None,
     channels: Sequence[str | int] | None = None,
+    channel_names: Sequence[str] | None = None,
+    tachometer_channel: str | None = None,
     header: bool | None = None,
-    units: str = "recorder units",
+    units: str | Mapping[str, str] = "recorder units",
     source_tag: str = "recording",
     datasets_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
+    manifest_csv: str | os.PathLike | None = None,
 ) -> Dataset:
     """Read, label and segment recordings and write them as dataset ``name`` under ``datasets/``.
 
-    Labels: ``label_pattern`` (regex on file names, optional ``label_map`` code -> label) or
-    ``manifest_csv`` (then ``source`` may be None: the manifest lists the files). Records are
-    ``record_samples`` long or ``record_duration_s`` (s) at the recordings' rate, with fractional
-    ``overlap``; every record keeps its ``recording_id`` (the file name without suffix).
-    All files are read and checked before anything is written.
+    ``source``: a folder (its supported files), a glob or a list of files; None with a ``manifest``
+    (the manifest lists the files). Labels: ``label_pattern`` (regex on file names, optional
+    ``label_map`` code -> label) or ``manifest`` (CSV ``file,label[,speed_hz|speed_rpm][,load|load_nm|
+    load_percent][,run]``; a relative path is looked up in the recordings' folder, see
+    :func:`_manifest_path`; with a ``source`` only the listed files found there are imported).
+    ``label_order``: labels from least to most damaged (needed for more than 'healthy' + one label).
+    Records are ``record_samples`` long or ``record_duration_s`` (s) at the recordings' rate, with
+    fractional ``overlap``; every record keeps its ``recording_id`` (the file name without suffix).
+    ``channel_names`` names the columns of files without names (e.g. ``["input_accel",
+    "output_accel", "tach"]``), ``channels`` keeps a subset, ``tachometer_channel`` marks the one that is
+    a tachometer (it stays a channel; the manifest records it as ``tachometer_channel``). ``units``: one
+    unit for every channel or channel -> unit. ``manifest_csv``: deprecated spelling of ``manifest``.
     """
-    if (label_pattern is None) == (manifest_csv is None):
-        raise ValueError("give exactly one of label_pattern and manifest_csv")
+    if manifest_csv is not None:
+        warnings.warn("manifest_csv is deprecated; use manifest", DeprecationWarning, stacklevel=2)
+        if manifest is not None:
+            raise InputError("give manifest or manifest_csv (deprecated), not both")
+        manifest = manifest_csv
+    # 1. everything that needs no recording: the target folder first, then the parameters
+    target = dataset_dir(name, datasets_dir)
+    check_target(target, overwrite)
+    if (label_pattern is None) == (manifest is None):
+        raise InputError("give exactly one of label_pattern and manifest")
     if record_samples is not None:
         record_duration_s = None
-    if manifest_csv is not None:
-        labels = labels_from_manifest(manifest_csv)
+    fs_hz = check_fs_hz(fs_hz)
+    if fs_hz is not None or record_samples is not None:
+        record_length(fs_hz or 1.0, record_duration_s, record_samples)  # a bad length (or none)
+    elif not (record_duration_s is not None and 0 < record_duration_s < math.inf):
+        raise InputError(f"record_duration_s must be a positive duration in s, got {record_duration_s!r}")
+    segment_starts(1, 1, overlap, max_records_per_recording, name="import")  # checks both parameters
+    if tachometer_channel is not None:
+        names = list(channel_names) if channel_names is not None else None
+        if names is not None and tachometer_channel not in names:
+            raise InputError(f"tachometer_channel {tachometer_channel!r} is not one of channel_names {names}")
+    if manifest is not None:
+        manifest_file = _manifest_path(manifest, source)
+        labels = labels_from_manifest(manifest_file)
+        _check_exist(labels["file"], f"{manifest_file} lists")
         if source is not None:
             wanted = {p.resolve() for p in find_recordings(source)}
-            labels = labels[[Path(f).resolve() in wanted for f in labels["file"]]]
+            labels = labels[[Path(f).resolve() in wanted for f in labels["file"]]].reset_index(drop=True)
             if labels.empty:
-                raise ValueError(f"{manifest_csv}: lists none of the files in {source}")
+                raise InputError(f"{manifest_file}: lists none of the files in {source}")
     else:
-        labels = labels_from_pattern(find_recordings(source), label_pattern, label_map)
+        manifest_file = None
+        found = find_recordings(source)
+        _check_exist(found, f"{source} holds" if isinstance(source, (str, os.PathLike)) else "source lists")
+        labels = labels_from_pattern(found, label_pattern, label_map)
+    files = [Path(f) for f in labels["file"]]
+    resolved = [f.resolve() for f in files]
+    repeated = sorted({f.name for f, r in zip(files, resolved, strict=True) if resolved.count(r) > 1})
+    if repeated:
+        raise InputError(f"{manifest_file or 'label_pattern'}: files listed more than once: {repeated}")
+    ids = [
+        str(row.get("recording_id") or recording_id_from_path(f))
+        for row, f in zip(labels.to_dict("records"), files, strict=True)
+    ]
+    clashing = sorted({i for i in ids if ids.count(i) > 1})
+    if clashing:
+        raise InputError(
+            f"recording ids {clashing} repeat (same file name in two folders?); give a recording_id column"
+        )
     levels = damage_levels(labels["label"].tolist(), label_order)
 
+    # 2. read and check every file
     signals: dict[str, list[np.ndarray]] = {}
     rows: list[pd.DataFrame] = []
     fs_seen: tuple[float, Path] | None = None
-    channel_names: tuple[str, ...] | None = None
-    for _, label_row in labels.iterrows():
-        file = Path(label_row["file"])
-        rec = read_recording(file, fs_hz=fs_hz, channels=channels, header=header)
+    channel_seen: tuple[tuple[str, ...], Path] | None = None
+    for label_row, file, recording_id in zip(labels.to_dict("records"), files, ids, strict=True):
+        rec = read_recording(
+            file,
+            fs_hz=fs_hz,
+            channels=channels,
+            channel_names=channel_names,
+            tachometer_channel=tachometer_channel,
+            header=header,
+        )
         if fs_seen is None:
             fs_seen = (rec.fs_hz, file)
         elif not np.isclose(rec.fs_hz, fs_seen[0], rtol=1e-9):
-            raise ValueError(
-                f"{file}: sampling rate {rec.fs_hz} Hz differs from {fs_seen[0]} Hz of {fs_seen[1]}; "
+            raise InputError(
+                f"{file}: sampling rate {rec.fs_hz:g} Hz differs from {fs_seen[0]:g} Hz of {fs_seen[1]}; "
                 "one dataset has one rate"
             )
-        if channel_names is None:
-            channel_names = rec.channels
-        elif rec.channels != channel_names:
-            raise ValueError(
-                f"{file}: channels {rec.channels} differ from {channel_names} of {labels['file'].iloc[0]}"
+        if channel_seen is None:
+            channel_seen = (rec.channels, file)
+        elif rec.channels != channel_seen[0]:
+            raise InputError(
+                f"{file}: channels {list(rec.channels)} differ from {list(channel_seen[0])} "
+                f"of {channel_seen[1]}"
             )
         n = record_length(rec.fs_hz, record_duration_s, record_samples)
         cut, starts = segment_channels(rec.signals, n, overlap, max_records_per_recording, name=str(file))
         for channel, records in cut.items():
             signals.setdefault(channel, []).append(records)
-        recording_id = str(label_row.get("recording_id", "") or recording_id_from_path(file))
-        level = (
-            int(label_row["damage_level"])
-            if "damage_level" in label_row and pd.notna(label_row["damage_level"])
-            else levels[label_row["label"]]
-        )
         info = RecordingInfo(
             recording_id=recording_id,
             label=label_row["label"],
-            damage_level=level,
+            damage_level=int(label_row.get("damage_level", levels[label_row["label"]])),
             source=source_tag,
-            speed_rpm=float(label_row.get("speed_rpm", np.nan)),
-            load_nm=float(label_row.get("load_nm", np.nan)),
-            load_percent=float(label_row.get("load_percent", np.nan)),
+            speed_rpm=float(label_row.get("speed_rpm", math.nan)),
+            load_nm=float(label_row.get("load_nm", math.nan)),
+            load_percent=float(label_row.get("load_percent", math.nan)),
             load_class=str(label_row.get("load_class", "") or ""),
-            run=int(label_row["run"]) if pd.notna(label_row.get("run", np.nan)) else 0,
+            run=int(label_row.get("run", 0)),
             extra={"file": file.name},
         )
         rows.append(record_metadata(info, starts / rec.fs_hz))
     metadata = metadata_table(rows)
     fs = fs_seen[0]
+    channel_list = list(channel_seen[0])
+    unit_of = dict(units) if isinstance(units, Mapping) else {c: str(units) for c in channel_list}
+    unknown_units = sorted(set(unit_of) - set(channel_list))
+    if unknown_units:
+        raise InputError(f"units for unknown channels {unknown_units}; channels: {channel_list}")
     config = {
         "kind": "import",
-        "files": [str(Path(f)) for f in labels["file"]],
+        "files": [str(f) for f in files],
         "label_pattern": label_pattern,
         "label_map": dict(label_map) if label_map else None,
-        "manifest_csv": str(manifest_csv) if manifest_csv else None,
+        "manifest": str(manifest_file) if manifest_file else None,
         "fs_hz": fs,
         "record_samples": int(next(iter(signals.values()))[0].shape[1]),
         "overlap": overlap,
-        "channels": list(channel_names),
+        "channel_names": list(channel_names) if channel_names is not None else None,
+        "channels": channel_list,
+        "tachometer_channel": tachometer_channel,
         "label_order": list(levels),
     }
+    # 3. write (atomically; an existing dataset is replaced only once the new one is complete)
     return write_dataset(
-        dataset_dir(name, datasets_dir),
+        target,
         {c: np.concatenate(v, axis=0) for c, v in signals.items()},
         metadata,
         fs,
-        units={c: units for c in channel_names},
+        units={c: unit_of.get(c, "") for c in channel_list},
         config=config,
         extra={"kind": "import", "source": source_tag},
+        tachometer_channel=tachometer_channel,
         overwrite=overwrite,
     )
 
 
 def import_spectraquest(
-    source_dir: str | os.PathLike,
+    source_dir: str | os.PathLike | Sequence[str | os.PathLike],
     name: str = "spectraquest",
     *,
     fs_hz: float = SPECTRAQUEST_ASSUMED_FS_HZ,

@@ -1,43 +1,66 @@
-"""Readers for recorded vibration signals: CSV (plain or gzip), NumPy ``.npy``/``.npz``, MATLAB ``.mat``, WAV.
+"""Readers for recorded vibration signals: text tables (CSV/TXT, plain, gzip or in a zip archive), NumPy
+``.npy``/``.npz``, MATLAB ``.mat``, WAV.
 
-Every reader returns a :class:`Recording` (channel name -> 1-D float64 array, sampling rate in Hz).
-The sampling rate comes from the file where the format carries it (WAV header, a ``fs``/``fs_hz``
-variable in ``.npz``/``.mat``, a time column in CSV) or from the ``fs_hz`` argument; if both exist and
-differ the reader raises. Bad input raises ``ValueError`` naming the file: unreadable or truncated
-files, NaN/inf samples, unknown channels, a missing sampling rate.
+Every reader returns a :class:`Recording` (channel name -> 1-D float64 array, sampling rate in Hz, and
+which channel, if any, is a tachometer). The sampling rate comes from the file where the format carries
+it (WAV header, a ``fs``/``fs_hz`` variable in ``.npz``/``.mat``, a time column in a text table) or from
+the ``fs_hz`` argument; if both exist and differ the reader raises. Files without channel names
+(headerless text, ``.npy``, WAV) get ``ch0, ch1, ...`` or the caller's ``channel_names``.
+
+A ``.zip`` archive holds one text table (``.txt``/``.csv``/``.dat``/``.tsv``/``.asc`` member), e.g. the
+PHM 2009 gearbox files: 3 whitespace-separated columns in scientific notation, no header. The member is
+decompressed in memory (nothing is extracted to disk); an archive with a member whose name leaves the
+archive (absolute, ``..``, a drive) or is a symbolic link is refused.
+
+Bad input raises :class:`~gearml.errors.InputError` (a ``ValueError``) naming the file (and the line
+for text): unreadable or truncated files, ragged rows, non-numeric tokens, NaN/inf samples, unknown
+channels, a missing or conflicting sampling rate.
 """
 
 from __future__ import annotations
 
 import gzip
 import io
+import math
 import os
+import re
+import stat
+import zipfile
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 import pandas as pd
 
+from gearml.errors import InputError
+
 #: Names under which ``.npz`` / ``.mat`` files may store the sampling rate (Hz).
 FS_KEYS = ("fs_hz", "fs", "Fs", "FS", "sampling_rate", "sample_rate", "sr")
-#: Header names taken as a time column (s) in CSV files, not as a channel.
+#: Header names taken as a time column (s) in text tables, not as a channel.
 TIME_COLUMNS = ("time", "time_s", "t", "Time", "TIME", "t_s")
-SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz", ".npy", ".npz", ".mat", ".wav")
+TEXT_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz")
+SUFFIXES = (*TEXT_SUFFIXES, ".zip", ".npy", ".npz", ".mat", ".wav")
+#: Members of a ``.zip`` archive read as its text table (exactly one per archive).
+ZIP_TEXT_SUFFIXES = (".txt", ".csv", ".dat", ".tsv", ".asc")
+#: Largest uncompressed text member read from an archive (bytes); larger ones are refused unread.
+MAX_TEXT_BYTES = 2**31
 
 
 @dataclass
 class Recording:
     """One recorded run: equal-length channels sampled at ``fs_hz``.
 
-    ``signals``: channel name -> (n_samples,) float64 in recorder units; ``source``: file it came from.
+    ``signals``: channel name -> (n_samples,) float64 in recorder units; ``source``: file it came from;
+    ``tachometer_channel``: the channel holding a tachometer (pulse) signal, or None.
     """
 
     signals: dict[str, np.ndarray]
     fs_hz: float
     source: str
     recording_id: str
+    tachometer_channel: str | None = None
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -70,58 +93,110 @@ def read_recording(
     *,
     fs_hz: float | None = None,
     channels: Sequence[str | int] | None = None,
+    channel_names: Sequence[str] | None = None,
+    tachometer_channel: str | None = None,
     header: bool | None = None,
     delimiter: str | None = None,
     recording_id: str | None = None,
 ) -> Recording:
-    """Read one recording, choosing the reader from the file suffix.
+    """Read one recording, choosing the reader from the file suffix (:data:`SUFFIXES`).
 
-    ``channels``: names or 0-based column indices to keep (default: all); ``header``: CSV only, True /
-    False / None = detect (a first line that does not parse as numbers is a header); ``delimiter``:
-    CSV only, None = detect (comma, semicolon, tab or whitespace).
+    ``channel_names``: names of the file's columns in order, for files that carry none (headerless
+    text, ``.npy``, WAV); a file with its own names must agree with them. ``channels``: names or 0-based
+    column indices to keep (default: all), after naming. ``tachometer_channel``: which kept channel is a
+    tachometer (it stays a channel; :attr:`Recording.tachometer_channel` records it). ``header``: text
+    only, True / False / None = detect (a first line of which no field is a number is a header);
+    ``delimiter``: text only, None = detect (comma, semicolon, tab or whitespace).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
+    given_fs = check_fs_hz(fs_hz)
     lower = path.name.lower()
-    if lower.endswith((".csv", ".csv.gz", ".txt", ".txt.gz")):
-        signals, file_fs = _read_csv(path, header=header, delimiter=delimiter)
+    if lower.endswith(TEXT_SUFFIXES):
+        signals, file_fs, named = _parse_text(_read_text_file(path), str(path), header, delimiter)
+    elif lower.endswith(".zip"):
+        data, where = _read_zip_member(path)
+        signals, file_fs, named = _parse_text(data, where, header, delimiter)
     elif lower.endswith(".npy"):
-        signals, file_fs = _read_npy(path)
+        signals, file_fs, named = _read_npy(path)
     elif lower.endswith(".npz"):
-        signals, file_fs = _read_npz(path)
+        signals, file_fs, named = _read_npz(path)
     elif lower.endswith(".mat"):
-        signals, file_fs = _read_mat(path)
+        signals, file_fs, named = _read_mat(path)
     elif lower.endswith(".wav"):
-        signals, file_fs = _read_wav(path)
+        signals, file_fs, named = _read_wav(path)
     else:
-        raise ValueError(f"{path}: unsupported file type; supported suffixes: {', '.join(SUFFIXES)}")
-    fs = _resolve_fs(path, fs_hz, file_fs)
+        raise InputError(f"{path}: unsupported file type; supported suffixes: {', '.join(SUFFIXES)}")
+    fs = _resolve_fs(path, given_fs, file_fs)
+    if channel_names is not None:
+        signals = _name_channels(path, signals, channel_names, named)
     signals = _select_channels(path, signals, channels)
+    if tachometer_channel is not None and tachometer_channel not in signals:
+        raise InputError(
+            f"{path}: tachometer_channel {tachometer_channel!r} is not among the channels {list(signals)}"
+        )
     for name, values in signals.items():
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
-            raise ValueError(
+            raise InputError(
                 f"{path}: channel {name!r} has {bad.size} NaN/inf samples (first at sample {bad[0]})"
             )
     if next(iter(signals.values())).size == 0:
-        raise ValueError(f"{path}: no samples")
+        raise InputError(f"{path}: no samples")
     return Recording(
-        signals=signals, fs_hz=fs, source=str(path), recording_id=recording_id or recording_id_from_path(path)
+        signals=signals,
+        fs_hz=fs,
+        source=str(path),
+        recording_id=recording_id or recording_id_from_path(path),
+        tachometer_channel=tachometer_channel,
     )
 
 
+def check_fs_hz(given: float | None) -> float | None:
+    """``given`` as a float (None stays None), or ``InputError`` unless it is a positive finite rate."""
+    if given is None:
+        return None
+    try:
+        value = float(given)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise InputError(f"fs_hz must be a positive finite sampling rate in Hz, got {given!r}")
+    return value
+
+
 def _resolve_fs(path: Path, given: float | None, from_file: float | None) -> float:
-    if given is not None:
-        given = float(given)
-        if not np.isfinite(given) or given <= 0:
-            raise ValueError(f"fs_hz must be a positive sampling rate in Hz, got {given}")
     if given is not None and from_file is not None and not np.isclose(given, from_file, rtol=1e-6):
-        raise ValueError(f"{path}: the file says fs = {from_file} Hz but fs_hz={given} was given")
+        raise InputError(f"{path}: the file says fs = {from_file:g} Hz but fs_hz={given:g} was given")
     fs = given if given is not None else from_file
     if fs is None:
-        raise ValueError(f"{path}: the file holds no sampling rate; pass fs_hz (Hz)")
+        raise InputError(f"{path}: the file holds no sampling rate; pass fs_hz (Hz)")
+    if not math.isfinite(fs) or fs <= 0:
+        raise InputError(f"{path}: the file's sampling rate {fs!r} Hz is not a positive rate; pass fs_hz")
     return float(fs)
+
+
+def _name_channels(
+    path: Path, signals: dict[str, np.ndarray], channel_names: Sequence[str], named: bool
+) -> dict[str, np.ndarray]:
+    if isinstance(channel_names, str):
+        channel_names = [channel_names]
+    names = [str(n) for n in channel_names]
+    if any(not n.strip() for n in names) or len(set(names)) != len(names):
+        raise InputError(f"channel_names must be distinct non-empty names, got {names}")
+    if len(names) != len(signals):
+        raise InputError(
+            f"{path}: {len(signals)} column(s) but {len(names)} channel_names {names} were given"
+        )
+    if named:
+        if names != list(signals):
+            raise InputError(
+                f"{path}: the file names its channels {list(signals)}; channel_names {names} differ "
+                "(leave channel_names out for files with their own names)"
+            )
+        return signals
+    return dict(zip(names, signals.values(), strict=True))
 
 
 def _select_channels(
@@ -136,24 +211,96 @@ def _select_channels(
     for channel in channels:
         if isinstance(channel, (int, np.integer)) and not isinstance(channel, bool):
             if not 0 <= channel < len(names):
-                raise ValueError(
+                raise InputError(
                     f"{path}: channel index {channel} out of range 0..{len(names) - 1} ({names})"
                 )
             channel = names[channel]
         if channel not in signals:
-            raise ValueError(f"{path}: channel {channel!r} not found; channels: {names}")
+            raise InputError(f"{path}: channel {channel!r} not found; channels: {names}")
         chosen[str(channel)] = signals[channel]
     return chosen
 
 
-def _read_text(path: Path) -> str:
+# text tables -------------------------------------------------------------------------------------
+
+
+def _read_text_file(path: Path) -> bytes:
     try:
         if path.name.lower().endswith(".gz"):
-            with gzip.open(path, "rt") as handle:
+            with gzip.open(path, "rb") as handle:
                 return handle.read()
-        return path.read_text()
-    except (EOFError, OSError, zlib.error, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: unreadable or truncated file ({type(exc).__name__}: {exc})") from exc
+        return path.read_bytes()
+    except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
+        raise InputError(f"{path}: unreadable or truncated file ({type(exc).__name__}: {exc})") from exc
+
+
+def _unsafe_member(info: zipfile.ZipInfo) -> str | None:
+    """Why an archive member's name or type could reach outside the archive, or None."""
+    name = info.filename.replace("\\", "/")
+    if name.startswith("/") or re.match(r"^[A-Za-z]:", name):
+        return "is an absolute path"
+    if ".." in PurePosixPath(name).parts:
+        return "contains '..'"
+    if stat.S_ISLNK(info.external_attr >> 16):
+        return "is a symbolic link"
+    return None
+
+
+def _read_zip_member(path: Path) -> tuple[bytes, str]:
+    """The bytes of the one text member of a zip archive, and ``'<archive>: member <name>'``."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = [m for m in archive.infolist() if not m.is_dir()]
+            for member in members:
+                problem = _unsafe_member(member)
+                if problem:
+                    raise InputError(
+                        f"{path}: archive member {member.filename!r} {problem}; refusing the archive "
+                        "(members must lie inside it)"
+                    )
+            texts = [
+                m
+                for m in members
+                if m.filename.lower().endswith(ZIP_TEXT_SUFFIXES)
+                and not PurePosixPath(m.filename).name.startswith(".")
+                and not m.filename.startswith("__MACOSX/")
+            ]
+            names = [m.filename for m in members]
+            if not texts:
+                raise InputError(
+                    f"{path}: no text member ({', '.join(ZIP_TEXT_SUFFIXES)}) in the archive; "
+                    f"members: {names[:10]}{' ...' if len(names) > 10 else ''}"
+                )
+            if len(texts) > 1:
+                raise InputError(
+                    f"{path}: {len(texts)} text members {[m.filename for m in texts][:10]}; "
+                    "one recording (one text member) per archive expected"
+                )
+            member = texts[0]
+            where = f"{path}: member {member.filename!r}"
+            if member.flag_bits & 0x1:
+                raise InputError(f"{where} is encrypted")
+            if member.file_size > MAX_TEXT_BYTES:
+                raise InputError(
+                    f"{where} is {member.file_size} bytes uncompressed, more than {MAX_TEXT_BYTES}; refused"
+                )
+            with archive.open(member) as handle:
+                return handle.read(), where
+    except InputError:
+        raise
+    except (PermissionError, FileNotFoundError):
+        raise
+    except (
+        zipfile.BadZipFile,
+        zipfile.LargeZipFile,
+        zlib.error,
+        EOFError,
+        OSError,
+        NotImplementedError,
+    ) as exc:
+        raise InputError(
+            f"{path}: unreadable or truncated zip archive ({type(exc).__name__}: {exc})"
+        ) from exc
 
 
 def _is_number(token: str) -> bool:
@@ -164,74 +311,122 @@ def _is_number(token: str) -> bool:
     return True
 
 
-def _read_csv(
-    path: Path, header: bool | None, delimiter: str | None
-) -> tuple[dict[str, np.ndarray], float | None]:
-    text = _read_text(path)
-    first = next((line for line in text.splitlines() if line.strip()), None)
-    if first is None:
-        raise ValueError(f"{path}: empty file")
+def _split_line(line: str, delimiter: str) -> list[str]:
+    parts = line.split() if delimiter == r"\s+" else line.split(delimiter)
+    return [t.strip().strip('"') for t in parts]
+
+
+def _parse_text(
+    data: bytes, where: str, header: bool | None, delimiter: str | None
+) -> tuple[dict[str, np.ndarray], float | None, bool]:
+    """A numeric text table -> (channel -> samples, fs from a time column or None, named by a header)."""
+    first_bytes = next((line for line in io.BytesIO(data) if line.strip()), None)
+    if first_bytes is None:
+        raise InputError(f"{where}: empty file")
+    first = _decode(first_bytes, where)
     if delimiter is None:
         delimiter = next((d for d in (",", ";", "\t") if d in first), r"\s+")
-    tokens = [
-        t.strip().strip('"') for t in (first.split() if delimiter == r"\s+" else first.split(delimiter))
-    ]
+    tokens = _split_line(first, delimiter)
     if header is None:
-        header = not all(_is_number(t) for t in tokens if t)
+        header = not any(_is_number(t) for t in tokens if t)
     try:
         frame = pd.read_csv(
-            io.StringIO(text),
-            sep=delimiter,
-            header=0 if header else None,
-            engine="c" if len(delimiter) == 1 else "python",
+            io.BytesIO(data), sep=delimiter, header=0 if header else None, engine="c", encoding="utf-8-sig"
         )
+    except UnicodeDecodeError:
+        _decode(data, where)  # raises, naming the first byte that is not UTF-8
+        raise
     except (pd.errors.ParserError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot parse as CSV ({exc})") from exc
+        problem = _first_bad_line(_decode(data, where), delimiter, header, len(tokens), None)
+        raise InputError(f"{where}: {problem or f'cannot parse as a table ({exc})'}") from exc
+    named = bool(header)
     if not header:
         frame.columns = [f"ch{i}" for i in range(frame.shape[1])]
     frame.columns = [str(c).strip() for c in frame.columns]
-    non_numeric = [c for c in frame.columns if not pd.api.types.is_numeric_dtype(frame[c])]
-    if non_numeric:
-        column = non_numeric[0]
-        values = pd.to_numeric(frame[column], errors="coerce")
-        row = int(np.flatnonzero(values.isna() & frame[column].notna())[0]) if values.isna().any() else 0
-        raise ValueError(
-            f"{path}: column {column!r} is not numeric "
-            f"(line {row + 1 + int(header)}: {frame[column].iloc[row]!r})"
+    numeric = all(pd.api.types.is_numeric_dtype(frame[c]) for c in frame.columns)
+    if not numeric or not np.isfinite(frame.to_numpy(dtype=np.float64)).all():
+        problem = _first_bad_line(
+            _decode(data, where), delimiter, header, frame.shape[1], list(frame.columns) if named else None
         )
+        raise InputError(f"{where}: {problem or 'non-numeric or non-finite values'}")
+    if frame.shape[0] == 0:
+        raise InputError(f"{where}: no samples (a header line only)")
     fs = None
-    time_cols = [c for c in frame.columns if c in TIME_COLUMNS]
+    time_cols = [c for c in frame.columns if named and c in TIME_COLUMNS]
     if time_cols:
         t = frame.pop(time_cols[0]).to_numpy(dtype=np.float64)
         dt = np.diff(t)
         if t.size < 2 or np.any(dt <= 0) or not np.allclose(dt, dt.mean(), rtol=1e-3):
-            raise ValueError(f"{path}: time column {time_cols[0]!r} is not uniformly increasing")
+            raise InputError(f"{where}: time column {time_cols[0]!r} is not uniformly increasing")
         fs = 1.0 / float(np.mean(dt))
     if frame.shape[1] == 0:
-        raise ValueError(f"{path}: no signal columns")
-    return {c: frame[c].to_numpy(dtype=np.float64) for c in frame.columns}, fs
+        raise InputError(f"{where}: no signal columns")
+    return {c: frame[c].to_numpy(dtype=np.float64) for c in frame.columns}, fs, named
+
+
+def _decode(data: bytes, where: str) -> str:
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise InputError(
+            f"{where}: line {line}: not UTF-8 text (byte {data[exc.start : exc.start + 1]!r}); "
+            "is this a text table?"
+        ) from exc
+
+
+def _first_bad_line(
+    text: str, delimiter: str, header: bool, n_fields: int, columns: list[str] | None
+) -> str | None:
+    """``'line N: ...'`` for the first row of a table with the wrong field count or a value that is not a
+    finite number (run only once parsing failed, so its speed does not matter)."""
+    lines = text.splitlines()
+    last = max((i for i, line in enumerate(lines) if line.strip()), default=-1)
+    seen_header = not header
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        if not seen_header:
+            seen_header = True
+            continue
+        fields = _split_line(line, delimiter)
+        if len(fields) != n_fields:
+            hint = " (the file is truncated?)" if i == last and len(fields) < n_fields else ""
+            return f"line {i + 1}: {len(fields)} fields, expected {n_fields}{hint}"
+        for j, token in enumerate(fields):
+            column = repr(columns[j]) if columns else str(j + 1)
+            try:
+                value = float(token)
+            except ValueError:
+                return f"line {i + 1}, column {column}: {token!r} is not a number"
+            if not math.isfinite(value):
+                return f"line {i + 1}, column {column}: {token!r} is not a finite number"
+    return None
+
+
+# binary formats ----------------------------------------------------------------------------------
 
 
 def _columns_of(path: Path, array: np.ndarray, prefix: str = "ch") -> dict[str, np.ndarray]:
     """1-D array -> one channel; 2-D -> columns are channels (the longer axis is taken as time)."""
     array = np.asarray(array)
     if not np.issubdtype(array.dtype, np.number):
-        raise ValueError(f"{path}: array of dtype {array.dtype} is not numeric")
+        raise InputError(f"{path}: array of dtype {array.dtype} is not numeric")
     if array.ndim == 1:
         return {f"{prefix}0": array.astype(np.float64)}
     if array.ndim != 2:
-        raise ValueError(f"{path}: expected a 1-D or 2-D array (samples × channels), got shape {array.shape}")
+        raise InputError(f"{path}: expected a 1-D or 2-D array (samples × channels), got shape {array.shape}")
     if array.shape[0] < array.shape[1]:
         array = array.T
     return {f"{prefix}{i}": array[:, i].astype(np.float64) for i in range(array.shape[1])}
 
 
-def _read_npy(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
+def _read_npy(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     try:
         array = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
-        raise ValueError(f"{path}: unreadable or truncated .npy file ({exc})") from exc
-    return _columns_of(path, array), None
+        raise InputError(f"{path}: unreadable or truncated .npy file ({exc})") from exc
+    return _columns_of(path, array), None, False
 
 
 def _fs_from_mapping(path: Path, mapping) -> float | None:
@@ -239,7 +434,7 @@ def _fs_from_mapping(path: Path, mapping) -> float | None:
         if key in mapping:
             value = np.asarray(mapping[key], dtype=np.float64).ravel()
             if value.size != 1:
-                raise ValueError(f"{path}: sampling-rate variable {key!r} is not a scalar")
+                raise InputError(f"{path}: sampling-rate variable {key!r} is not a scalar")
             return float(value[0])
     return None
 
@@ -256,27 +451,27 @@ def _named_arrays(path: Path, mapping, names: list[str]) -> dict[str, np.ndarray
         else:
             signals.update(_columns_of(path, array, prefix=f"{name}_"))
     if not signals:
-        raise ValueError(f"{path}: no numeric signal arrays found (variables: {names})")
+        raise InputError(f"{path}: no numeric signal arrays found (variables: {names})")
     lengths = {n: len(v) for n, v in signals.items()}
     if len(set(lengths.values())) > 1:
-        raise ValueError(f"{path}: signal arrays differ in length {lengths}; choose channels of equal length")
+        raise InputError(f"{path}: signal arrays differ in length {lengths}; choose channels of equal length")
     return signals
 
 
-def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
+def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     try:
         with np.load(path, allow_pickle=False) as npz:
             mapping = {k: npz[k] for k in npz.files}
     except (ValueError, OSError, EOFError, zlib.error) as exc:
-        raise ValueError(f"{path}: unreadable or truncated .npz file ({exc})") from exc
+        raise InputError(f"{path}: unreadable or truncated .npz file ({exc})") from exc
     except Exception as exc:  # zipfile.BadZipFile and friends
-        raise ValueError(f"{path}: unreadable or truncated .npz file ({type(exc).__name__}: {exc})") from exc
+        raise InputError(f"{path}: unreadable or truncated .npz file ({type(exc).__name__}: {exc})") from exc
     fs = _fs_from_mapping(path, mapping)
     names = [k for k in mapping if k not in FS_KEYS]
-    return _named_arrays(path, mapping, names), fs
+    return _named_arrays(path, mapping, names), fs, True
 
 
-def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
+def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     import scipy.io
 
     try:
@@ -288,21 +483,21 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
             with h5py.File(path, "r") as h5:
                 mapping = {k: np.asarray(v[...]).T for k, v in h5.items() if isinstance(v, h5py.Dataset)}
         except OSError as exc:
-            raise ValueError(f"{path}: unreadable MATLAB v7.3 file ({exc})") from exc
+            raise InputError(f"{path}: unreadable MATLAB v7.3 file ({exc})") from exc
     except Exception as exc:  # scipy raises ValueError/TypeError/OSError on corrupt files
-        raise ValueError(f"{path}: unreadable or truncated .mat file ({type(exc).__name__}: {exc})") from exc
+        raise InputError(f"{path}: unreadable or truncated .mat file ({type(exc).__name__}: {exc})") from exc
     names = [k for k in mapping if not k.startswith("__") and k not in FS_KEYS]
-    return _named_arrays(path, mapping, names), _fs_from_mapping(path, mapping)
+    return _named_arrays(path, mapping, names), _fs_from_mapping(path, mapping), True
 
 
-def _read_wav(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
+def _read_wav(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     """WAV: integer PCM scaled to [-1, 1) of full scale, float WAV kept as stored."""
     import scipy.io.wavfile
 
     try:
         rate, data = scipy.io.wavfile.read(path)
     except (ValueError, OSError, EOFError) as exc:
-        raise ValueError(f"{path}: unreadable or truncated WAV file ({exc})") from exc
+        raise InputError(f"{path}: unreadable or truncated WAV file ({exc})") from exc
     if np.issubdtype(data.dtype, np.integer):
         info = np.iinfo(data.dtype)
         if info.min == 0:  # unsigned 8-bit
@@ -310,4 +505,4 @@ def _read_wav(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
         else:
             data = data.astype(np.float64) / (info.max + 1)
     signals = _columns_of(path, data) if data.ndim == 2 else {"ch0": data.astype(np.float64)}
-    return signals, float(rate)
+    return signals, float(rate), False

@@ -10,15 +10,21 @@ A dataset is a folder ``datasets/<name>/`` holding
   the two data files.
 
 Folders are written under a temporary name next to the target and renamed into place, so a reader
-never sees a half-written dataset; an existing dataset is replaced only after the new one is complete.
+never sees a half-written dataset. Only a folder that is a gearml dataset (:func:`is_dataset_dir`) is
+ever replaced, only when asked, and only once the new one is complete: on Linux the two folders are
+swapped in one atomic ``renameat2(RENAME_EXCHANGE)``; elsewhere the old one is renamed aside, the new
+one into place, and the old one back if that fails.
 """
 
 from __future__ import annotations
 
+import ctypes
+import errno
 import hashlib
 import json
 import os
 import shutil
+import sys
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -29,6 +35,7 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from gearml.errors import StoreError
 from gearml.paths import child_path
 
 from .metadata import check_metadata, condition_column
@@ -37,6 +44,7 @@ SIGNALS_FILE = "signals.h5"
 METADATA_FILE = "metadata.parquet"
 MANIFEST_FILE = "manifest.json"
 FORMAT_VERSION = 1
+
 
 def datasets_root(datasets_dir: str | os.PathLike | None = None) -> Path:
     """Folder holding the datasets: the argument, else ``$GEARML_DATASETS_DIR``, else ``./datasets``."""
@@ -51,6 +59,41 @@ def dataset_dir(name: str, datasets_dir: str | os.PathLike | None = None) -> Pat
     return child_path(datasets_root(datasets_dir), name, "dataset name")
 
 
+def is_dataset_dir(path: str | os.PathLike) -> bool:
+    """True if ``path`` is a real folder (not a link) whose ``manifest.json`` says gearml wrote it."""
+    path = Path(path)
+    if path.is_symlink() or not path.is_dir() or not (path / MANIFEST_FILE).is_file():
+        return False
+    try:
+        manifest = json.loads((path / MANIFEST_FILE).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(manifest, dict) and all(
+        key in manifest for key in ("format_version", "gearml_version", "checksums")
+    )
+
+
+def check_target(path: str | os.PathLike, overwrite: bool = False) -> None:
+    """Refuse, before any work, to write a dataset to ``path`` where that would destroy something.
+
+    A free path is fine. An existing gearml dataset raises ``FileExistsError`` unless ``overwrite``;
+    anything else there (a folder gearml did not write, a file, a symbolic link) raises
+    :class:`~gearml.errors.StoreError` and is left untouched, ``overwrite`` or not.
+    """
+    path = Path(path)
+    if path.is_symlink():
+        raise StoreError(f"{path} is a symbolic link; refusing to write or replace a dataset through it")
+    if not path.exists():
+        return
+    if not is_dataset_dir(path):
+        raise StoreError(
+            f"{path} exists and is not a gearml dataset (no gearml {MANIFEST_FILE}); refusing to replace "
+            "it: move it away or choose another name"
+        )
+    if not overwrite:
+        raise FileExistsError(f"{path} holds a dataset; pass overwrite=True (--overwrite) to replace it")
+
+
 def resolve_dataset_path(
     name_or_path: str | os.PathLike, datasets_dir: str | os.PathLike | None = None
 ) -> Path:
@@ -63,9 +106,11 @@ def resolve_dataset_path(
         return under_root
     root = datasets_root(datasets_dir)
     known = sorted(p.name for p in root.glob("*") if (p / MANIFEST_FILE).is_file()) if root.is_dir() else []
+    kept = sorted(str(p) for p in root.glob(f".{Path(name_or_path).name}.old-*") if is_dataset_dir(p))
     raise FileNotFoundError(
         f"dataset {str(name_or_path)!r} not found: neither {candidate} nor {under_root} holds a "
         f"{MANIFEST_FILE}; datasets in {root}: {known or 'none'}"
+        + (f"; an interrupted replacement kept the previous dataset at {kept[0]}" if kept else "")
     )
 
 
@@ -99,6 +144,11 @@ class Dataset:
     def n_samples(self) -> int:
         """Samples per record."""
         return int(self.manifest["n_samples"])
+
+    @property
+    def tachometer_channel(self) -> str | None:
+        """The channel holding a tachometer (pulse) signal, or None (manifest key ``tachometer_channel``)."""
+        return self.manifest.get("tachometer_channel")
 
     @property
     def units(self) -> dict[str, str]:
@@ -190,6 +240,9 @@ def load(name_or_path: str | os.PathLike, datasets_dir: str | os.PathLike | None
     for key in ("name", "fs_hz", "channels", "n_records", "n_samples", "checksums"):
         if key not in manifest:
             raise ValueError(f"{path / MANIFEST_FILE}: key {key!r} missing")
+    tach = manifest.get("tachometer_channel")
+    if tach is not None and tach not in manifest["channels"]:
+        raise StoreError(f"{path / MANIFEST_FILE}: tachometer_channel {tach!r} is not one of its channels")
     metadata = pd.read_parquet(path / METADATA_FILE)
     if len(metadata) != manifest["n_records"]:
         raise ValueError(
@@ -233,13 +286,16 @@ def write_dataset(
     config: Mapping[str, Any] | None = None,
     seed: int | None = None,
     extra: Mapping[str, Any] | None = None,
+    tachometer_channel: str | None = None,
     overwrite: bool = False,
 ) -> Dataset:
     """Write a dataset folder atomically and return it loaded back.
 
     ``signals``: channel name -> (n_records, n_samples) array; ``metadata``: one row per record with at
-    least the standard columns of :mod:`gearml.datasets.metadata` (``record_id`` is (re)set to 0..n-1).
-    An existing folder is replaced only with ``overwrite=True`` and only once the new one is complete.
+    least the standard columns of :mod:`gearml.datasets.metadata` (``record_id`` is (re)set to 0..n-1);
+    ``tachometer_channel``: the channel of ``signals`` that is a tachometer, if any (manifest key).
+    An existing folder is replaced only if it is a gearml dataset (:func:`check_target`), only with
+    ``overwrite=True`` and only once the new one is complete.
     """
     from gearml import __version__
 
@@ -248,8 +304,11 @@ def write_dataset(
         raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz}")
     n_records, n_samples = _check_signals(signals, len(metadata))
     check_metadata(metadata)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    if tachometer_channel is not None and tachometer_channel not in signals:
+        raise ValueError(
+            f"tachometer_channel {tachometer_channel!r} is not one of the channels {list(signals)}"
+        )
+    check_target(path, overwrite)
     metadata = metadata.reset_index(drop=True).copy()
     metadata["record_id"] = np.arange(n_records, dtype=np.int64)
     metadata = metadata[["record_id"] + [c for c in metadata.columns if c != "record_id"]]
@@ -282,6 +341,7 @@ def write_dataset(
             "gearml_version": __version__,
             "fs_hz": float(fs_hz),
             "channels": list(signals),
+            "tachometer_channel": tachometer_channel,
             "units": units,
             "n_records": n_records,
             "n_samples": n_samples,
@@ -310,16 +370,54 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"manifest: cannot store {type(value).__name__} {value!r} as JSON")
 
 
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where the
+    system or file system cannot, ``OSError`` if it can but the swap failed (then nothing moved)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    renameat2.restype = ctypes.c_int
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
 def _replace_dir(new: Path, target: Path) -> None:
-    """Move the finished folder ``new`` to ``target``; an old ``target`` is removed only afterwards."""
-    if not target.exists():
+    """Move the finished folder ``new`` to ``target``, replacing a dataset there without ever losing it.
+
+    ``target`` must be free or a gearml dataset (checked again here, just before). With an atomic swap
+    the old dataset ends up at ``new`` and is removed; otherwise it is renamed aside first and renamed
+    back if moving ``new`` in fails (if even that fails, :class:`StoreError` says where it is kept).
+    """
+    if not os.path.lexists(target):
         os.rename(new, target)
+        return
+    check_target(target, overwrite=True)
+    if _exchange(new, target):
+        shutil.rmtree(new, ignore_errors=True)  # the previous dataset, now at the temporary name
         return
     old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
     os.rename(target, old)
     try:
         os.rename(new, target)
-    except BaseException:
-        os.rename(old, target)
+    except BaseException as exc:
+        try:
+            os.rename(old, target)
+        except OSError as again:
+            raise StoreError(
+                f"replacing {target} failed ({exc}) and moving the previous dataset back failed ({again}); "
+                f"it is kept at {old}: rename it to {target}"
+            ) from exc
         raise
     shutil.rmtree(old, ignore_errors=True)
