@@ -25,8 +25,9 @@ peaks within half a bin), capped at 0.45 × the spacing to the next line read; w
 (no tachometer) the speed's relative error × order must stay below it.
 
 :func:`choose_band` picks the demodulation band by the kurtogram of the records given (call it on
-training records only). Cost per record (1 s at 5120 Hz, the paper's gearbox, 7 gears): ~2 ms,
-mostly the 5 distinct TSA rotations; docs/signals.md.
+training records only). Cost per record (``benchmarks/bench_signals.py``): 9.7 ms for 1 s at 5120 Hz
+(the paper's gearbox, 7 gears), 123 ms for 1 s at 66,667 Hz (PHM gearbox, 4 gears, 3 bearings), mostly
+the full-bandwidth TSA of each gear's rotation.
 """
 
 from __future__ import annotations

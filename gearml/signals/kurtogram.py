@@ -18,8 +18,8 @@ collection) processes one record at a time through the FIR tree; this version is
 numpy, vectorised over records, and checked against an impulse train in a known band in
 ``tests/test_signals.py``.
 
-Cost per record (1 s at 5120 Hz, levels 0-5, 11 levels, 156 bands): ~0.5 ms (one rFFT plus one
-inverse FFT of n/2 points per level); at 66,667 Hz (levels 0-9): ~15 ms.
+Cost per record (``benchmarks/bench_signals.py``; one rFFT plus one inverse FFT of n/2 points per
+level): 1.1 ms for 1 s at 5120 Hz (levels 0-5: 10 rows, 108 bands); 16 ms at 66,667 Hz (levels 0-9).
 """
 
 from __future__ import annotations

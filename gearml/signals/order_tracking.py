@@ -23,9 +23,9 @@ changing signatures; MATLAB-only tools) are either licence-incompatible with gea
 Python; this is ~100 lines of numpy/scipy, vectorised over records and checked against analytic
 signals in ``tests/test_signals.py``.
 
-Cost per record (1 s at 5120 Hz, 6 revolutions at 1024 samples/rev, constant speed): ~0.15 ms
-(one rFFT/irFFT pair for the upsampling and filter, four gathers); with ``angle_rev`` add one
-``np.interp`` per record (~0.05 ms). Measured by the command in docs/signals.md.
+Cost per record (1 s at 5120 Hz; ``benchmarks/bench_signals.py``): 0.2 ms at constant speed (6
+revolutions at 1024 samples/rev: one rFFT/irFFT pair for the upsampling and filter, four gathers);
+1.1 ms with a sampled ``angle_rev`` (per-record ``np.interp`` and 2-D gathers).
 """
 
 from __future__ import annotations

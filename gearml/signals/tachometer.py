@@ -25,8 +25,8 @@ mesh line): each mark's mean residual from the first fit is its position error; 
 repeated with the corrected mark angles (``ShaftAngle.mark_errors_rev``). On a synthetic 10-pulse
 wheel with 3e-3 rev mark errors the angle error drops from 3.4e-3 to 5e-4 rev.
 
-Cost per record (1 s at 66,667 Hz, 300 pulses): pulse detection ~1 ms; ``ShaftAngle`` ~0.5 ms;
-angle at every sample ~1 ms.
+Cost per record (1 s at 66,667 Hz, 300 pulses; ``benchmarks/bench_signals.py``): pulse detection
+1.6 ms; pulses, fit and angle at every sample (``shaft_angle_from_tachometer``) 5.3 ms.
 """
 
 from __future__ import annotations

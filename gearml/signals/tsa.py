@@ -14,9 +14,10 @@ in orders of the synchronising rotation), :func:`tsa_components` splits a TSA in
 - envelope: |analytic signal| of the TSA band-passed to Z ± Z/2 (for NB4);
 - line amplitudes A(h·Z) and A(h·Z ± m·q) (one-sided amplitude spectrum of the TSA).
 
-Cost per record (1 s at 5120 Hz synchronised to 6 Hz: 6 revolutions × 1024 points): TSA ~0.15 ms
-(2× band-limited upsampling and cubic interpolation, as ``angle_resample``), components ~0.1 ms
-(three FFTs of 1024 points); measured by the command in docs/signals.md.
+Cost per record (``benchmarks/bench_signals.py``; 1 s at 5120 Hz synchronised to 6 Hz: 6 revolutions
+× 1024 points): TSA 0.2 ms (2× band-limited upsampling and cubic interpolation, as
+``angle_resample``), components 0.04 ms; 22 ms for 1 s at 66,667 Hz with a sampled angle (29
+revolutions × 4096 points).
 """
 
 from __future__ import annotations
