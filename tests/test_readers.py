@@ -129,6 +129,87 @@ def test_bad_files_name_the_file(tmp_path, channels):
         )
 
 
+def _truncate(path, fraction=0.5):
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * fraction)])
+    return path
+
+
+def _bad_file(tmp_path, kind, channels):
+    """One broken or inconsistent recording per kind (the rows of the docs' bad-input table)."""
+    stacked = np.column_stack([channels["a"], channels["b"]])
+    if kind == "truncated_npz":
+        np.savez(tmp_path / "r.npz", fs=FS, **channels)
+        return _truncate(tmp_path / "r.npz"), {}
+    if kind == "truncated_npy":
+        np.save(tmp_path / "r.npy", stacked)
+        return _truncate(tmp_path / "r.npy"), {"fs_hz": FS}
+    if kind in ("truncated_wav", "junk_wav", "wav_rate"):
+        scipy.io.wavfile.write(tmp_path / "r.wav", int(FS), np.round(stacked * 2**14).astype(np.int16))
+        if kind == "truncated_wav":
+            return _truncate(tmp_path / "r.wav", 0.01), {}
+        if kind == "junk_wav":
+            (tmp_path / "r.wav").write_bytes(b"RIFF" + b"\0" * 40)
+        return tmp_path / "r.wav", {"fs_hz": 2 * FS} if kind == "wav_rate" else {}
+    if kind == "npz_rate":
+        np.savez(tmp_path / "r.npz", fs=FS, **channels)
+        return tmp_path / "r.npz", {"fs_hz": 1001.0}
+    if kind == "pickled_npz":
+        np.savez(tmp_path / "r.npz", fs=FS, a=np.array([{"x": 1}], dtype=object), b=channels["b"])
+        return tmp_path / "r.npz", {}
+    texts = {
+        "empty": "",
+        "blank": "\n\n  \n",
+        "header_only": "a,b\n",
+        "nan_csv": "a,b\n1,2\n3,nan\n",
+        "inf_txt": "1 2\n3 4\n-Inf 5\n",
+        "ragged_csv": "a,b\n1,2\n3\n",
+        "long_row": "1;2\n3;4;5\n",
+        "time_not_uniform": "time_s,a\n0,1\n0.001,2\n0.005,3\n",
+        "time_decreasing": "t,a\n0,1\n-0.001,2\n",
+    }
+    suffix = ".txt" if kind == "inf_txt" else ".csv"
+    (tmp_path / f"r{suffix}").write_text(texts[kind])
+    return tmp_path / f"r{suffix}", {} if kind.startswith("time") else {"fs_hz": FS}
+
+
+@pytest.mark.parametrize(
+    "kind, message",
+    [
+        ("truncated_npz", r"r.npz: unreadable or truncated .npz file"),
+        ("truncated_npy", r"r.npy: unreadable or truncated .npy file"),
+        ("truncated_wav", r"r.wav: unreadable or truncated WAV file"),
+        ("junk_wav", r"r.wav: unreadable or truncated WAV file"),
+        ("pickled_npz", r"r.npz: unreadable or truncated .npz file .*allow_pickle"),
+        ("wav_rate", r"r.wav: the file says fs = 1000 Hz but fs_hz=2000 was given"),
+        ("npz_rate", r"r.npz: the file says fs = 1000 Hz but fs_hz=1001 was given"),
+        ("empty", r"r.csv: empty file"),
+        ("blank", r"r.csv: empty file"),
+        ("header_only", r"r.csv: no samples \(a header line only\)"),
+        ("nan_csv", r"r.csv: line 3, column 'b': 'nan' is not a finite number"),
+        ("inf_txt", r"r.txt: line 3, column 1: '-Inf' is not a finite number"),
+        ("ragged_csv", r"r.csv: line 3: 1 fields, expected 2 \(the file is truncated\?\)"),
+        ("long_row", r"r.csv: line 2: 3 fields, expected 2"),
+        ("time_not_uniform", r"r.csv: time column 'time_s' is not uniformly increasing"),
+        ("time_decreasing", r"r.csv: time column 't' is not uniformly increasing"),
+    ],
+)
+def test_corrupt_truncated_non_finite_and_inconsistent_files(tmp_path, channels, kind, message):
+    path, kwargs = _bad_file(tmp_path, kind, channels)
+    with pytest.raises(ValueError, match=message):
+        read_recording(path, **kwargs)
+
+
+@pytest.mark.parametrize("fs_hz", [0, -5000.0, float("nan"), float("inf"), "fast"])
+def test_sampling_rate_must_be_positive_and_finite(tmp_path, channels, fs_hz):
+    path = write_csv(tmp_path / "rec.csv", channels)
+    with pytest.raises(ValueError, match="fs_hz must be a positive finite sampling rate in Hz"):
+        read_recording(path, fs_hz=fs_hz)
+    with pytest.raises(ValueError, match="fs_hz must be a positive finite sampling rate in Hz"):
+        import_recordings(path, "x", label_pattern="(?P<label>rec)", fs_hz=fs_hz, datasets_dir=tmp_path / "d")
+    assert not (tmp_path / "d").exists()
+
+
 def test_segmentation_counts_as_the_paper():
     # 36 s at 5120 Hz into 2 s records: 18 records of 10240 samples
     fs = 5120

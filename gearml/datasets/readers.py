@@ -25,6 +25,7 @@ import math
 import os
 import re
 import stat
+import warnings
 import zipfile
 import zlib
 from collections.abc import Sequence
@@ -343,14 +344,14 @@ def _parse_text(
     if not header:
         frame.columns = [f"ch{i}" for i in range(frame.shape[1])]
     frame.columns = [str(c).strip() for c in frame.columns]
+    if frame.shape[0] == 0:
+        raise InputError(f"{where}: no samples (a header line only)")
     numeric = all(pd.api.types.is_numeric_dtype(frame[c]) for c in frame.columns)
     if not numeric or not np.isfinite(frame.to_numpy(dtype=np.float64)).all():
         problem = _first_bad_line(
             _decode(data, where), delimiter, header, frame.shape[1], list(frame.columns) if named else None
         )
         raise InputError(f"{where}: {problem or 'non-numeric or non-finite values'}")
-    if frame.shape[0] == 0:
-        raise InputError(f"{where}: no samples (a header line only)")
     fs = None
     time_cols = [c for c in frame.columns if named and c in TIME_COLUMNS]
     if time_cols:
@@ -495,9 +496,14 @@ def _read_wav(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     import scipy.io.wavfile
 
     try:
-        rate, data = scipy.io.wavfile.read(path)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
+            rate, data = scipy.io.wavfile.read(path)
     except (ValueError, OSError, EOFError) as exc:
         raise InputError(f"{path}: unreadable or truncated WAV file ({exc})") from exc
+    early_end = [str(w.message) for w in caught if "prematurely" in str(w.message)]
+    if early_end:  # scipy returns the samples up to the end of a cut file, with only a warning
+        raise InputError(f"{path}: unreadable or truncated WAV file ({early_end[0]})")
     if np.issubdtype(data.dtype, np.integer):
         info = np.iinfo(data.dtype)
         if info.min == 0:  # unsigned 8-bit
