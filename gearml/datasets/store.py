@@ -6,8 +6,9 @@ A dataset is a folder ``datasets/<name>/`` holding
   record per chunk and gzip-compressed; attributes ``fs_hz`` on the file and on every channel,
   ``unit`` on every channel. Readable with plain h5py (``h5py.File(p)["sun2_accel"][:]``).
 - ``metadata.parquet``: one row per record, in the order of the signal rows.
-- ``manifest.json``: name, gearml version, config, seed, fs, channels, shape and SHA-256 checksums of
-  the two data files.
+- ``manifest.json``: name, format and gearml version, config, seed, fs, channels, ``tachometer_channel``
+  (a channel name or None), shape and SHA-256 checksums of the two data files; its presence with those
+  keys is what makes a folder a gearml dataset (:func:`is_dataset_dir`).
 
 Folders are written under a temporary name next to the target and renamed into place, so a reader
 never sees a half-written dataset. Only a folder that is a gearml dataset (:func:`is_dataset_dir`) is
