@@ -16,6 +16,7 @@ from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import Pipeline
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
+from gearml.features.conditioned import ConditionAwareFeatures
 from gearml.learning import (
     MODEL_NAMES,
     GroupedGridSearch,
@@ -36,9 +37,10 @@ ESTIMATORS = [
     RankingSelector(method="mutual_info", k=2),
     RankingSelector(method="change_percentage", k=2),
     RankingSelector(method="wrapper", k=2),
-    # the meta-estimator with a tiny estimator and grid; the checks pass arrays, so every row is its own
-    # group (inner="recording"); inner="load" needs a load index the checks cannot give (tests/test_train.py)
+    # the meta-estimator with a tiny estimator and grid; the checks pass no conditions, so every row is its
+    # own group (inner="recording"); inner="load" needs routed conditions (tests/test_experiment.py)
     GroupedGridSearch(KNeighborsClassifier(), {"n_neighbors": [1, 3]}, n_splits=2, random_state=0),
+    ConditionAwareFeatures(),
 ]
 
 

@@ -1,4 +1,5 @@
-"""Grouped splits, ordinal error and the evaluation result objects (gearml.learning.evaluation)."""
+"""Grouped splits, ordinal error, the reference records of the baseline mode and the evaluation of raw-record
+pipelines (gearml.learning.evaluation)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ from sklearn.dummy import DummyClassifier
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
+from gearml.features import FeatureExtractor
+from gearml.features.conditioned import ConditionAwareFeatures
 from gearml.learning.evaluation import (
     Split,
     accuracy_by_noise,
@@ -18,14 +21,28 @@ from gearml.learning.evaluation import (
     evaluate,
     example_problem,
     grouped_cv_splits,
-    leave_one_load_out_splits,
+    leave_one_group_out_splits,
     ordinal_mae,
+    reference_mask,
+    scheme_condition,
+    scheme_splits,
 )
+
+FS = 1024.0
 
 
 @pytest.fixture(scope="module")
 def problem():
     return example_problem(n_recordings_per_level=6, records_per_recording=5, n_levels=3, n_loads=3)
+
+
+def features(names=("kurtosis", "crest"), baseline="none", **kw):
+    """The feature step of a raw-record pipeline on the example's one channel."""
+    return ConditionAwareFeatures(FeatureExtractor(fs_hz=FS, features=list(names)), baseline=baseline, **kw)
+
+
+def lda(**kw):
+    return make_pipeline(features(**kw), StandardScaler(), LinearDiscriminantAnalysis())
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -52,7 +69,7 @@ def test_grouped_cv_lowers_folds_to_recordings_per_label():
 def test_leave_one_load_out(problem):
     _, meta = problem
     loads = meta["load_percent"].to_numpy()
-    splits = leave_one_load_out_splits(loads, meta["recording_id"])
+    splits = scheme_splits("leave_one_load_out", meta)
     assert [s.name for s in splits] == ["load=0", "load=20", "load=40"]
     for s in splits:
         assert np.unique(loads[s.test_index]).size == 1
@@ -68,7 +85,8 @@ def test_straddling_split_is_refused():
     ):
         check_disjoint_groups(bad, groups)
     with pytest.raises(ValueError, match=r"split 'bad': recordings \['a', 'b'\]"):
-        evaluate(DummyClassifier(), np.zeros((4, 1)), [0, 0, 1, 1], bad, scheme="x", groups=groups)
+        conditions = pd.DataFrame({"recording_id": groups})
+        evaluate(DummyClassifier(), np.zeros((4, 1)), [0, 0, 1, 1], bad, scheme="x", conditions=conditions)
     # one straddling recording among good ones is named alone; a record on both sides is named too
     mixed = [
         Split("ok", np.array([0, 1]), np.array([2, 3])),
@@ -81,12 +99,22 @@ def test_straddling_split_is_refused():
     check_disjoint_groups([Split("ok", np.array([0, 1]), np.array([2, 3]))], groups)  # no error
     # leave-one-load-out refuses a recording recorded at two loads (it would straddle)
     with pytest.raises(ValueError, match=r"split 'load=0': recordings \['a'\]"):
-        leave_one_load_out_splits(np.array([0, 50, 50, 50]), groups)
+        leave_one_group_out_splits(np.array([0, 50, 50, 50]), groups, name="load")
 
 
-def test_load_out_needs_two_loads():
-    with pytest.raises(ValueError, match="2 distinct loads"):
-        leave_one_load_out_splits(np.zeros(4), np.arange(4))
+def test_leave_one_out_needs_two_values_and_a_known_scheme(problem):
+    with pytest.raises(ValueError, match="2 distinct values"):
+        leave_one_group_out_splits(np.zeros(4), np.arange(4), name="load")
+    assert scheme_condition("leave_one_speed_out") == "speed"
+    assert scheme_condition("leave_one_load_class_out") == "load_class"
+    assert scheme_condition("grouped_cv") is None
+    with pytest.raises(ValueError, match="leave_one_<condition>_out"):
+        scheme_condition("kfold")
+    _, meta = problem
+    with pytest.raises(ValueError, match="condition 'speed'"):  # the example has no speed column values
+        scheme_splits("leave_one_speed_out", meta.assign(speed_rpm=np.nan))
+    by_run = scheme_splits("leave_one_run_out", meta)  # any metadata column: one split per run
+    assert [s.name for s in by_run] == [f"run={r}" for r in range(6)]
 
 
 def test_ordinal_mae_on_known_confusion():
@@ -110,25 +138,26 @@ def test_confusion_counts():
 def test_evaluate_metrics_and_result_objects(problem):
     X, meta = problem
     y = meta["damage_level"].to_numpy()
-    groups = meta["recording_id"].to_numpy()
-    splits = grouped_cv_splits(y, groups, n_splits=3)
-    model = make_pipeline(StandardScaler(), LinearDiscriminantAnalysis())
-    res = evaluate(model, X, y, splits, scheme="grouped_cv", class_names=["h", "d1", "d2"], groups=groups)
-    # features separate levels by ~1 std of noise 0.3: LDA is nearly perfect; a constant guess is 1/3
-    assert res.mean_accuracy > 0.9
+    splits = grouped_cv_splits(y, meta["recording_id"], n_splits=3)
+    res = evaluate(lda(), X, y, splits, scheme="grouped_cv", conditions=meta, class_names=["h", "d1", "d2"])
+    # kurtosis and crest of the bursts separate the levels: LDA is nearly perfect; a constant guess is 1/3
+    assert res.mean_accuracy > 0.9 and res.mode == "no_baseline"
     dummy = evaluate(DummyClassifier(strategy="most_frequent"), X, y, splits, scheme="grouped_cv")
     assert dummy.pooled_accuracy == pytest.approx(1 / 3)
     # balanced folds: the tie goes to level 0 for every record, MAE = (0 + 1 + 2) / 3 = 1 level
     assert dummy.mean_mae_levels == pytest.approx(1.0)
     assert dummy.confusion[:, 0].tolist() == [30, 30, 30]
+    assert dummy.recall.tolist() == [1.0, 0.0, 0.0]  # level 0 always right, the others never
     frame = res.to_dataframe()
     assert list(frame["fold"]) == ["fold0", "fold1", "fold2"]
     assert frame["n_test"].sum() == len(y)
     cm = res.confusion
     assert cm.sum() == len(y) and res.pooled_accuracy == pytest.approx(np.trace(cm) / len(y))
+    np.testing.assert_allclose(res.recall, np.diag(cm) / cm.sum(axis=1))
     m = res.metrics()
     assert m["grouped_cv_accuracy"] == pytest.approx(frame["accuracy"].mean())
     assert m["grouped_cv_fold1_accuracy"] == pytest.approx(frame["accuracy"].iloc[1])
+    assert m["grouped_cv_recall_d2"] == pytest.approx(res.recall[2])
     pred = res.predictions()
     assert pred["record"].tolist() == list(range(len(y)))
     assert np.allclose(pred[["p_h", "p_d1", "p_d2"]].sum(axis=1), 1.0)
@@ -136,12 +165,66 @@ def test_evaluate_metrics_and_result_objects(problem):
     assert fig.axes[0].get_xlabel() == "predicted"
 
 
+class _Spy(FeatureExtractor):
+    """A FeatureExtractor that records which records each fit saw (by their first sample)."""
+
+    seen: list = []
+
+    def fit(self, X, y=None, conditions=None):
+        _Spy.seen.append(set(np.round(np.asarray(X)[:, 0], 12)))
+        return super().fit(X, y, conditions=conditions)
+
+
+def test_every_fold_refits_the_features_on_its_own_training_records(problem):
+    X, meta = problem
+    y = meta["damage_level"].to_numpy()
+    splits = scheme_splits("leave_one_load_out", meta)
+    _Spy.seen = []
+    spy = _Spy(fs_hz=FS, features=["kurtosis", "crest"])
+    pipe = make_pipeline(ConditionAwareFeatures(spy), StandardScaler(), LinearDiscriminantAnalysis())
+    evaluate(pipe, X, y, splits, scheme="leave_one_load_out", conditions=meta)
+    assert len(_Spy.seen) == len(splits)
+    for seen, split in zip(_Spy.seen, splits, strict=True):
+        assert seen == set(np.round(X[split.train_index, 0], 12))  # never a record of the held-out load
+
+
+def test_reference_mask_takes_the_first_half_of_every_healthy_recording(problem):
+    _, meta = problem
+    mask = reference_mask(meta)
+    healthy = meta["damage_level"] == 0
+    assert not mask[~healthy.to_numpy()].any()  # only healthy records are references
+    for _, rows in meta[healthy].groupby("recording_id"):
+        assert mask[rows.index].tolist() == [True, True, True, False, False]  # 3 of 5 in time, 2 scored
+    with pytest.raises(ValueError, match="fraction"):
+        reference_mask(meta, fraction=1.0)
+
+
+def test_baseline_mode_references_are_never_scored_and_damaged_test_records_never_fitted(problem):
+    X, meta = problem
+    y = meta["damage_level"].to_numpy()
+    mask = reference_mask(meta)
+    splits = scheme_splits("leave_one_load_out", meta)
+    res = evaluate(
+        lda(baseline="change"), X, y, splits, scheme="leave_one_load_out", conditions=meta, reference=mask
+    )
+    assert res.mode == "baseline" and res.to_dataframe()["mode"].eq("baseline").all()
+    scored = np.concatenate([f.test_index for f in res.folds])
+    assert not mask[scored].any() and len(scored) == (~mask).sum()
+    for fold, split in zip(res.folds, splits, strict=True):
+        fitted = fold.model.named_steps["conditionawarefeatures"]
+        assert fitted.n_reference_records_ == mask[split.train_index].sum()  # the train side's references
+    # against each load's own healthy reference the change features carry over across loads
+    assert res.mean_accuracy > 0.9
+    with pytest.raises(ValueError, match="boolean mask"):
+        evaluate(lda(baseline="change"), X, y, splits, scheme="x", reference=mask)
+
+
 def test_accuracy_by_noise():
     # records at 0 and 20 dB carry exactly that noise (example_problem): the 0 dB ones bury the bursts
     X, meta = example_problem(n_recordings_per_level=6, records_per_recording=4, snr_db=(0.0, 20.0))
     y = meta["damage_level"].to_numpy()
     splits = grouped_cv_splits(y, meta["recording_id"], n_splits=3)
-    res = evaluate(make_pipeline(StandardScaler(), LinearDiscriminantAnalysis()), X, y, splits, scheme="cv")
+    res = evaluate(lda(), X, y, splits, scheme="cv", conditions=meta)
     curve = accuracy_by_noise(res, meta["snr_db"])
     table = curve.to_dataframe()
     assert table["snr_db"].tolist() == [0.0, 20.0]
@@ -172,10 +255,10 @@ def test_example_problem_records_carry_their_labelled_snr():
         np.testing.assert_allclose(measured, snr, atol=0.6)
     X, meta = example_problem(n_recordings_per_level=2, records_per_recording=3, n_loads=2)
     assert meta["snr_db"].tolist() == [10.0, 20.0, 10.0] * 6
-    assert list(X.columns) == ["ch__kurtosis", "ch__crest", "ch__noise"]
+    assert X.shape == (18, 1024)
     # kurtosis of a healthy record (tone + 10-20 dB Gaussian noise) lies between a sine's 1.5 and 3
-    healthy = X["ch__kurtosis"][meta["damage_level"] == 0]
-    assert healthy.between(1.5, 3.0).all()
+    kurtosis = FeatureExtractor(fs_hz=FS, features=["kurtosis"]).fit_transform(X)[:, 0]
+    assert ((kurtosis[meta["damage_level"] == 0] > 1.5) & (kurtosis[meta["damage_level"] == 0] < 3.0)).all()
     assert meta.groupby("recording_id")["load_percent"].nunique().eq(1).all()
     assert sorted(meta["load_percent"].unique()) == [0.0, 20.0]
 
@@ -186,14 +269,22 @@ def test_ranking_scores_and_stability(problem):
     X, meta = problem
     y = meta["damage_level"].to_numpy()
     splits = grouped_cv_splits(y, meta["recording_id"], n_splits=3)
-    model = make_pipeline(RankingSelector(method="fisher", k=2), LinearDiscriminantAnalysis())
-    res = evaluate(model, X, y, splits, scheme="cv")
+    model = make_pipeline(
+        features(("kurtosis", "crest", "mean_frequency")),
+        RankingSelector(method="fisher", k=2),
+        LinearDiscriminantAnalysis(),
+    )
+    res = evaluate(model, X, y, splits, scheme="cv", conditions=meta)
     ranks = res.feature_ranks()
-    assert isinstance(ranks, pd.DataFrame) and list(ranks.columns) == list(X.columns)
-    assert (ranks["ch__noise"] == 3).all()  # the pure-noise feature is last in every fold
+    assert isinstance(ranks, pd.DataFrame)
+    assert list(ranks.columns) == [
+        "ch0__kurtosis",
+        "ch0__crest",
+        "ch0__mean_frequency",
+    ]  # named by the step before
     stability = res.ranking_stability()
     assert 0.0 < stability["kendall_w"] <= 1.0
-    assert stability["spearman"] >= 0.5
+    assert res.plot_ranking() is not None
 
 
 def test_noise_robustness_accuracy_falls_with_added_noise():
@@ -217,14 +308,19 @@ def test_noise_robustness_accuracy_falls_with_added_noise():
         add_white_noise(X, 3, 10.0, np.random.default_rng(0))
     with pytest.raises(ValueError, match="snr_db"):
         add_white_noise(X, 2, float("nan"), np.random.default_rng(0))
-    fe = FeatureExtractor(fs_hz=1024.0, n_channels=2, channel_names=list(signals)).fit(X)
-    splits = leave_one_load_out_splits(meta["load_percent"], meta["recording_id"])
-    model = make_pipeline(StandardScaler(), LinearDiscriminantAnalysis())
-    curve = noise_robustness(model, X, y, splits, fe, [20.0, 0.0], scheme="lolo", n_channels=2)
+    pipe = make_pipeline(
+        ConditionAwareFeatures(FeatureExtractor(fs_hz=1024.0, n_channels=2, channel_names=list(signals))),
+        StandardScaler(),
+        LinearDiscriminantAnalysis(),
+    )
+    splits = scheme_splits("leave_one_load_out", meta)
+    clean = evaluate(pipe, X, y, splits, scheme="lolo", conditions=meta)
+    curve = noise_robustness(clean, X, y, [20.0, 0.0], n_channels=2, conditions=meta)
     table = curve.to_dataframe()
     assert np.isinf(table["snr_db"].iloc[0]) and table["n_records"].tolist() == [len(y)] * 3
-    clean = evaluate(model, pd.DataFrame(fe.transform(X)), y, splits, scheme="lolo").pooled_accuracy
-    assert table["accuracy"].iloc[0] == pytest.approx(clean)  # no added noise = the plain evaluation
+    assert table["accuracy"].iloc[0] == pytest.approx(
+        clean.pooled_accuracy
+    )  # no added noise = the evaluation
     assert table["accuracy"].iloc[2] < table["accuracy"].iloc[0] - 0.2  # 0 dB buries the bursts
     assert set(curve.metrics()) == {
         "lolo_added_noise_accuracy_snr_clean",

@@ -20,8 +20,9 @@ import urllib.request
 import pytest
 
 from gearml.datasets.examples import example_dataset
-from gearml.tracking.examples import example_config
-from gearml.train import config_from_dict, train
+from gearml.learning.experiment import example_config
+from gearml.learning.experiment import config_from_dict
+from gearml.tracking.runs import train
 
 START_TIMEOUT_S = 120
 
@@ -53,7 +54,7 @@ def server(tmp_path_factory):
     uri = f"sqlite:///{root / 'mlruns' / 'mlflow.db'}"
     raw = example_config(models=("lda",), name="gearml-server-test")
     raw["evaluation"] = {"schemes": ["grouped_cv"], "cv_folds": 3}
-    result = train(config_from_dict(raw), tracking_uri=uri, datasets_dir=root / "datasets", progress=False)
+    _, result = train(config_from_dict(raw), tracking_uri=uri, datasets_dir=root / "datasets", progress=False)
     port = _free_port()
     log = open(root / "server.log", "w")  # noqa: SIM115 - closed below
     proc = subprocess.Popen(

@@ -1,7 +1,120 @@
-"""``gearml train``: the same as ``python -m gearml.train`` (see :mod:`gearml.train`)."""
+"""``gearml train`` / ``python -m gearml.train``: run an experiment and log every model to MLflow.
+
+With no arguments runs ``experiments/default.toml`` on the default simulated dataset (generated into
+``datasets/default/`` on first use, reused afterwards), one MLflow run per model in
+``mlruns/mlflow.db`` (``--tracking-uri`` or ``MLFLOW_TRACKING_URI`` to change it); the best run's model
+is registered with the alias ``champion``. Prints one line per model and the champion, or with
+``--json`` one JSON object per run (model, run id, mode, metrics by scheme, champion flag).
+"""
 
 from __future__ import annotations
 
-from gearml.train import configure_parser, run
+import argparse
+import json
+import sys
 
-__all__ = ["configure_parser", "run"]
+from gearml.learning.experiment import DEFAULT_CONFIG
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config", default=str(DEFAULT_CONFIG), help="experiment TOML (default: experiments/default.toml)"
+    )
+    parser.add_argument(
+        "--tracking-uri",
+        default=None,
+        help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlruns/mlflow.db)",
+    )
+    parser.add_argument("--datasets-dir", default=None, help="folder of the datasets (default: ./datasets)")
+    parser.add_argument(
+        "--data",
+        default=None,
+        help="recordings folder for an importing experiment (replaces [dataset.import] path)",
+    )
+    parser.add_argument("--gearbox", default=None, help="gearbox file (replaces [features] gearbox)")
+    parser.add_argument("--models", nargs="+", default=None, help="train only these models (run names)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="processes generating a dataset (default: all cores)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--json", action="store_true", help="print one JSON object per run on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    import logging
+
+    from gearml.learning.experiment import load_experiment, with_gearbox
+    from gearml.tracking.runs import train
+
+    logging.getLogger("mlflow").setLevel(logging.ERROR)  # notices a user cannot act on
+    config = load_experiment(args.config)
+    if args.gearbox is not None:
+        config = with_gearbox(config, args.gearbox)
+
+    def on_run(model, run):
+        if not args.json and args.no_progress:
+            print(f"{model.label}: {_scores(config, model)} (run {run.run_id})", file=sys.stderr)
+
+    result, tracked = train(
+        config,
+        tracking_uri=args.tracking_uri,
+        datasets_dir=args.datasets_dir,
+        data_dir=args.data,
+        models=args.models,
+        workers=args.workers,
+        progress=not args.no_progress,
+        on_run=on_run,
+    )
+    if args.json:
+        for model in result.models:
+            print(json.dumps(run_record(result, model, tracked)))
+    else:
+        print_summary(result, tracked)
+    return 0
+
+
+def _scores(config, model) -> str:
+    m = model.metrics()
+    return ", ".join(f"{s} {m.get(f'{s}_accuracy', float('nan')):.3f}" for s in config.evaluation.schemes)
+
+
+def run_record(result, model, tracked) -> dict:
+    """The ``--json`` object of one run."""
+    run = tracked.run_of(model.label)
+    metrics = {}
+    for scheme, evaluation in model.evaluations.items():
+        metrics[scheme] = {
+            "accuracy": evaluation.mean_accuracy,
+            "mae_levels": evaluation.mean_mae_levels,
+            "recall": dict(zip(evaluation.class_names, map(float, evaluation.recall), strict=True)),
+            "folds": {f.name: {"accuracy": f.accuracy, "mae_levels": f.mae_levels} for f in evaluation.folds},
+        }
+    return {
+        "experiment": result.config.name,
+        "model": model.label,
+        "run_id": run.run_id,
+        "model_uri": run.model_uri,
+        "mode": model.mode,
+        "metrics": metrics,
+        "seconds": model.seconds,
+        "champion": tracked.champion is not None and tracked.champion.run_id == run.run_id,
+    }
+
+
+def print_summary(result, tracked, file=None) -> None:
+    import pandas as pd
+
+    file = file or sys.stdout
+    frame = result.to_dataframe()
+    frame.insert(1, "run_id", [tracked.run_of(m).run_id for m in frame["model"]])
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(frame.to_string(index=False, float_format=lambda v: f"{v:.3f}"), file=file)
+    champion = result.champion
+    accuracy = champion.metrics().get(f"{result.primary}_accuracy", float("nan"))
+    print(
+        f"\nchampion: {champion.label} (run {tracked.champion.run_id}), {result.primary} accuracy "
+        f"{accuracy:.3f}; "
+        f"registered as models:/{tracked.registered_model}@champion (version {tracked.registered_version})\n"
+        f"experiment {result.config.name!r} in {tracked.tracking_uri}; {result.seconds:.0f} s",
+        file=file,
+    )

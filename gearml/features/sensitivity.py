@@ -25,7 +25,7 @@ __all__ = [
 ]
 
 #: Metadata columns that define an operating condition (the healthy baseline is taken per condition).
-CONDITION_COLUMNS = ("load_nm", "load_percent", "speed_rpm", "snr_db")
+CONDITION_COLUMNS = ("load_nm", "load_percent", "load_class", "speed_rpm", "snr_db")
 #: The four indicators of the paper's Fig. 11.
 FIG11_FEATURES = ("kurtosis", "crest", "clearance", "impulse")
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
+
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin
@@ -57,7 +60,16 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     normalised by the mean residual/envelope variance of the records seen by ``fit`` (fit on
     healthy records for Decker's NA4*). ``on_invalid``: ``"raise"`` (NaN/inf records raise
     ``ValueError`` naming them) or ``"nan"`` (NaN rows with a ``FeatureWarning``).
+
+    Metadata routing: ``fit`` and ``transform`` accept ``conditions`` (a DataFrame, one row per record:
+    the operating condition, e.g. ``speed_rpm``) for gear-synchronous features; the paper's indicators
+    do not use it. ``fit(X, y)`` takes the NA4*/NB4* baseline from the healthy records (``y == min(y)``;
+    all records without ``y``). ``cache``: remember each record's stateless features (keyed by the
+    record's bytes and the parameters), so cross-validation computes every record once.
     """
+
+    __metadata_request__fit = {"conditions": True}
+    __metadata_request__transform = {"conditions": True}
 
     def __init__(
         self,
@@ -74,6 +86,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         gear: GearSpec | dict | str | None = None,
         on_invalid: str = "raise",
         chunk_size: int = 256,
+        cache: bool = True,
     ):
         self.fs_hz = fs_hz
         self.n_channels = n_channels
@@ -88,6 +101,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         self.gear = gear
         self.on_invalid = on_invalid
         self.chunk_size = chunk_size
+        self.cache = cache
 
     # -- helpers ---------------------------------------------------------------------------------
     def _conventions(self) -> IndicatorConventions:
@@ -147,9 +161,15 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         raise ValueError(f"gear must be a GearSpec, a dict of its fields or 'paper_sun2[@rpm]', got {g!r}")
 
     # -- sklearn API -----------------------------------------------------------------------------
-    def fit(self, X, y=None):
-        """Check the parameters, learn the layout (and the NA4*/NB4* baseline); returns self."""
+    def fit(self, X, y=None, conditions=None):
+        """Check the parameters, learn the layout (and the NA4*/NB4* baseline of the healthy records,
+        ``y == min(y)``); returns self."""
         X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=1)
+        if y is not None:
+            y = np.asarray(y)
+            if len(y) != len(X):
+                raise ValueError(f"X has {len(X)} records but y has {len(y)}")
+            X = X[y == np.min(y)]
         if not np.isfinite(self.fs_hz) or self.fs_hz <= 0:
             raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {self.fs_hz!r}")
         self._conventions()
@@ -175,10 +195,37 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             ]
         return self
 
-    def transform(self, X):
+    def fit_transform(self, X, y=None, conditions=None):
+        return self.fit(X, y, conditions=conditions).transform(X, conditions=conditions)
+
+    def transform(self, X, conditions=None):
         """Indicators of every record: (n_records, n_channels * n_features) float64."""
         check_is_fitted(self, "feature_names_out_")
         X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
+        if not self.cache or len(X) == 0:
+            return self._compute(X)
+        key = self._cache_key()
+        digests = [(key, hashlib.blake2b(row.tobytes(), digest_size=16).digest()) for row in X]
+        out = np.empty((len(X), len(self.feature_names_out_)))
+        missing = []
+        for i, d in enumerate(digests):
+            if d in _MEMO:
+                out[i] = _MEMO.get(d)
+            else:
+                missing.append(i)
+        if missing:
+            out[missing] = self._compute(X[missing])
+            for i in missing:
+                _MEMO.put(digests[i], out[i].copy())
+        return out
+
+    def _cache_key(self) -> tuple:
+        base = self.baseline_variances_
+        base = None if base is None else tuple(tuple(float(v) for v in b) for b in base)
+        params = {k: v for k, v in self.get_params().items() if k not in ("cache", "chunk_size")}
+        return (repr(sorted(params.items(), key=lambda kv: kv[0])), self.n_features_in_, base)
+
+    def _compute(self, X) -> np.ndarray:
         names, paper, classical = self._split_features()
         out = []
         for i, block in enumerate(self._split(X)):
@@ -256,3 +303,30 @@ def feature_frame(dataset, channels=None, features="paper", *, gear=None, **conv
         )
         feats = pd.DataFrame(ext.fit_transform(X), columns=ext.get_feature_names_out())
     return pd.concat([feats, meta], axis=1)
+
+
+class _FeatureMemo:
+    """Bounded memo of per-record feature rows, shared by the extractors of one process (a record's
+    features depend only on its samples and the extractor's parameters, so folds and grid candidates
+    reuse them). Oldest entries are dropped beyond ``max_rows``."""
+
+    def __init__(self, max_rows: int = 200_000):
+        self.max_rows = max_rows
+        self._rows: OrderedDict = OrderedDict()
+
+    def __contains__(self, key) -> bool:
+        return key in self._rows
+
+    def get(self, key) -> np.ndarray:
+        return self._rows[key]
+
+    def put(self, key, row: np.ndarray) -> None:
+        self._rows[key] = row
+        while len(self._rows) > self.max_rows:
+            self._rows.popitem(last=False)
+
+    def clear(self) -> None:
+        self._rows.clear()
+
+
+_MEMO = _FeatureMemo()

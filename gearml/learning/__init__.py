@@ -1,42 +1,40 @@
-"""learning stage of the gearml pipeline: feature ranking, kernel Fisher discriminant, torch MLP, baselines.
+"""learning stage of the gearml pipeline: feature ranking, kernel Fisher discriminant, torch MLP, baselines,
+evaluation on raw records and the experiment runner.
 
-Evaluation (grouped splits, metrics) lives in :mod:`gearml.learning.evaluation`.
+Names are imported lazily, so importing :mod:`gearml.learning` (or the experiment schema) does not load
+torch; :class:`TorchMLPClassifier` loads it on first use.
 """
 
-from .baselines import (
-    MODEL_NAMES,
-    TUNING_GRIDS,
-    GroupedGridSearch,
-    describe_models,
-    make_model,
-    make_tuned_model,
-)
-from .kfda import KernelFisherDiscriminant
-from .mlp import TorchMLPClassifier
-from .ranking import (
-    FeatureRanking,
-    RankingSelector,
-    change_percentage_score,
-    fisher_score,
-    kendall_w,
-    mean_pairwise_spearman,
-    rank_features,
-)
+from __future__ import annotations
 
-__all__ = [
-    "MODEL_NAMES",
-    "TUNING_GRIDS",
-    "FeatureRanking",
-    "GroupedGridSearch",
-    "KernelFisherDiscriminant",
-    "RankingSelector",
-    "TorchMLPClassifier",
-    "change_percentage_score",
-    "describe_models",
-    "fisher_score",
-    "kendall_w",
-    "make_model",
-    "make_tuned_model",
-    "mean_pairwise_spearman",
-    "rank_features",
-]
+import importlib
+
+_LAZY = {
+    "MODEL_NAMES": "gearml.learning.baselines",
+    "TUNING_GRIDS": "gearml.learning.baselines",
+    "GroupedGridSearch": "gearml.learning.baselines",
+    "describe_models": "gearml.learning.baselines",
+    "make_model": "gearml.learning.baselines",
+    "make_tuned_model": "gearml.learning.baselines",
+    "KernelFisherDiscriminant": "gearml.learning.kfda",
+    "TorchMLPClassifier": "gearml.learning.mlp",
+    "FeatureRanking": "gearml.learning.ranking",
+    "RankingSelector": "gearml.learning.ranking",
+    "change_percentage_score": "gearml.learning.ranking",
+    "fisher_score": "gearml.learning.ranking",
+    "kendall_w": "gearml.learning.ranking",
+    "mean_pairwise_spearman": "gearml.learning.ranking",
+    "rank_features": "gearml.learning.ranking",
+    "ExperimentConfig": "gearml.learning.experiment",
+    "ExperimentResult": "gearml.learning.experiment",
+    "load_experiment": "gearml.learning.experiment",
+    "run_experiment": "gearml.learning.experiment",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'gearml.learning' has no attribute {name!r}")

@@ -12,8 +12,8 @@ Every classifier has ``predict_proba``.
 
 ``make_tuned_model(name, ...)`` wraps such a pipeline (selector included) in :class:`GroupedGridSearch`:
 its hyper-parameters (``TUNING_GRIDS[name]``) are chosen inside every ``fit`` by an inner cross-validation
-grouped by recording (``inner="recording"``) or leaving one load out (``inner="load"``, mirroring an outer
-leave-one-load-out), so an outer evaluation never sees its own test folds during the choice.
+grouped by recording (``inner="recording"``) or leaving one condition out (e.g. ``inner="load"``, mirroring
+an outer leave-one-load-out), so an outer evaluation never sees its own test folds during the choice.
 """
 
 from __future__ import annotations
@@ -23,21 +23,24 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from sklearn import config_context
 from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.calibration import CalibratedClassifierCV
 from sklearn.decomposition import KernelPCA
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.ensemble import RandomForestClassifier
-from sklearn.model_selection import GridSearchCV, LeaveOneGroupOut, StratifiedGroupKFold
+from sklearn.model_selection import LeaveOneGroupOut, ParameterGrid, StratifiedGroupKFold
 from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
+from sklearn.utils.metadata_routing import get_routing_for_object
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, check_X_y
 
+from gearml.datasets.metadata import condition_column
+
 from .kfda import KernelFisherDiscriminant
-from .mlp import TorchMLPClassifier
 
 
 def _lda(random_state):
@@ -72,6 +75,8 @@ def _kfda(random_state):
 
 
 def _mlp(random_state):
+    from .mlp import TorchMLPClassifier  # torch loads only when an MLP is built
+
     # one torch thread: networks this small gain nothing from intra-op threads, and two threads
     # contending with other work on 2 cores ran ~25x slower (CPU time, side by side on the same fit)
     return [("clf", TorchMLPClassifier(n_threads=1, random_state=random_state))]
@@ -96,14 +101,17 @@ def describe_models() -> dict[str, str]:
     return {name: entry[2] for name, entry in _REGISTRY.items()}
 
 
-def make_model(name: str, *, selector=None, random_state=None, **params) -> Pipeline:
+def make_model(name: str, *, features=None, selector=None, random_state=None, **params) -> Pipeline:
     """Build the named pipeline (one of ``MODEL_NAMES``).
 
     Parameters
     ----------
     name : model name, see ``MODEL_NAMES`` / ``describe_models()``.
-    selector : optional transformer (e.g. ``RankingSelector(method="fisher", k=6)``) put first as step
-        ``"select"``.
+    features : optional first step ``"features"`` turning raw records into features (a
+        ``gearml.features.ConditionAwareFeatures`` or ``FeatureExtractor``): the pipeline then takes raw
+        records, which is what gearml evaluates and exports.
+    selector : optional transformer (e.g. ``RankingSelector(method="fisher", k=6)``) put before the
+        model's steps as step ``"select"``.
     random_state : seeds every step that takes one (SVC, forest, KernelPCA, KFDA's Nyström, MLP).
     **params : plain names go to the model's main step (``C=3`` for svm goes to the SVC,
         ``n_components=10`` for kpca_lda to the KernelPCA, ``reg=1e-2`` for kfda to the KFDA);
@@ -115,6 +123,8 @@ def make_model(name: str, *, selector=None, random_state=None, **params) -> Pipe
     steps = factory(random_state)
     if selector is not None:
         steps = [("select", selector), *steps]
+    if features is not None:
+        steps = [("features", features), *steps]
     pipeline = Pipeline(steps)
     routed = {(key if "__" in key else f"{prefix}__{key}"): value for key, value in params.items()}
     valid = pipeline.get_params(deep=True)
@@ -138,46 +148,64 @@ TUNING_GRIDS: dict[str, dict[str, list]] = {
 }
 
 
-INNER_SCHEMES: tuple[str, ...] = ("recording", "load")
+INNER_SCHEMES_HELP = (
+    "'recording' (grouped k-fold by recording) or a condition to leave out one value at a time "
+    "('load', 'speed', 'run' or a metadata column)"
+)
 
 
-def _index_level(index: pd.Index, name: str) -> np.ndarray | None:
-    """Values of the level ``name`` of ``index`` (a MultiIndex level, or a plain index of that name)."""
-    if isinstance(index, pd.MultiIndex):
-        return np.asarray(index.get_level_values(name)) if name in index.names else None
-    return np.asarray(index) if index.name == name else None
+def routed_kwargs(
+    conditions=None, reference=None, index=None, *, estimator=None, method: str = "fit"
+) -> dict:
+    """Metadata for a routed ``method`` call: ``conditions`` (rows ``index`` of it, if given) and the
+    ``reference`` (never sliced: it is the machine's healthy records), each only when given and, with
+    ``estimator``, only when the estimator consumes it (scikit-learn metadata routing)."""
+    out = {}
+    if conditions is not None:
+        out["conditions"] = conditions if index is None else conditions.iloc[index]
+    if reference is not None:
+        out["reference"] = reference
+    if estimator is not None and out:
+        consumed = get_routing_for_object(estimator).consumes(method, list(out))
+        out = {k: v for k, v in out.items() if k in consumed}
+    return out
 
 
 class GroupedGridSearch(ClassifierMixin, BaseEstimator):
     """Exhaustive grid search by an inner grouped cross-validation inside ``fit`` (nested CV when the
-    search itself is evaluated), refit on all of ``X`` with the best candidate.
+    search itself is evaluated), refit on all of ``X`` with the best candidate (highest mean inner
+    accuracy, the first in grid order on ties).
 
-    Groups are read from the index of a ``DataFrame`` ``X``, so ``fit(X, y)`` takes no ``groups`` argument.
-    ``gearml.train`` indexes the feature table by a ``MultiIndex`` (``recording_id``, ``load``).
+    Groups come from ``conditions`` (scikit-learn metadata routing; a DataFrame with one row per record),
+    so an outer evaluation's recordings and conditions decide the inner folds too:
 
-    - ``inner="recording"``: ``StratifiedGroupKFold`` grouped by recording, so the records of one recording
-      are never split between inner train and validation folds. The groups are the ``recording_id`` level
-      of a ``MultiIndex``, or a plain (non-``Range``) index itself. Without such an index (an array, or a
-      ``RangeIndex``) every row is its own group (``grouped_ = False``).
-    - ``inner="load"``: inner leave-one-load-out over the loads of ``X`` (the ``load`` level of a
-      ``MultiIndex``, or a plain index named ``load``), one fold per load, which mirrors an outer
-      leave-one-load-out evaluation. A recording has one load, so recordings are never split either (checked
-      when a ``recording_id`` level is present). Needs at least 2 loads; ``n_splits`` is not used.
+    - ``inner="recording"``: ``StratifiedGroupKFold`` grouped by ``conditions["recording_id"]``, so the
+      records of one recording are never split between inner train and validation folds; without
+      ``conditions`` every row is its own group (``grouped_ = False``).
+    - any other ``inner`` (``"load"``, ``"speed"``, ``"run"`` or a metadata column): leave one value of
+      that condition out at a time, which mirrors an outer leave-one-condition-out evaluation; a
+      recording never spans two values (checked). Needs ``conditions`` with at least 2 values.
+
+    ``conditions`` rows and the ``reference`` (healthy records for the baseline mode) are passed on to
+    the candidates' ``fit`` and ``predict`` (the reference whole: it holds every condition's references).
 
     Parameters
     ----------
-    estimator : classifier (e.g. a ``make_model`` pipeline, selector included).
-    param_grid : dict of parameter name -> candidate list (``GridSearchCV`` form).
-    n_splits : inner folds for ``inner="recording"`` (``StratifiedGroupKFold``), reduced to the smallest
-        number of groups of a class (at least 2).
+    estimator : classifier (e.g. a gearml pipeline, features and selector included).
+    param_grid : dict of parameter name -> candidate list.
+    n_splits : inner folds for ``inner="recording"``, reduced to the smallest number of groups of a class.
     random_state : shuffling of the inner folds (``inner="recording"``).
-    inner : ``"recording"`` (default) or ``"load"``, see above.
+    inner : see above.
 
     Attributes
     ----------
-    best_params_, best_score_ (mean inner accuracy), best_estimator_, cv_results_, classes_,
-    n_splits_ (inner folds used), grouped_ (groups came from the index).
+    best_params_, best_score_ (mean inner accuracy), best_estimator_, cv_results_ (``params``,
+    ``mean_test_score``, ``std_test_score``, ``split_test_scores``), classes_, n_splits_, grouped_.
     """
+
+    __metadata_request__fit = {"conditions": True, "reference": True}
+    __metadata_request__predict = {"conditions": True, "reference": True}
+    __metadata_request__predict_proba = {"conditions": True, "reference": True}
 
     def __init__(self, estimator, param_grid, n_splits: int = 3, random_state=None, inner: str = "recording"):
         self.estimator = estimator
@@ -186,95 +214,93 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
         self.inner = inner
 
-    def _groups(self, X, y):
-        index = X.index if isinstance(X, pd.DataFrame) else None
-        if self.inner == "load":
-            loads = None if index is None else _index_level(index, "load")
-            if loads is None:
-                raise ValueError(
-                    "inner='load' needs X as a DataFrame indexed by load (a MultiIndex level 'load', or an "
-                    "index named 'load'); gearml.train indexes the feature table by (recording_id, load)"
-                )
-            recordings = _index_level(index, "recording_id")
-            if recordings is not None:
-                per_recording = pd.Series(loads).groupby(recordings).nunique()
-                if (per_recording > 1).any():
-                    raise ValueError(
-                        f"inner='load': recordings {per_recording.index[per_recording > 1].tolist()[:5]} "
-                        "have more than one load"
-                    )
-            n_loads = len(pd.unique(loads))
-            if n_loads < 2:
-                raise ValueError(f"inner='load' needs at least 2 loads in X, got {n_loads}")
-            return loads, LeaveOneGroupOut(), n_loads, True
-        if index is not None and isinstance(index, pd.MultiIndex):
-            groups = _index_level(index, "recording_id")
-            if groups is None:
-                raise ValueError(
-                    "inner='recording' with a MultiIndex needs a level 'recording_id', "
-                    f"got {list(index.names)}"
-                )
-            grouped = True
-        else:
-            grouped = index is not None and not isinstance(index, pd.RangeIndex)
-            groups = np.asarray(index) if grouped else np.arange(len(y))
+    def _splits(self, X, y, conditions) -> tuple[list, bool]:
+        if not isinstance(self.inner, str) or not self.inner:
+            raise ValueError(f"inner must be {INNER_SCHEMES_HELP}, got {self.inner!r}")
+        if self.inner != "recording":
+            if conditions is None:
+                raise ValueError(f"inner={self.inner!r} needs conditions (metadata routing) to leave one out")
+            column = condition_column(conditions, self.inner)
+            values = conditions[column].astype(str).to_numpy()
+            if "recording_id" in conditions:
+                per_recording = pd.Series(values).groupby(conditions["recording_id"].to_numpy()).nunique()
+                spanning = per_recording.index[per_recording > 1].tolist()
+                if spanning:
+                    raise ValueError(f"inner={self.inner!r}: recordings {spanning[:5]} span several {column}")
+            if len(np.unique(values)) < 2:
+                raise ValueError(f"inner={self.inner!r} needs at least 2 values of {column}, got 1")
+            return list(LeaveOneGroupOut().split(X, y, values)), True
+        grouped = conditions is not None and "recording_id" in conditions
+        groups = conditions["recording_id"].astype(str).to_numpy() if grouped else np.arange(len(y))
         groups_per_class = pd.Series(groups).groupby(y).nunique().min()
         n_splits = int(min(self.n_splits, groups_per_class))
         if n_splits < 2:
             raise ValueError("GroupedGridSearch needs at least 2 groups (recordings) of every class")
         splitter = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=self.random_state)
-        return groups, splitter, n_splits, grouped
+        return list(splitter.split(X, y, groups)), grouped
 
-    def fit(self, X, y):
+    def fit(self, X, y, conditions=None, reference=None):
         if not isinstance(self.n_splits, int | np.integer) or self.n_splits < 2:
             raise ValueError(f"n_splits must be an int >= 2, got {self.n_splits!r}")
-        if self.inner not in INNER_SCHEMES:
-            raise ValueError(f"inner must be one of {INNER_SCHEMES}, got {self.inner!r}")
         if not isinstance(self.param_grid, Mapping) or not self.param_grid:
             raise TypeError(f"param_grid must be a non-empty dict of candidate lists, got {self.param_grid}")
-        # validation only (sparse input refused, y raveled, lengths equal): a DataFrame goes on as is, its
-        # index holds the groups; finiteness and dtypes are left to the estimator
-        X_checked, y = check_X_y(X, y, accept_sparse=False, dtype=None, ensure_all_finite=False)
-        if not isinstance(X, pd.DataFrame):
-            X = X_checked
+        # validation only (sparse refused, y raveled, lengths equal); finiteness and dtypes are left to
+        # the estimator, which may take raw records
+        X, y = check_X_y(X, y, accept_sparse=False, dtype=None, ensure_all_finite=False)
         check_classification_targets(y)  # "Unknown label type" for continuous / object-number targets
         if len(np.unique(y)) < 2:
             raise ValueError(f"GroupedGridSearch needs at least 2 classes, got 1 class ({np.unique(y)})")
-        groups, splitter, n_splits, grouped = self._groups(X, y)
-        search = GridSearchCV(
-            clone(self.estimator),
-            self.param_grid,
-            scoring="accuracy",
-            cv=splitter,
-            refit=True,
-            n_jobs=1,
-            error_score="raise",
-        )
-        search.fit(X, y, groups=groups)
-        self.best_params_ = search.best_params_
-        self.best_score_ = float(search.best_score_)
-        self.best_estimator_ = search.best_estimator_
-        self.cv_results_ = search.cv_results_
+        if conditions is not None and len(conditions) != len(y):
+            raise ValueError(f"conditions have {len(conditions)} rows for {len(y)} records")
+        splits, grouped = self._splits(X, y, conditions)
+        candidates = list(ParameterGrid(self.param_grid))
+        scores = np.zeros((len(candidates), len(splits)))
+        with config_context(enable_metadata_routing=True):
+            for c, params in enumerate(candidates):
+                for s, (train, test) in enumerate(splits):
+                    model = clone(self.estimator).set_params(**params)
+                    model.fit(
+                        X[train], y[train], **routed_kwargs(conditions, reference, train, estimator=model)
+                    )
+                    kwargs = routed_kwargs(conditions, reference, test, estimator=model, method="predict")
+                    pred = model.predict(X[test], **kwargs)
+                    scores[c, s] = float(np.mean(pred == y[test]))
+            best = int(np.argmax(scores.mean(axis=1)))
+            self.best_params_ = candidates[best]
+            self.best_estimator_ = clone(self.estimator).set_params(**self.best_params_)
+            self.best_estimator_.fit(X, y, **routed_kwargs(conditions, reference, estimator=self.estimator))
+        self.best_score_ = float(scores[best].mean())
+        self.cv_results_ = {
+            "params": candidates,
+            "mean_test_score": scores.mean(axis=1),
+            "std_test_score": scores.std(axis=1),
+            "split_test_scores": scores,
+        }
         self.classes_ = np.asarray(self.best_estimator_.classes_)
         self.n_features_in_ = int(np.shape(X)[1])
-        if isinstance(X, pd.DataFrame):
-            self.feature_names_in_ = np.asarray(X.columns, dtype=object)
-        self.n_splits_ = n_splits
+        self.n_splits_ = len(splits)
         self.grouped_ = bool(grouped)
         return self
 
-    def predict(self, X):
+    def predict(self, X, conditions=None, reference=None):
         check_is_fitted(self, "best_estimator_")
-        return self.best_estimator_.predict(X)
+        with config_context(enable_metadata_routing=True):
+            kwargs = routed_kwargs(conditions, reference, estimator=self.best_estimator_, method="predict")
+            return self.best_estimator_.predict(X, **kwargs)
 
-    def predict_proba(self, X):
+    def predict_proba(self, X, conditions=None, reference=None):
         check_is_fitted(self, "best_estimator_")
-        return self.best_estimator_.predict_proba(X)
+        with config_context(enable_metadata_routing=True):
+            kwargs = routed_kwargs(
+                conditions, reference, estimator=self.best_estimator_, method="predict_proba"
+            )
+            return self.best_estimator_.predict_proba(X, **kwargs)
 
 
 def make_tuned_model(
     name: str,
     *,
+    features=None,
     selector=None,
     random_state=None,
     param_grid: Mapping[str, Any] | None = None,
@@ -282,17 +308,17 @@ def make_tuned_model(
     inner: str = "recording",
     **params,
 ) -> Pipeline:
-    """``make_model(name, selector=..., random_state=..., **params)`` inside a :class:`GroupedGridSearch`
-    over ``param_grid`` (default ``TUNING_GRIDS[name]``; plain names are routed like ``make_model``'s
-    keywords), returned as ``Pipeline([("tune", search)])``; ``inner`` is the inner scheme, ``"recording"``
-    (grouped k-fold) or ``"load"`` (leave one load out), see :class:`GroupedGridSearch`."""
+    """``make_model(name, features=..., selector=..., random_state=..., **params)`` inside a
+    :class:`GroupedGridSearch` over ``param_grid`` (default ``TUNING_GRIDS[name]``; plain names are routed
+    like ``make_model``'s keywords), returned as ``Pipeline([("tune", search)])``: the search refits the
+    whole pipeline, feature step included, in every inner fold. ``inner`` is the inner scheme,
+    ``"recording"`` (grouped k-fold) or a condition to leave out (``"load"``, ...), see
+    :class:`GroupedGridSearch`."""
     if param_grid is None:
         if name not in TUNING_GRIDS:
             raise ValueError(f"model {name!r} has no default tuning grid; tuned: {sorted(TUNING_GRIDS)}")
         param_grid = TUNING_GRIDS[name]
-    if inner not in INNER_SCHEMES:
-        raise ValueError(f"inner must be one of {INNER_SCHEMES}, got {inner!r}")
-    model = make_model(name, selector=selector, random_state=random_state, **params)
+    model = make_model(name, features=features, selector=selector, random_state=random_state, **params)
     prefix = _REGISTRY[name][1]
     grid = {(key if "__" in key else f"{prefix}__{key}"): list(values) for key, values in param_grid.items()}
     valid = model.get_params(deep=True)

@@ -1,30 +1,43 @@
-"""Evaluation of damage-level classifiers: grouped splits, accuracy, ordinal error, confusion matrices.
+"""Evaluation of damage-level classifiers on raw records: grouped splits, ordinal error, confusion matrices.
 
-Records cut from one recording are not independent, so every split here is grouped by the
-source recording (``recording_id``): the records of one recording are all in train or all in test,
-and :func:`check_disjoint_groups` checks it for every split (``ValueError``). Damage levels are ordered
-(0 = healthy .. K-1), so beside accuracy the mean absolute error in levels is reported
-(:func:`ordinal_mae`: predicting level 3 for a level-1 record costs 2).
+The estimator evaluated is the exported object itself: a pipeline from raw records (feature extraction
+first) to damage levels, refitted in every fold, so nothing a fold learns (NA4*/NB4* baselines,
+feature ranking, hyper-parameters) comes from its test records. The records' operating conditions
+(a metadata table, one row per record) reach the pipeline by scikit-learn metadata routing
+(``conditions=``), and in the baseline mode the fold's healthy reference records (``reference=``).
 
-- :func:`grouped_cv_splits`: StratifiedGroupKFold by recording.
-- :func:`leave_one_load_out_splits`: one split per load; test = every record at that load.
-- :func:`evaluate`: fit/predict an estimator on splits -> :class:`EvaluationResult`.
+Records cut from one recording are not independent, so every split here is grouped by the source
+recording (``recording_id``): the records of one recording are all in train or all in test, and
+:func:`check_disjoint_groups` checks it for every split (``ValueError``). Damage levels are ordered
+(0 = healthy .. K-1), so beside accuracy the mean absolute error in levels (:func:`ordinal_mae`) and
+the recall of every level are reported.
+
+- :func:`scheme_splits`: the splits of a scheme: ``"grouped_cv"`` (StratifiedGroupKFold by recording)
+  or ``"leave_one_<condition>_out"`` over any metadata column (``load``, ``speed``, ``run`` or a column
+  name): :func:`leave_one_group_out_splits`.
+- :func:`reference_mask`: the healthy records that serve as the baseline (reference) in baseline mode.
+- :func:`evaluate`: fit/predict a pipeline on splits -> :class:`EvaluationResult`.
 - :func:`accuracy_by_noise`: accuracy of the out-of-fold predictions per SNR -> :class:`NoiseCurve`.
-- :func:`noise_robustness`: accuracy when white noise is added to the test records -> :class:`NoiseCurve`
-  (:func:`add_white_noise` = ``gearml.signals.noise.add_noise`` per record and channel).
-- :func:`example_problem`: a small feature table from the example generator of ``gearml.datasets.examples``.
+- :func:`noise_robustness`: accuracy when white noise is added to the test records -> :class:`NoiseCurve`.
+- :func:`example_problem`: a small raw-record problem from the example generator of ``gearml.datasets``.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from sklearn import config_context
 from sklearn.base import clone
 from sklearn.model_selection import StratifiedGroupKFold
+
+from gearml.datasets.metadata import LOAD_COLUMNS, condition_column
+
+from .baselines import routed_kwargs
 
 
 @dataclass(frozen=True)
@@ -78,27 +91,84 @@ def grouped_cv_splits(labels, groups, n_splits: int = 5, seed: int = 0) -> list[
     return splits
 
 
-def leave_one_load_out_splits(loads, groups) -> list[Split]:
-    """One split per distinct load: train on the other loads, test on this one (grouped by recording).
+def leave_one_group_out_splits(values, groups, name: str = "group") -> list[Split]:
+    """One split per distinct value of a condition (``values``, one per record): train on the other
+    values, test on this one; split names ``<name>=<value>``.
 
-    A recording has one load, so the splits are grouped by construction; that is checked (a recording
-    recorded at two loads raises ``ValueError``).
+    A recording has one condition, so the splits are grouped by construction; that is checked (a
+    recording at two values raises ``ValueError``).
     """
-    loads = np.asarray(loads)
+    values = np.asarray(values)
     groups = np.asarray(groups)
-    if loads.shape != groups.shape:
-        raise ValueError(f"loads and groups must have equal length, got {loads.shape} and {groups.shape}")
-    values = np.unique(loads)
-    if values.size < 2:
-        raise ValueError(f"leave-one-load-out needs at least 2 distinct loads, got {values.tolist()}")
-    index = np.arange(loads.size)
-    splits = [Split(f"load={_fmt(v)}", index[loads != v], index[loads == v]) for v in values]
+    if values.shape != groups.shape:
+        raise ValueError(f"values and groups must have equal length, got {values.shape} and {groups.shape}")
+    distinct = pd.unique(values)
+    if len(distinct) < 2:
+        raise ValueError(f"leave-one-{name}-out needs at least 2 distinct values, got {list(distinct)}")
+    distinct = sorted(distinct, key=lambda v: (isinstance(v, str), v))
+    index = np.arange(values.size)
+    splits = [Split(f"{name}={_fmt(v)}", index[values != v], index[values == v]) for v in distinct]
     check_disjoint_groups(splits, groups)
     return splits
 
 
+GROUPED_CV = "grouped_cv"
+
+
+def scheme_condition(scheme: str) -> str | None:
+    """The condition a scheme leaves out (``"leave_one_load_out"`` -> ``"load"``), None for grouped CV;
+    ``ValueError`` for a name of neither form."""
+    if scheme == GROUPED_CV:
+        return None
+    if scheme.startswith("leave_one_") and scheme.endswith("_out") and len(scheme) > len("leave_one__out"):
+        return scheme[len("leave_one_") : -len("_out")]
+    raise ValueError(
+        f"scheme {scheme!r}: use 'grouped_cv' or 'leave_one_<condition>_out' (load, speed, run, a column)"
+    )
+
+
+def scheme_splits(scheme: str, metadata: pd.DataFrame, *, cv_folds: int = 5, seed: int = 0) -> list[Split]:
+    """The splits of ``scheme`` over a dataset's ``metadata`` (one row per record, in record order)."""
+    groups = metadata["recording_id"].astype(str).to_numpy()
+    condition = scheme_condition(scheme)
+    if condition is None:
+        return grouped_cv_splits(metadata["damage_level"].to_numpy(), groups, n_splits=cv_folds, seed=seed)
+    column = condition_column(metadata, condition)
+    return leave_one_group_out_splits(metadata[column].to_numpy(), groups, name=condition)
+
+
+def reference_mask(metadata: pd.DataFrame, fraction: float = 0.5, healthy_level: int = 0) -> np.ndarray:
+    """Which records are the healthy baseline (reference) records in baseline mode (True = reference).
+
+    Per healthy recording, its first ``fraction`` of records in time (at least one, and at least one left
+    to score); a healthy recording of a single record is a reference when another healthy recording at
+    the same condition (speed and load) exists with a lower ``run`` (the first one is scored). Reference
+    records are never scored: they stand for the baseline taken at commissioning.
+    """
+    if not 0.0 < fraction < 1.0:
+        raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+    meta = metadata.reset_index(drop=True)
+    mask = np.zeros(len(meta), dtype=bool)
+    healthy = meta.index[meta["damage_level"].to_numpy() == healthy_level]
+    condition = [c for c in ("speed_rpm", *LOAD_COLUMNS) if c in meta]
+    for _, rows in meta.loc[healthy].groupby("recording_id", sort=False):
+        order = rows.sort_values([c for c in ("start_s", "segment_index") if c in rows]).index
+        if len(order) >= 2:
+            mask[order[: min(len(order) - 1, max(1, int(math.ceil(fraction * len(order)))))]] = True
+    singles = meta.loc[healthy].groupby("recording_id").filter(lambda g: len(g) == 1)
+    for _, rows in singles.groupby(condition, dropna=False) if condition else [((), singles)]:
+        ordered = rows.sort_values("run").index if "run" in rows else rows.index
+        mask[ordered[1:]] = True
+    return mask
+
+
 def _fmt(value) -> str:
     return f"{value:g}" if isinstance(value, float | np.floating) else str(value)
+
+
+def metric_key(name: str) -> str:
+    """``name`` as an MLflow metric-name part (letters, digits, ``_-.``; others become ``_``)."""
+    return "".join(c if c.isalnum() or c in "_-." else "_" for c in str(name))
 
 
 def confusion(y_true, y_pred, levels: Sequence[int]) -> np.ndarray:
@@ -147,16 +217,45 @@ class FoldResult:
     fit_seconds: float
     feature_scores: pd.Series | None = None
     feature_ranks: pd.Series | None = None
+    test_reference_index: np.ndarray | None = None
+    model: object = field(default=None, repr=False)
+
+    @property
+    def n_reference(self) -> int:
+        """Healthy reference records of the test side (baseline mode; 0 otherwise)."""
+        return 0 if self.test_reference_index is None else len(self.test_reference_index)
+
+    @property
+    def recall(self) -> np.ndarray:
+        """Recall of every level (rows of the confusion matrix; NaN for a level absent from the fold)."""
+        return _recall(self.confusion)
+
+
+def _recall(cm: np.ndarray) -> np.ndarray:
+    totals = cm.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(totals > 0, np.diag(cm) / np.maximum(totals, 1), np.nan)
 
 
 @dataclass
 class EvaluationResult:
-    """Per-fold results of one estimator on one split scheme (``grouped_cv`` or ``leave_one_load_out``)."""
+    """Per-fold results of one estimator on one split scheme (``grouped_cv``, ``leave_one_load_out``, ...).
+
+    ``mode``: ``"no_baseline"`` or ``"baseline"`` (features against healthy reference records of each
+    fold's own conditions; the reference records are not scored). ``model`` of each fold: the fitted
+    pipeline (kept for the added-noise evaluation).
+    """
 
     scheme: str
     levels: list[int]
     class_names: list[str]
     folds: list[FoldResult] = field(default_factory=list)
+    mode: str = "no_baseline"
+
+    @property
+    def recall(self) -> np.ndarray:
+        """Recall of every level over all folds' test records (pooled)."""
+        return _recall(self.confusion)
 
     @property
     def accuracies(self) -> np.ndarray:
@@ -194,8 +293,10 @@ class EvaluationResult:
             f"{s}_pooled_accuracy": self.pooled_accuracy,
             f"{s}_mae_levels": self.mean_mae_levels,
         }
+        for name, value in zip(self.class_names, self.recall, strict=True):
+            out[f"{s}_recall_{metric_key(name)}"] = float(value)
         for f in self.folds:
-            key = "".join(c if c.isalnum() or c in "_-." else "_" for c in f.name)
+            key = metric_key(f.name)
             out[f"{s}_{key}_accuracy"] = f.accuracy
             out[f"{s}_{key}_mae_levels"] = f.mae_levels
         return out
@@ -238,21 +339,47 @@ class EvaluationResult:
         }
 
     def to_dataframe(self) -> pd.DataFrame:
-        """One row per fold: name, sizes, accuracy, MAE in levels, fit time."""
-        return pd.DataFrame(
-            [
-                {
-                    "scheme": self.scheme,
-                    "fold": f.name,
-                    "n_train": f.n_train,
-                    "n_test": f.n_test,
-                    "accuracy": f.accuracy,
-                    "mae_levels": f.mae_levels,
-                    "fit_seconds": f.fit_seconds,
-                }
-                for f in self.folds
-            ]
+        """One row per fold: name, mode, sizes, accuracy, MAE in levels, recall per level, fit time."""
+        rows = []
+        for f in self.folds:
+            row = {
+                "scheme": self.scheme,
+                "mode": self.mode,
+                "fold": f.name,
+                "n_train": f.n_train,
+                "n_test": f.n_test,
+                "n_reference": f.n_reference,
+                "accuracy": f.accuracy,
+                "mae_levels": f.mae_levels,
+            }
+            row.update({f"recall_{c}": float(r) for c, r in zip(self.class_names, f.recall, strict=True)})
+            row["fit_seconds"] = f.fit_seconds
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def plot_ranking(self, top: int = 25):
+        """Mean ± std over folds of the ranking scores (each fold's scores divided by its maximum), best
+        first; None without a ranking step."""
+        import matplotlib.pyplot as plt
+
+        scores = self.feature_scores()
+        if scores is None:
+            return None
+        norm = scores.div(scores.abs().max(axis=1).replace(0, 1), axis=0)
+        order = norm.mean().sort_values(ascending=False).index[:top]
+        fig, ax = plt.subplots(figsize=(6, 0.25 * len(order) + 1.2))
+        ax.barh(range(len(order)), norm[order].mean(), xerr=norm[order].std(), color="tab:blue")
+        ax.set_yticks(range(len(order)), list(order), fontsize=7)
+        ax.invert_yaxis()
+        ax.set_xlabel("ranking score / fold maximum (mean ± std over folds)")
+        stability = self.ranking_stability()
+        ax.set_title(
+            f"{self.scheme}: ranking (fold agreement: Spearman {stability['spearman']:.2f}, "
+            f"Kendall W {stability['kendall_w']:.2f})",
+            fontsize=9,
         )
+        fig.tight_layout()
+        return fig
 
     def plot(self, ax=None, normalize: bool = True, title: str | None = None):
         """Pooled confusion matrix (rows true, columns predicted); returns the Figure."""
@@ -292,20 +419,22 @@ class EvaluationResult:
         return fig
 
 
-def _take(X, index):
-    return X.iloc[index] if isinstance(X, pd.DataFrame | pd.Series) else np.asarray(X)[index]
-
-
 def fitted_ranking(estimator) -> tuple[pd.Series | None, pd.Series | None]:
     """(scores, ranks) of the first fitted step exposing ``scores_`` (a ranking selector), indexed by
-    feature name; (None, None) without one."""
+    feature name (from the step before it); (None, None) without one."""
     steps = [s for _, s in estimator.steps] if hasattr(estimator, "steps") else [estimator]
+    names = None
     for step in steps:
         scores = getattr(step, "scores_", None)
         if scores is None:
+            if hasattr(step, "get_feature_names_out"):
+                try:
+                    names = list(step.get_feature_names_out())
+                except (AttributeError, ValueError, TypeError):
+                    names = None
             continue
-        names = getattr(step, "feature_names_in_", None)
-        names = list(names) if names is not None else [f"x{i}" for i in range(len(scores))]
+        if names is None or len(names) != len(scores):
+            names = [f"x{i}" for i in range(len(scores))]
         ranks = getattr(step, "ranking_", None)
         if ranks is None:
             ranks = pd.Series(scores).rank(ascending=False, method="first").to_numpy()
@@ -316,6 +445,16 @@ def fitted_ranking(estimator) -> tuple[pd.Series | None, pd.Series | None]:
     return None, None
 
 
+def _probabilities(model, X, levels: list[int], kwargs: dict) -> np.ndarray | None:
+    if not hasattr(model, "predict_proba"):
+        return None
+    raw = np.asarray(model.predict_proba(X, **kwargs))
+    proba = np.zeros((len(X), len(levels)))
+    for j, c in enumerate(np.asarray(model.classes_).tolist()):
+        proba[:, levels.index(c)] = raw[:, j]
+    return proba
+
+
 def evaluate(
     estimator,
     X,
@@ -323,67 +462,105 @@ def evaluate(
     splits: Sequence[Split],
     *,
     scheme: str,
+    conditions: pd.DataFrame | None = None,
+    reference: np.ndarray | None = None,
     levels: Sequence[int] | None = None,
     class_names: Sequence[str] | None = None,
-    groups=None,
-    progress: bool = False,
+    progress=None,
 ) -> EvaluationResult:
     """Fit a clone of ``estimator`` on every split's train part and score its test part.
 
-    ``X``: features (DataFrame or array) or raw records; ``y``: integer damage levels; ``levels``:
-    the ordered levels (default: sorted unique ``y``), ``class_names`` their labels. With ``groups``
-    (recording ids) the splits are checked to be grouped.
+    ``X``: raw records (n, n_channels * n_samples) for a gearml pipeline (or any table the estimator
+    takes); ``y``: integer damage levels; ``conditions``: the metadata (one row per record, with
+    ``recording_id``: the splits are checked to be grouped by it), routed to the estimator as
+    ``conditions=``; ``reference``: a boolean mask of the healthy reference records (baseline mode,
+    :func:`reference_mask`): in every split the reference records of the train part are the
+    ``reference=`` of the fit, and all reference records (the healthy baseline of the machine at every
+    condition, the held-out one included) the ``reference=`` of the predictions; none of them is fitted
+    or scored, and no damaged record of the test part is ever seen by the fit. ``levels``: the ordered
+    levels (default: sorted unique ``y``), ``class_names`` their labels. ``progress``: called with no
+    argument after every fold.
     """
+    from gearml.features.conditioned import ReferenceRecords
+
     y = np.asarray(y)
     if len(y) != len(X):
         raise ValueError(f"X has {len(X)} rows but y has {len(y)}")
     if not splits:
         raise ValueError("splits: at least one split needed")
-    if groups is not None:
-        check_disjoint_groups(splits, groups)
+    if conditions is not None:
+        if len(conditions) != len(y):
+            raise ValueError(f"conditions have {len(conditions)} rows for {len(y)} records")
+        conditions = conditions.reset_index(drop=True)
+        if "recording_id" in conditions:
+            check_disjoint_groups(splits, conditions["recording_id"].to_numpy())
     levels = sorted(np.unique(y).tolist()) if levels is None else list(levels)
     class_names = [str(v) for v in levels] if class_names is None else [str(c) for c in class_names]
     if len(class_names) != len(levels):
         raise ValueError(f"class_names has {len(class_names)} entries for {len(levels)} levels")
-    result = EvaluationResult(scheme=scheme, levels=levels, class_names=class_names)
-    iterator = splits
-    if progress:
-        from tqdm.auto import tqdm
+    ref = None if reference is None else np.asarray(reference, dtype=bool)
+    if ref is not None and (ref.shape != y.shape or conditions is None):
+        raise ValueError("reference must be a boolean mask over the records, with conditions given")
+    result = EvaluationResult(
+        scheme=scheme,
+        levels=levels,
+        class_names=class_names,
+        mode="no_baseline" if ref is None else "baseline",
+    )
+    X = np.asarray(X) if not isinstance(X, pd.DataFrame) else X
 
-        iterator = tqdm(splits, desc=scheme, leave=False)
-    for split in iterator:
+    def rows(index):
+        return X.iloc[index] if isinstance(X, pd.DataFrame) else X[index]
+
+    def metadata(index, ref_index, model, method):
+        reference = (
+            None if ref_index is None else ReferenceRecords(rows(ref_index), conditions.iloc[ref_index])
+        )
+        return routed_kwargs(conditions, reference, index, estimator=model, method=method)
+
+    for split in splits:
+        train, test = np.asarray(split.train_index), np.asarray(split.test_index)
+        train_ref = test_ref = None
+        if ref is not None:  # the fit sees the train side's references, the test every reference
+            train_ref, test_ref = (
+                train[ref[train]],
+                np.sort(np.concatenate([train[ref[train]], test[ref[test]]])),
+            )
+            train, test = train[~ref[train]], test[~ref[test]]
+            if not len(train_ref):
+                raise ValueError(f"split {split.name!r}: no healthy reference records in the train part")
         model = clone(estimator)
         start = time.perf_counter()
-        model.fit(_take(X, split.train_index), y[split.train_index])
-        fit_seconds = time.perf_counter() - start
-        X_test = _take(X, split.test_index)
-        y_true = y[split.test_index]
-        y_pred = np.asarray(model.predict(X_test))
-        proba = None
-        if hasattr(model, "predict_proba"):
-            raw = np.asarray(model.predict_proba(X_test))
-            proba = np.zeros((len(y_true), len(levels)))
-            for j, c in enumerate(np.asarray(model.classes_).tolist()):
-                proba[:, levels.index(c)] = raw[:, j]
+        with config_context(enable_metadata_routing=True):
+            model.fit(rows(train), y[train], **metadata(train, train_ref, model, "fit"))
+            fit_seconds = time.perf_counter() - start
+            kwargs = metadata(test, test_ref, model, "predict")
+            y_pred = np.asarray(model.predict(rows(test), **kwargs))
+            proba = _probabilities(model, rows(test), levels, kwargs)
+        y_true = y[test]
         cm = confusion(y_true, y_pred, levels)
         scores, ranks = fitted_ranking(model)
         result.folds.append(
             FoldResult(
                 name=split.name,
-                n_train=len(split.train_index),
-                n_test=len(split.test_index),
+                n_train=len(train),
+                n_test=len(test),
                 accuracy=float(np.mean(y_true == y_pred)),
                 mae_levels=ordinal_mae(cm, levels),
                 confusion=cm,
-                test_index=np.asarray(split.test_index),
+                test_index=test,
                 y_true=y_true,
                 y_pred=y_pred,
                 proba=proba,
                 fit_seconds=fit_seconds,
                 feature_scores=scores,
                 feature_ranks=ranks,
+                test_reference_index=test_ref,
+                model=model,
             )
         )
+        if progress is not None:
+            progress()
     return result
 
 
@@ -458,15 +635,14 @@ def example_problem(
     n_loads: int = 3,
     seed: int = 0,
     snr_db=(10.0, 20.0),
-) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Small synthetic feature table + metadata for tests and docs, from the one example generator.
+    fs_hz: float = 1024.0,
+) -> tuple[np.ndarray, pd.DataFrame]:
+    """A small raw-record problem for tests and docs, from the one example generator.
 
     Recording ``r`` of each damage level runs at load ``(0, 20, 40, 60, 80)[r % n_loads]`` % and is made
-    by :func:`gearml.datasets.examples.example_recording` (one channel ``ch``: mesh tone + resonance
-    bursts growing with the level + white noise at each record's labelled ``snr_db``, records cycling
-    through ``snr_db``). Features per record: ``ch__kurtosis`` (m4 / m2², 3 for a Gaussian),
-    ``ch__crest`` (peak / RMS) — both rise with the level and fall as the noise grows — and
-    ``ch__noise``, a standard normal draw unrelated to the records. Returns ``(features, metadata)``.
+    by :func:`gearml.datasets.examples.example_recording` (one channel ``ch`` of 1 s records at
+    ``fs_hz``: mesh tone + resonance bursts growing with the level + white noise at each record's
+    labelled ``snr_db``, records cycling through ``snr_db``). Returns ``(records (n, n_samples), metadata)``.
     """
     from gearml.datasets.examples import example_recording
     from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
@@ -480,33 +656,25 @@ def example_problem(
         )
     rng = np.random.default_rng(seed)
     rows, blocks = [], []
-    rec = 0
     for level in range(n_levels):
         for r in range(n_recordings_per_level):
             load = loads[r % n_loads]
-            rec += 1
             records, record_snr = example_recording(
                 level,
                 float(load),
                 rng,
                 snr_db=snr_db,
                 records_per_recording=records_per_recording,
+                n_samples=int(fs_hz),
+                fs_hz=fs_hz,
                 channels=("ch",),
             )
             blocks.append(records["ch"])
-            info = RecordingInfo(f"rec{rec:03d}", f"level{level}", level, "example", load_percent=float(load))
+            info = RecordingInfo(
+                f"rec{len(rows) + 1:03d}", f"level{level}", level, "example", load_percent=float(load), run=r
+            )
             rows.append(record_metadata(info, np.arange(records_per_recording), snr_db=record_snr))
-    x = np.concatenate(blocks, axis=0)
-    centred = x - x.mean(axis=1, keepdims=True)
-    m2 = np.mean(centred**2, axis=1)
-    features = pd.DataFrame(
-        {
-            "ch__kurtosis": np.mean(centred**4, axis=1) / m2**2,
-            "ch__crest": np.max(np.abs(x), axis=1) / np.sqrt(np.mean(x**2, axis=1)),
-            "ch__noise": rng.standard_normal(len(x)),
-        }
-    )
-    return features, metadata_table(rows)
+    return np.concatenate(blocks, axis=0), metadata_table(rows)
 
 
 def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Generator) -> np.ndarray:
@@ -525,40 +693,54 @@ def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Gene
 
 
 def noise_robustness(
-    estimator,
+    result: EvaluationResult,
     records,
     y,
-    splits: Sequence[Split],
-    extractor,
     snr_db_levels: Sequence[float],
     *,
-    scheme: str,
     n_channels: int,
+    conditions: pd.DataFrame | None = None,
+    reference: np.ndarray | None = None,
     seed: int = 0,
 ) -> NoiseCurve:
-    """Accuracy against added noise: fit on the clean training features of every split, test on the
-    split's raw test records with white noise added at each SNR (dB) by :func:`add_white_noise` (the
-    definition of ``gearml.signals.noise.add_noise``, as in the generated datasets: per record and
-    channel, ``P_signal = mean(x²)``), features extracted by ``extractor`` (fitted). ``snr_db`` inf in
-    the table = no added noise."""
+    """Accuracy against added noise: every fold's fitted pipeline of ``result`` (trained on clean
+    records) predicts its test records with white noise added at each SNR (dB) by :func:`add_white_noise`
+    (``gearml.signals.noise.add_noise``, as in the generated datasets: per record and channel,
+    ``P_signal = mean(x²)``). ``conditions`` and the baseline ``reference`` mask as in :func:`evaluate`
+    (reference records stay clean: the baseline taken at commissioning). ``snr_db`` inf = no added noise.
+    """
+    from gearml.features.conditioned import ReferenceRecords
+
     rng = np.random.default_rng(seed)
     y = np.asarray(y)
-    clean = extractor.transform(records)
-    rows = []
-    fitted = []
-    for split in splits:
-        model = clone(estimator).fit(_take(clean, split.train_index), y[split.train_index])
-        fitted.append(model)
+    records = np.asarray(records)
+    conditions = None if conditions is None else conditions.reset_index(drop=True)
+    ref = None if reference is None else np.asarray(reference, dtype=bool)
+    out = []
     for snr in [np.inf, *[float(s) for s in snr_db_levels]]:
         correct, abs_error, n = 0, 0.0, 0
-        for split, model in zip(splits, fitted, strict=True):
-            test = np.asarray(records)[split.test_index]
-            if np.isfinite(snr):
-                test = add_white_noise(test, n_channels, snr, rng)
-            pred = np.asarray(model.predict(extractor.transform(test)))
-            truth = y[split.test_index]
+        for fold in result.folds:
+            if fold.model is None:
+                raise ValueError(f"fold {fold.name!r} kept no fitted model")
+            test = fold.test_index
+            x = (
+                records[test]
+                if not np.isfinite(snr)
+                else add_white_noise(records[test], n_channels, snr, rng)
+            )
+            kwargs = routed_kwargs(conditions, None, test, estimator=fold.model, method="predict")
+            if ref is not None:
+                test_ref = fold.test_reference_index
+                if test_ref is None:
+                    raise ValueError(
+                        f"fold {fold.name!r} of {result.scheme} was not evaluated in baseline mode"
+                    )
+                kwargs["reference"] = ReferenceRecords(records[test_ref], conditions.iloc[test_ref])
+            with config_context(enable_metadata_routing=True):
+                pred = np.asarray(fold.model.predict(x, **kwargs))
+            truth = y[test]
             correct += int(np.sum(pred == truth))
             abs_error += float(np.sum(np.abs(pred.astype(float) - truth)))
             n += len(truth)
-        rows.append({"snr_db": snr, "n_records": n, "accuracy": correct / n, "mae_levels": abs_error / n})
-    return NoiseCurve(scheme=f"{scheme}_added_noise", table=pd.DataFrame(rows))
+        out.append({"snr_db": snr, "n_records": n, "accuracy": correct / n, "mae_levels": abs_error / n})
+    return NoiseCurve(scheme=f"{result.scheme}_added_noise", table=pd.DataFrame(out))

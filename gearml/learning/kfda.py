@@ -169,9 +169,7 @@ class KernelFisherDiscriminant(
         self.classes_, y_index = np.unique(y, return_inverse=True)
         n_classes = len(self.classes_)
         if n_classes < 2:
-            raise ValueError(
-                f"KernelFisherDiscriminant needs at least 2 classes in y, got {n_classes} class"
-            )
+            raise ValueError(f"KernelFisherDiscriminant needs at least 2 classes in y, got {n_classes} class")
         max_components = n_classes - 1
         if self.n_components is None:
             n_components = max_components

@@ -153,8 +153,11 @@ class RankingSelector(SelectorMixin, BaseEstimator):
         if not (isinstance(self.k, numbers.Integral) and self.k >= 1):
             raise ValueError(f"k must be a positive integer or 'all', got {self.k!r}")
         if self.k > n_features:
-            warnings.warn(f"k={self.k} is greater than n_features={n_features}; all features are kept",
-                          UserWarning, stacklevel=3)
+            warnings.warn(
+                f"k={self.k} is greater than n_features={n_features}; all features are kept",
+                UserWarning,
+                stacklevel=3,
+            )
             return n_features
         return int(self.k)
 

@@ -1,0 +1,269 @@
+"""Features that know the operating condition: condition inputs and the healthy-baseline mode.
+
+:class:`ConditionAwareFeatures` wraps a :class:`~gearml.features.FeatureExtractor` as the first step of
+every gearml pipeline. Besides the records it takes, by scikit-learn metadata routing,
+
+- ``conditions``: a DataFrame with one row per record (``recording_id``, ``speed_rpm``, ``load_nm``,
+  ``load_class``, ...). ``condition_inputs`` names the numeric columns appended to the features as
+  model inputs (e.g. ``("speed_rpm", "load_nm")``).
+- ``reference``: :class:`ReferenceRecords`, healthy records of the same machine with their conditions.
+  With ``baseline="change"`` every feature is expressed as the paper's change percentage (Eq. 7, as a
+  fraction, :func:`gearml.features.sensitivity.change_percentage`) against the mean of the reference
+  records at the record's condition: the same condition, else interpolated linearly between the two
+  nearest references along one numeric condition (the others equal), else refused. References from the
+  record's own recording are left out when the condition has others (a record is never compared with
+  itself). Without a reference in baseline mode, or without a reference for a record's condition, the
+  transform raises :class:`gearml.errors.InputError`: no silent fallback.
+
+Enable routing to pass them: ``with sklearn.config_context(enable_metadata_routing=True):
+pipeline.fit(X, y, conditions=..., reference=...)``; gearml's evaluation and exported model do.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from sklearn.base import BaseEstimator, TransformerMixin, clone
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from gearml.errors import InputError
+
+from .sensitivity import change_percentage
+from .transformer import FeatureExtractor
+
+BASELINE_MODES = ("none", "change")
+#: Relative tolerance under which two numeric condition values are the same condition.
+SAME_CONDITION_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ReferenceRecords:
+    """Healthy records of a machine and their conditions: ``records`` (n, n_channels * n_samples), the
+    same layout as the records to assess, and ``conditions`` (n rows)."""
+
+    records: np.ndarray
+    conditions: pd.DataFrame
+
+    def __post_init__(self) -> None:
+        if np.ndim(self.records) != 2 or len(self.records) != len(self.conditions):
+            raise InputError(
+                f"reference: records of shape {np.shape(self.records)} and {len(self.conditions)} condition "
+                "rows; one row of conditions per 2-D record is needed"
+            )
+        if len(self.records) == 0:
+            raise InputError("reference: no healthy reference records")
+
+
+class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
+    """The extractor's features, optionally against a healthy reference, plus condition inputs.
+
+    Parameters
+    ----------
+    extractor : FeatureExtractor (None: ``FeatureExtractor()``).
+    baseline : ``"none"`` (the features as they are) or ``"change"`` (Eq. 7 against the reference).
+    condition_inputs : numeric ``conditions`` columns appended as features (names ``condition__<col>``).
+    match_on : condition columns a reference must match (numeric ones may be interpolated; only those
+        present in both tables are used; ``"load"`` stands for the load column present).
+
+    Attributes
+    ----------
+    extractor_ : the fitted extractor; feature_names_out_; n_reference_records_ : reference records
+        seen in ``fit`` (references are never stored: every prediction gets its own).
+    """
+
+    __metadata_request__fit = {"conditions": True, "reference": True}
+    __metadata_request__transform = {"conditions": True, "reference": True}
+
+    def __init__(
+        self,
+        extractor=None,
+        baseline: str = "none",
+        condition_inputs=(),
+        match_on=("speed_rpm", "load_nm", "load_percent", "load_class"),
+    ):
+        self.extractor = extractor
+        self.baseline = baseline
+        self.condition_inputs = condition_inputs
+        self.match_on = match_on
+
+    # -- sklearn API --------------------------------------------------------------------------------
+    def fit(self, X, y=None, conditions=None, reference=None):
+        self._fit(X, y, conditions, reference)
+        return self
+
+    def fit_transform(self, X, y=None, conditions=None, reference=None):
+        self._fit(X, y, conditions, reference)
+        return self.transform(X, conditions=conditions, reference=reference)
+
+    def transform(self, X, conditions=None, reference=None):
+        check_is_fitted(self, "extractor_")
+        X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
+        features = self.extractor_.transform(X, conditions=conditions)
+        if self.baseline == "change":
+            features = self._against_reference(features, conditions, reference)
+        inputs = self._inputs(conditions, len(X))
+        return np.hstack([features, inputs]) if inputs.size else features
+
+    def get_feature_names_out(self, input_features=None):
+        check_is_fitted(self, "feature_names_out_")
+        return self.feature_names_out_.copy()
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        extractor = self.extractor if self.extractor is not None else FeatureExtractor()
+        tags.input_tags.allow_nan = extractor.__sklearn_tags__().input_tags.allow_nan
+        return tags
+
+    # -- internals ----------------------------------------------------------------------------------
+    def _fit(self, X, y, conditions, reference):
+        if self.baseline not in BASELINE_MODES:
+            raise ValueError(f"baseline must be one of {BASELINE_MODES}, got {self.baseline!r}")
+        X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=1)
+        self.extractor_ = clone(self.extractor if self.extractor is not None else FeatureExtractor())
+        self.extractor_.fit(X, y, conditions=conditions)
+        names = [str(n) for n in self.extractor_.get_feature_names_out()]
+        inputs = tuple(self.condition_inputs)
+        self._inputs(conditions, len(X))  # the inputs must exist at fit already
+        self.feature_names_out_ = np.asarray(names + [f"condition__{c}" for c in inputs], dtype=object)
+        self.n_reference_records_ = 0
+        if self.baseline == "change":
+            self.n_reference_records_ = len(self._check_reference(reference).records)
+
+    def _inputs(self, conditions, n: int) -> np.ndarray:
+        inputs = tuple(self.condition_inputs)
+        if not inputs:
+            return np.empty((n, 0))
+        if conditions is None:
+            raise InputError(f"condition inputs {list(inputs)} need conditions (one row per record)")
+        missing = [c for c in inputs if c not in conditions]
+        if missing:
+            raise InputError(f"condition inputs {missing} missing from the conditions ({list(conditions)})")
+        values = conditions[list(inputs)].apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+        if len(values) != n:
+            raise InputError(f"conditions have {len(values)} rows for {n} records")
+        bad = ~np.isfinite(values)
+        if bad.any():
+            column = inputs[int(np.argwhere(bad)[0][1])]
+            raise InputError(f"condition input {column!r} is not a finite number for every record")
+        return values
+
+    def _check_reference(self, reference) -> ReferenceRecords:
+        if reference is None:
+            raise InputError(
+                "baseline mode ('change') needs healthy reference records of the machine (reference=...)"
+            )
+        if not isinstance(reference, ReferenceRecords):
+            raise InputError(f"reference must be ReferenceRecords, got {type(reference).__name__}")
+        if reference.records.shape[1] != self.n_features_in_:
+            raise InputError(
+                f"reference records have {reference.records.shape[1]} values per record, the records "
+                f"{self.n_features_in_} (same channels, rate and record length needed)"
+            )
+        return reference
+
+    def _match_columns(self, conditions: pd.DataFrame, ref: pd.DataFrame) -> list[str]:
+        cols = []
+        for c in self.match_on:
+            if c in conditions and c in ref:
+                a, b = conditions[c], ref[c]
+                if _is_known(a).any() or _is_known(b).any():
+                    cols.append(c)
+        return cols
+
+    def _against_reference(self, features, conditions, reference) -> np.ndarray:
+        ref = self._check_reference(reference)
+        if conditions is None:
+            raise InputError("baseline mode needs the records' conditions to match their references")
+        if len(conditions) != len(features):
+            raise InputError(f"conditions have {len(conditions)} rows for {len(features)} records")
+        ref_features = self.extractor_.transform(ref.records, conditions=ref.conditions)
+        columns = self._match_columns(conditions, ref.conditions)
+        healthy = _reference_means(
+            ref_features, ref.conditions.reset_index(drop=True), conditions.reset_index(drop=True), columns
+        )
+        return change_percentage(features, healthy)
+
+
+def _is_known(values: pd.Series) -> pd.Series:
+    if pd.api.types.is_numeric_dtype(values):
+        return values.notna()
+    return values.notna() & (values.astype(str) != "")
+
+
+def _numeric(values: pd.Series) -> bool:
+    return pd.api.types.is_numeric_dtype(values)
+
+
+def _key(value):
+    """A hashable condition value: floats as floats (NaN as None), anything else as str."""
+    if isinstance(value, float | int | np.floating | np.integer) and not isinstance(value, bool):
+        return None if math.isnan(float(value)) else float(value)
+    return None if value is None else str(value)
+
+
+def _describe(row: pd.Series, columns: list[str]) -> str:
+    return ", ".join(f"{c}={row[c]}" for c in columns)
+
+
+def _reference_means(
+    ref_features: np.ndarray, ref_cond: pd.DataFrame, cond: pd.DataFrame, columns: list[str]
+) -> np.ndarray:
+    """Healthy reference feature vector for every record (rows of ``cond``): see the module docstring."""
+    out = np.empty((len(cond), ref_features.shape[1]))
+    numeric = [c for c in columns if _numeric(ref_cond[c]) and _numeric(cond[c])]
+    ref_rec = ref_cond["recording_id"].astype(str).to_numpy() if "recording_id" in ref_cond else None
+    rec = cond["recording_id"].astype(str).to_numpy() if "recording_id" in cond else None
+    keys = [tuple(_key(v) for v in values) for values in ref_cond[columns].itertuples(index=False, name=None)]
+    groups: dict[tuple, list[int]] = {}
+    for j, key in enumerate(keys):
+        groups.setdefault(key, []).append(j)
+    groups = {k: np.asarray(v) for k, v in groups.items()}
+
+    def mean_at(idx: np.ndarray, own: str | None) -> np.ndarray:
+        if own is not None and ref_rec is not None:
+            others = idx[ref_rec[idx] != own]
+            if others.size:
+                idx = others
+        return ref_features[idx].mean(axis=0)
+
+    def same(a, b) -> bool:
+        a, b = _key(a), _key(b)
+        if isinstance(a, float) and isinstance(b, float):
+            return math.isclose(a, b, rel_tol=SAME_CONDITION_RTOL, abs_tol=1e-12)
+        return a == b
+
+    for i in range(len(cond)):
+        row = cond.iloc[i]
+        own = None if rec is None else rec[i]
+        exact = [k for k in groups if all(same(row[c], v) for c, v in zip(columns, k, strict=True))]
+        if exact:
+            out[i] = mean_at(np.concatenate([groups[k] for k in exact]), own)
+            continue
+        out[i] = _interpolated(row, groups, columns, numeric, same, mean_at, own)
+    return out
+
+
+def _interpolated(row, groups, columns, numeric, same, mean_at, own) -> np.ndarray:
+    """Linear interpolation along the one numeric condition that differs, between the nearest references
+    below and above; ``InputError`` when no such pair exists."""
+    for axis in numeric:
+        fixed = [c for c in columns if c != axis]
+        line = [k for k in groups if all(same(row[c], k[columns.index(c)]) for c in fixed)]
+        x = float(row[axis])
+        below = [k for k in line if float(k[columns.index(axis)]) < x]
+        above = [k for k in line if float(k[columns.index(axis)]) > x]
+        if below and above:
+            lo = max(below, key=lambda k: float(k[columns.index(axis)]))
+            hi = min(above, key=lambda k: float(k[columns.index(axis)]))
+            x0, x1 = float(lo[columns.index(axis)]), float(hi[columns.index(axis)])
+            w = (x - x0) / (x1 - x0)
+            return (1.0 - w) * mean_at(groups[lo], own) + w * mean_at(groups[hi], own)
+    known = sorted({tuple(k) for k in groups}, key=str)
+    raise InputError(
+        f"no healthy reference for condition {_describe(row, columns)}: references at "
+        f"{[dict(zip(columns, k, strict=True)) for k in known][:6]}; give reference records at this "
+        "condition, or at conditions on both sides of it along one numeric condition"
+    )

@@ -1,0 +1,275 @@
+"""MLflow logging of an experiment: one run per model, the champion registered with an alias.
+
+:class:`ExperimentTracker` opens (or creates) the tracking store and the experiment once, logs each
+:class:`~gearml.learning.experiment.ModelResult` as it finishes (``run_experiment(...,
+on_model_done=tracker.log_model)``), and :meth:`ExperimentTracker.register_champion` registers the best
+run's exported model and gives it the alias ``champion``.
+
+Every run holds: parameters (dataset, layout, features, ranking, model, tuning), the dataset as an MLflow
+input, per-fold and mean metrics of every scheme (accuracy, MAE in levels, recall per level, the noise
+curves), the figures (confusion matrices, ranking, change percentage, noise), their tables, and the
+exported raw-record model with its signature and input example.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+CHAMPION_ALIAS = "champion"
+#: MLflow 3 opens experiments in its GenAI view unless this tag says they hold model training runs.
+EXPERIMENT_KIND_TAG = ("mlflow.experimentKind", "custom_model_development")
+
+
+@dataclass
+class TrackedRun:
+    model: str
+    run_id: str
+    model_uri: str
+    metrics: dict[str, float]
+
+
+@dataclass
+class TrackedExperiment:
+    """Where an experiment went: store, experiment id, one :class:`TrackedRun` per model, the champion."""
+
+    tracking_uri: str
+    experiment_name: str
+    experiment_id: str
+    runs: list[TrackedRun] = field(default_factory=list)
+    champion: TrackedRun | None = None
+    registered_model: str = ""
+    registered_version: str = ""
+
+    def run_of(self, model: str) -> TrackedRun:
+        return next(r for r in self.runs if r.model == model)
+
+
+def flat_params(prefix: str, params: dict[str, Any]) -> dict[str, Any]:
+    """Nested dicts flattened to ``prefix.key.sub`` MLflow parameters (non-scalars as JSON)."""
+    out = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flat_params(f"{name}.", value))
+        else:
+            out[name] = (
+                value if isinstance(value, int | float | str | bool) else json.dumps(value, default=str)
+            )
+    return out
+
+
+class ExperimentTracker:
+    """Logs the models of one experiment run into an MLflow store (see the module docstring)."""
+
+    def __init__(self, experiment_name: str, tracking_uri: str | None = None):
+        import mlflow
+
+        from gearml.tracking.store import ensure_store, get_or_create_experiment
+
+        self.store = ensure_store(tracking_uri)  # once, in this process, before any parallel work
+        mlflow.set_tracking_uri(self.store.uri)
+        mlflow.set_registry_uri(self.store.uri)
+        self.experiment_id = get_or_create_experiment(self.store, experiment_name)
+        from mlflow.tracking import MlflowClient
+
+        self.client = MlflowClient(tracking_uri=self.store.uri, registry_uri=self.store.uri)
+        self.client.set_experiment_tag(self.experiment_id, *EXPERIMENT_KIND_TAG)
+        self.tracked = TrackedExperiment(self.store.uri, experiment_name, self.experiment_id)
+        self._dataset_input = None
+
+    # -- one run per model ---------------------------------------------------------------------------
+    def log_model(self, result, model) -> TrackedRun:
+        """Log one finished model of ``result`` (an ExperimentResult) as an MLflow run."""
+        import matplotlib.pyplot as plt
+        import mlflow
+
+        with mlflow.start_run(run_name=model.label, experiment_id=self.experiment_id) as run:
+            mlflow.log_params(self._params(result, model))
+            mlflow.set_tags(
+                {
+                    "gearml.model": model.spec.name,
+                    "gearml.dataset": result.dataset_name,
+                    "gearml.mode": model.mode,
+                }
+            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # MLflow's hints about integer columns and local sources
+                mlflow.log_input(self._dataset(result), context="training")
+            metrics = model.metrics()
+            for scheme, evaluation in model.evaluations.items():
+                for step, fold in enumerate(evaluation.folds):
+                    mlflow.log_metric(f"{scheme}_fold_accuracy", fold.accuracy, step=step)
+                mlflow.log_figure(
+                    evaluation.plot(title=f"{model.label}: {scheme}"), f"figures/confusion_{scheme}.png"
+                )
+                mlflow.log_text(evaluation.to_dataframe().to_csv(index=False), f"tables/folds_{scheme}.csv")
+                mlflow.log_text(
+                    pd.DataFrame(
+                        evaluation.confusion, index=result.class_names, columns=result.class_names
+                    ).to_csv(),
+                    f"tables/confusion_{scheme}.csv",
+                )
+                fig = evaluation.plot_ranking()
+                if fig is not None:
+                    stability = evaluation.ranking_stability()
+                    metrics[f"{scheme}_ranking_spearman"] = stability["spearman"]
+                    metrics[f"{scheme}_ranking_kendall_w"] = stability["kendall_w"]
+                    mlflow.log_figure(fig, f"figures/ranking_{scheme}.png")
+                    mlflow.log_text(
+                        evaluation.feature_scores().to_csv(), f"tables/ranking_scores_{scheme}.csv"
+                    )
+                    mlflow.log_text(evaluation.feature_ranks().to_csv(), f"tables/ranking_ranks_{scheme}.csv")
+                plt.close("all")
+            for name, curve in model.noise_curves.items():
+                mlflow.log_figure(curve.plot(), f"figures/noise_{name}.png")
+                mlflow.log_text(curve.to_dataframe().to_csv(index=False), f"tables/noise_{name}.csv")
+                plt.close("all")
+            if result.sensitivity is not None:
+                mlflow.log_figure(result.sensitivity.plot(), "figures/change_percentage.png")
+                mlflow.log_text(
+                    (100.0 * result.sensitivity.mean_change()).to_csv(), "tables/change_percentage.csv"
+                )
+                plt.close("all")
+            if model.tuned:
+                mlflow.log_params(flat_params("tune.best.", model.tuned["best_params"]))
+            model_uri = self._log_exported(result, model)
+            mlflow.log_metrics({k: float(v) for k, v in metrics.items() if np.isfinite(v)})
+        tracked = TrackedRun(model.label, run.info.run_id, model_uri, metrics)
+        self.tracked.runs.append(tracked)
+        return tracked
+
+    def _params(self, result, model) -> dict[str, Any]:
+        config = result.config
+        features_step = _features_step(model.exported)
+        params = {
+            "dataset": result.dataset_name,
+            "dataset_path": str(result.dataset_path),
+            "n_records": result.n_records,
+            "n_recordings": result.n_recordings,
+            "fs_hz": result.fs_hz,
+            "channels": ",".join(result.channels),
+            "record_length": result.record_length,
+            "n_features": len(features_step.get_feature_names_out()) if features_step is not None else -1,
+            "levels": ",".join(result.class_names),
+            "schemes": ",".join(config.evaluation.schemes),
+            "cv_folds": config.evaluation.cv_folds,
+            "primary_scheme": config.primary,
+            "seed": config.seed,
+            "mode": model.mode,
+            "model": model.spec.name,
+            **flat_params("features.", model.features.as_table()),
+            **flat_params("ranking.", config.ranking_of(model.spec) or {"method": "none"}),
+            **flat_params("model.", model.spec.params),
+        }
+        if model.tuned:
+            params["tune.grid"] = json.dumps(model.tuned["grid"], default=str)
+            params["tune.inner"] = model.tuned["inner"]
+        return params
+
+    def _dataset(self, result):
+        if self._dataset_input is None:
+            import mlflow
+
+            table = getattr(result, "feature_table", None)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self._dataset_input = mlflow.data.from_pandas(
+                    table,
+                    source=str(result.dataset_path.resolve()),
+                    name=result.dataset_name,
+                    targets="damage_level",
+                )
+        return self._dataset_input
+
+    def _log_exported(self, result, model) -> str:
+        from gearml.tracking.export import log_model
+
+        exported = exported_model(result, model)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            info = log_model(exported, name="model", input_example=None)
+        return info.model_uri
+
+    # -- champion --------------------------------------------------------------------------------
+    def register_champion(self, result) -> TrackedExperiment:
+        """Register the champion's model under ``[experiment] registered_model`` with the alias champion."""
+        import mlflow
+
+        champion = result.champion
+        run = self.tracked.run_of(champion.label)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            version = mlflow.register_model(run.model_uri, result.config.registered_model)
+        self.client.set_registered_model_alias(
+            result.config.registered_model, CHAMPION_ALIAS, version.version
+        )
+        self.client.set_tag(run.run_id, "gearml.champion", "true")
+        self.tracked.champion = run
+        self.tracked.registered_model = result.config.registered_model
+        self.tracked.registered_version = str(version.version)
+        return self.tracked
+
+
+def _features_step(pipeline):
+    steps = dict(getattr(pipeline, "steps", []))
+    if "tune" in steps:
+        steps = dict(steps["tune"].best_estimator_.steps)
+    return steps.get("features")
+
+
+def exported_model(result, model):
+    """The :class:`gearml.tracking.export.AssessmentModel` of one model of an experiment."""
+    from gearml.tracking.export import AssessmentModel
+
+    return AssessmentModel(
+        pipeline=model.exported,
+        fs_hz=result.fs_hz,
+        channel_names=result.channels,
+        record_length=result.record_length,
+        levels=result.levels,
+        class_names=result.class_names,
+        condition_inputs=tuple(model.features.condition_inputs),
+        baseline=model.features.baseline,
+        tachometer_channel=result.tachometer_channel,
+    )
+
+
+def train(
+    config,
+    *,
+    tracking_uri: str | None = None,
+    datasets_dir=None,
+    data_dir=None,
+    models: list[str] | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    on_run: Any = None,
+):
+    """Run ``config`` (:func:`gearml.learning.experiment.run_experiment`), log every model as it finishes
+    and register the champion; returns ``(ExperimentResult, TrackedExperiment)``. ``on_run(model, run)``
+    is called after each model is logged."""
+    from gearml.learning.experiment import run_experiment
+
+    tracker = ExperimentTracker(config.name, tracking_uri)
+
+    def on_model_done(result, model):
+        run = tracker.log_model(result, model)
+        if on_run is not None:
+            on_run(model, run)
+
+    result = run_experiment(
+        config,
+        datasets_dir=datasets_dir,
+        data_dir=data_dir,
+        models=models,
+        workers=workers,
+        progress=progress,
+        on_model_done=on_model_done,
+    )
+    return result, tracker.register_champion(result)

@@ -1,0 +1,202 @@
+"""The experiment schema (unknown keys and bad values name the key) and the grouped inner search.
+
+GroupedGridSearch takes its groups from the routed ``conditions``: grouped by recording, or leaving one
+condition out, so a tuned model's choice never uses a record of its validation group.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import sklearn
+
+from gearml.errors import InputError
+from gearml.learning.experiment import build_pipeline, config_from_dict, example_config
+
+
+def _twin_problem(n_groups=40, seed=0):
+    """Random labels per recording, two near-identical records per recording: only memorising the twin
+    predicts anything, so an ungrouped inner CV rewards 1-NN while a grouped one sees chance."""
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(size=(n_groups, 5))
+    labels = np.tile([0, 1], n_groups // 2)
+    X = np.repeat(centres, 2, axis=0) + 1e-3 * rng.normal(size=(2 * n_groups, 5))
+    y = np.repeat(labels, 2)
+    conditions = pd.DataFrame({"recording_id": np.repeat([f"rec{i}" for i in range(n_groups)], 2)})
+    return X, y, conditions
+
+
+def test_grouped_grid_search_groups_by_recording():
+    from gearml.learning.baselines import make_tuned_model
+
+    X, y, conditions = _twin_problem()
+    grid = {"n_neighbors": [1, 15]}
+    leaky = make_tuned_model("knn", param_grid=grid, random_state=0).fit(X, y).named_steps["tune"]
+    with sklearn.config_context(enable_metadata_routing=True):
+        grouped = (
+            make_tuned_model("knn", param_grid=grid, random_state=0)
+            .fit(X, y, conditions=conditions)
+            .named_steps["tune"]
+        )
+    assert not leaky.grouped_ and grouped.grouped_
+    assert leaky.best_params_ == {"clf__n_neighbors": 1} and leaky.best_score_ > 0.7  # the twin leaks
+    assert grouped.best_score_ < 0.6  # chance is 0.5: no twin across inner folds
+    assert grouped.n_splits_ == 3 and list(grouped.classes_) == [0, 1]
+    best = grouped.best_estimator_
+    assert best.named_steps["clf"].n_neighbors == grouped.best_params_["clf__n_neighbors"]
+    assert np.array_equal(grouped.predict(X), best.predict(X))
+
+
+def _load_flip_problem(n_loads=4, recordings=2, records=2):
+    """x0 = 10 x load, x1 = +-1 coding the class with a sign that flips from one load to the next: a
+    held-out load's 1-nearest neighbour is at the adjacent load with the same x1, i.e. the other class
+    (accuracy 0), while any other recording of the same load and class sits on the same point (accuracy 1)."""
+    rows, y, recs, loads = [], [], [], []
+    for load in range(n_loads):
+        for c in (0, 1):
+            for r in range(recordings):
+                for k in range(records):
+                    x1 = (1.0 if c == 0 else -1.0) * (1.0 if load % 2 == 0 else -1.0)
+                    rows.append([10.0 * load, x1 + 1e-3 * (r + 0.1 * k)])
+                    y.append(c)
+                    recs.append(f"L{load}c{c}r{r}")
+                    loads.append(100.0 * load)
+    conditions = pd.DataFrame({"recording_id": recs, "load_nm": loads})
+    return np.array(rows), np.array(y), conditions
+
+
+def test_grouped_grid_search_inner_leave_one_load_out():
+    from sklearn.model_selection import StratifiedGroupKFold
+
+    from gearml.learning import GroupedGridSearch, make_model, make_tuned_model
+
+    X, y, conditions = _load_flip_problem()
+    grid = {"n_neighbors": [1]}
+    with sklearn.config_context(enable_metadata_routing=True):
+        by_recording = (
+            make_tuned_model("knn", param_grid=grid, random_state=0)
+            .fit(X, y, conditions=conditions)
+            .named_steps["tune"]
+        )
+        by_load = make_tuned_model("knn", param_grid=grid, inner="load").fit(X, y, conditions=conditions)
+        by_load = by_load.named_steps["tune"]
+    # grouped 3-fold: a validation record is right iff its (load, class) twin recording is in training
+    recs = conditions["recording_id"].to_numpy()
+    cv = StratifiedGroupKFold(n_splits=3, shuffle=True, random_state=0)
+    cells = np.array([r[:-2] for r in recs])  # "L{load}c{class}"
+    expected = np.mean(
+        [np.isin(cells[test], cells[train]).mean() for train, test in cv.split(X, y, groups=recs)]
+    )
+    assert by_recording.grouped_ and by_recording.n_splits_ == 3
+    assert by_recording.best_score_ == pytest.approx(expected) and expected > 0.0
+    assert by_load.grouped_ and by_load.n_splits_ == 4  # one inner fold per load
+    assert by_load.best_score_ == 0.0
+    assert by_load.cv_results_["split_test_scores"][0].tolist() == [0.0] * 4  # every held-out load wrong
+    assert np.array_equal(by_load.predict(X), y)  # refit on every load: the twins are there
+
+    knn = make_model("knn")
+    with pytest.raises(ValueError, match="needs conditions"):
+        GroupedGridSearch(knn, {"clf__n_neighbors": [1]}, inner="load").fit(X, y)
+    with pytest.raises(ValueError, match="condition 'speed'"):
+        GroupedGridSearch(knn, {"clf__n_neighbors": [1]}, inner="speed").fit(X, y, conditions=conditions)
+    one_load = (conditions["load_nm"] == 0).to_numpy()
+    with pytest.raises(ValueError, match="at least 2 values"):
+        GroupedGridSearch(knn, {"clf__n_neighbors": [1]}, inner="load").fit(
+            X[one_load], y[one_load], conditions=conditions[one_load]
+        )
+    mixed = conditions.assign(recording_id="r0")
+    with pytest.raises(ValueError, match="span several load_nm"):
+        GroupedGridSearch(knn, {"clf__n_neighbors": [1]}, inner="load").fit(X, y, conditions=mixed)
+
+
+def test_tuning_grids_are_equally_sized_for_the_kernel_pair():
+    from itertools import product
+
+    from gearml.learning.baselines import TUNING_GRIDS, make_tuned_model
+
+    sizes = {name: len(list(product(*grid.values()))) for name, grid in TUNING_GRIDS.items()}
+    assert sizes["kfda"] == sizes["kpca_lda"] == 20
+    assert TUNING_GRIDS["kfda"]["clf__gamma"] == TUNING_GRIDS["kpca_lda"]["kpca__gamma"]
+    with pytest.raises(ValueError, match="no default tuning grid"):
+        make_tuned_model("lda")
+    with pytest.raises(ValueError, match="unknown parameter"):
+        make_tuned_model("kfda", param_grid={"gama": [1.0]})
+
+
+def test_per_model_ranking_and_feature_overrides():
+    raw = example_config(models=("kfda",))
+    raw["models"] += [
+        {"name": "kfda", "run_name": "kfda_all", "ranking": {}},
+        {"name": "lda", "ranking": {"method": "mutual_info", "k": 3}, "features": {"baseline": "change"}},
+    ]
+    config = config_from_dict(raw)
+    default, none, own = config.models
+    assert config.ranking_of(default) == {"method": "fisher", "k": "all"}
+    assert config.ranking_of(none) is None
+    pipeline = build_pipeline(config, own, 1024.0, ("acc_x", "acc_y"))
+    assert pipeline.named_steps["select"].method == "mutual_info"
+    assert pipeline.named_steps["features"].baseline == "change"
+    assert config.model_features(default).baseline == "none"
+    assert [name for name, _ in build_pipeline(config, none, 1024.0, ("acc_x",)).steps] == [
+        "features",
+        "scale",
+        "clf",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("raw", "match"),
+    [
+        ({"dataset": {"name": "x"}}, "models"),
+        ({"dataset": {"name": "x"}, "models": [{"nam": "lda"}]}, "no 'name'"),
+        ({"dataset": {}, "models": [{"name": "lda"}]}, r"\[dataset\] name"),
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda"}], "evaluation": {"schemes": ["kfold"]}},
+            "kfold",
+        ),
+        ({"dataset": {"name": "x"}, "models": [{"name": "lda"}], "extra": {}}, "config.extra"),
+        # issue 12: an unknown key in [experiment] used to be ignored (and a new version registered)
+        (
+            {"experiment": {"nmae": "x"}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]},
+            "experiment.nmae",
+        ),
+        ({"dataset": {"name": "x", "chanels": ["a"]}, "models": [{"name": "lda"}]}, "dataset.chanels"),
+        ({"dataset": {"name": "x"}, "models": [{"name": "lda", "tune": {"gamma": []}}]}, "tune must be"),
+        ({"dataset": {"name": "x"}, "models": [{"name": "kfda", "inner": "load"}]}, "only used with tune"),
+        ({"dataset": {"name": "x"}, "models": [{"name": "xgboost"}]}, "model name must be one of"),
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda"}, {"name": "lda"}]},
+            "run names must be unique",
+        ),
+        ({"dataset": {"name": "../x"}, "models": [{"name": "lda"}]}, "starts with '.'"),
+        ({"dataset": {"name": "x"}, "models": [{"name": "lda", "run_name": "a/b"}]}, "path separator"),
+        (
+            {"dataset": {"name": "x"}, "features": {"set": "papr"}, "models": [{"name": "lda"}]},
+            "features must",
+        ),
+        (
+            {"dataset": {"name": "x"}, "features": {"spectrm": "power"}, "models": [{"name": "lda"}]},
+            "spectrm",
+        ),
+        (
+            {"dataset": {"name": "x"}, "features": {"baseline": "yes"}, "models": [{"name": "lda"}]},
+            "baseline",
+        ),
+        ({"dataset": {"name": "x"}, "ranking": {"methd": "fisher"}, "models": [{"name": "lda"}]}, "methd"),
+        ({"dataset": {"name": "x"}, "evaluation": {"cv_folds": 1}, "models": [{"name": "lda"}]}, "cv_folds"),
+        ({"experiment": {"seed": "0"}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]}, "integer"),
+        (
+            {
+                "experiment": {"primary": "grouped_cv"},
+                "dataset": {"name": "x"},
+                "models": [{"name": "lda"}],
+                "evaluation": {"schemes": ["leave_one_load_out"]},
+            },
+            "primary",
+        ),
+    ],
+)
+def test_bad_config_names_the_key(raw, match):
+    with pytest.raises(InputError, match=match):
+        config_from_dict(raw)
