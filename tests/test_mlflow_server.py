@@ -20,8 +20,7 @@ import urllib.request
 import pytest
 
 from gearml.datasets.examples import example_dataset
-from gearml.learning.experiment import example_config
-from gearml.learning.experiment import config_from_dict
+from gearml.learning.experiment import config_from_dict, example_config
 from gearml.tracking.runs import train
 
 START_TIMEOUT_S = 120
