@@ -16,18 +16,20 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", help="dataset name (under $GEARML_DATASETS_DIR or ./datasets) or folder")
     parser.add_argument("--out", required=True, type=Path, help="output folder (created)")
     parser.add_argument(
-        "--channel",
-        action="append",
+        "--channels",
         default=None,
-        help="channel(s) to analyse (repeatable; default sun2_accel if present, else all)",
+        help="channels to analyse, comma separated (default sun2_accel if present, else all)",
+    )
+    parser.add_argument(
+        "--channel", action="append", default=None, dest="channel_list", help=argparse.SUPPRESS
     )
     parser.add_argument(
         "--features",
         default="paper",
-        choices=("paper", "all"),
-        help="'paper': the 11 indicators of Table 1; 'all': also the classical TSA indicators (FM0, FM4, "
-        "NA4*, sideband level, ...) synchronised to the paper's sun gear s2 at each record's speed_rpm "
-        "(simulated paper-preset datasets only)",
+        choices=("paper", "classical", "all"),
+        help="'paper': the 11 indicators of Table 1; 'classical': the TSA indicators (FM0, FM4, NA4*, "
+        "sideband level, ...) synchronised to the paper's sun gear s2 at each record's speed_rpm "
+        "(simulated paper-preset datasets); 'all': both",
     )
     parser.add_argument("--spectrum", default="amplitude", choices=("amplitude", "power"))
     parser.add_argument("--window", default="boxcar", help="scipy window name for the spectrum")
@@ -45,19 +47,26 @@ def run(args) -> int:
     import pandas as pd
 
     from gearml.datasets import load
+    from gearml.errors import InputError
     from gearml.features import feature_frame
     from gearml.features.sensitivity import FIG11_FEATURES, sensitivity_analysis, short_names
 
     dataset = load(args.dataset, datasets_dir=args.datasets_dir)
-    channels = args.channel or (
+    listed = [c.strip() for c in args.channels.split(",") if c.strip()] if args.channels else []
+    channels = listed + list(args.channel_list or []) or (
         ["sun2_accel"] if "sun2_accel" in dataset.channels else list(dataset.channels)
     )
+    unknown = [c for c in channels if c not in dataset.channels]
+    if unknown:
+        raise InputError(f"--channels {unknown} not in dataset {dataset.name!r} ({list(dataset.channels)})")
     gear = None
-    if args.features == "all":
+    if args.features != "paper":
         from gearml.features import GearSpec
 
-        if "speed_rpm" not in dataset.metadata or dataset.metadata["speed_rpm"].isna().any():
-            raise SystemExit("--features all needs a speed_rpm on every record (TSA of the paper's sun 2)")
+        if dataset.metadata["speed_rpm"].isna().any():
+            raise InputError(
+                f"--features {args.features} needs a speed_rpm on every record (TSA of the paper's sun 2)"
+            )
         gear = GearSpec.paper_sun2
     frame = feature_frame(
         dataset,

@@ -164,7 +164,12 @@ def condition_column(metadata: pd.DataFrame, condition: str) -> str:
     )
 
 
+def known(values: pd.Series) -> pd.Series:
+    """Which values of a metadata column are known: not NaN and, for text columns, not ``""``."""
+    if pd.api.types.is_numeric_dtype(values):
+        return values.notna()
+    return values.notna() & (values.astype(str) != "")
+
+
 def _complete(values: pd.Series) -> bool:
-    if values.dtype == object or pd.api.types.is_string_dtype(values):
-        return bool(values.notna().all() and (values.astype(str) != "").all())
-    return bool(values.notna().all())
+    return bool(known(values).all())

@@ -29,6 +29,7 @@ import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from gearml.datasets.metadata import known
 from gearml.errors import InputError
 
 from .sensitivity import change_percentage
@@ -169,7 +170,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         for c in self.match_on:
             if c in conditions and c in ref:
                 a, b = conditions[c], ref[c]
-                if _is_known(a).any() or _is_known(b).any():
+                if known(a).any() or known(b).any():
                     cols.append(c)
         return cols
 
@@ -185,12 +186,6 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
             ref_features, ref.conditions.reset_index(drop=True), conditions.reset_index(drop=True), columns
         )
         return change_percentage(features, healthy)
-
-
-def _is_known(values: pd.Series) -> pd.Series:
-    if pd.api.types.is_numeric_dtype(values):
-        return values.notna()
-    return values.notna() & (values.astype(str) != "")
 
 
 def _numeric(values: pd.Series) -> bool:

@@ -16,6 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
+from gearml.datasets.metadata import known
+
 __all__ = [
     "change_percentage",
     "sensitivity_analysis",
@@ -236,7 +238,7 @@ def sensitivity_analysis(
     if level_column not in frame:
         raise KeyError(f"level column {level_column!r} not in the frame")
     if condition_columns is None:
-        condition_columns = tuple(c for c in CONDITION_COLUMNS if c in frame and frame[c].notna().any())
+        condition_columns = tuple(c for c in CONDITION_COLUMNS if c in frame and known(frame[c]).any())
     condition_columns = tuple(condition_columns)
     levels = np.sort(frame[level_column].dropna().unique())
     if len(levels) < 2:
