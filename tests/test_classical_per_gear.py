@@ -59,7 +59,7 @@ def test_per_record_speeds_and_a_tachometer_angle_through_a_ramp():
 def test_planetary_sun_from_the_gearbox_is_the_paper_sun2():
     gb = paper_gearbox()
     spec = GearSpec.from_gearbox(gb, "stage2_sun", 700.0)
-    kin = paper_design(drive_speed_rpm=700.0).kinematics.stages["stage2"]
+    kin = paper_design(speed_rpm=700.0).kinematics.stages["stage2"]
     assert spec == GearSpec.sun_of_stage(kin) == GearSpec.paper_sun2(speed_rpm=700.0)
     assert spec.mesh_frequency_hz == pytest.approx(182.0) and spec.fault_frequency_hz == pytest.approx(18.2)
     # AM at the sun-2 fault frequency on the 182 Hz mesh: sideband level = depth, for the sun only

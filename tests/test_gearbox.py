@@ -66,7 +66,7 @@ def test_paper_gearbox_reproduces_the_paper_and_paper_design():
     assert hz["stage1", "mesh"] == pytest.approx(168.0)  # paper: f1
     assert hz["stage2", "mesh"] == pytest.approx(182.0)  # paper: f2
     assert hz["stage2_sun", "fault"] == pytest.approx(18.2)  # paper: fs2
-    kin = paper_design(drive_speed_rpm=700.0).kinematics
+    kin = paper_design(speed_rpm=700.0).kinematics
     f_in = 700.0 / 60.0
     for name in ("stage1", "stage2"):
         st = kin.stages[name]

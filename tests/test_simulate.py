@@ -24,7 +24,7 @@ LEVELS = (0.0, 0.3, 0.5, 0.7)
 
 @pytest.fixture(scope="module")
 def runs():
-    condition = OperatingCondition(700.0, 500.0)
+    condition = OperatingCondition(speed_rpm=700.0, load_nm=500.0)
     return {c: simulate(paper_gearset(c), condition, SimulationOptions()) for c in LEVELS}
 
 
@@ -179,31 +179,35 @@ def test_mean_sun2_mesh_force_carries_the_load(runs):
 
 
 def test_bad_conditions_and_warnings():
-    with pytest.raises(ValueError, match="load_torque_nm"):
-        OperatingCondition(700.0, -10.0)
-    with pytest.raises(ValueError, match="input_speed_rpm"):
-        OperatingCondition(0.0, 100.0)
+    with pytest.raises(ValueError, match="load_nm"):
+        OperatingCondition(speed_rpm=700.0, load_nm=-10.0)
+    with pytest.raises(ValueError, match="speed_rpm"):
+        OperatingCondition(speed_rpm=0.0, load_nm=100.0)
     with pytest.raises(ValueError, match="fs_hz"):
         SimulationOptions(fs_hz=-1)
     short = SimulationOptions(duration_s=0.1, transient_s=0.02)
     with pytest.warns(RuntimeWarning, match="exceeds the rated"):
-        simulate(paper_gearset(0.0), OperatingCondition(700.0, 1500.0), short)
+        simulate(paper_gearset(0.0), OperatingCondition(speed_rpm=700.0, load_nm=1500.0), short)
     # a large transmission error at no load opens the teeth: warned, response still finite
     with pytest.warns(RuntimeWarning, match="tooth separation"):
-        r = simulate(paper_gearset(0.0, transmission_error_m=5e-6), OperatingCondition(700.0, 0.0), short)
+        r = simulate(
+            paper_gearset(0.0, transmission_error_m=5e-6),
+            OperatingCondition(speed_rpm=700.0, load_nm=0.0),
+            short,
+        )
     assert max(r.contact_loss_fraction.values()) > 0.01 and np.all(np.isfinite(r.sensors["sun2_accel"]))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        simulate(paper_gearset(0.0), OperatingCondition(700.0, 200.0), short)
+        simulate(paper_gearset(0.0), OperatingCondition(speed_rpm=700.0, load_nm=200.0), short)
 
 
 def test_seed_randomises_mesh_phase_reproducibly():
     short = SimulationOptions(duration_s=0.1, transient_s=0.02, seed=7)
-    a = simulate(paper_gearset(0.5), OperatingCondition(700.0, 200.0), short)
-    b = simulate(paper_gearset(0.5), OperatingCondition(700.0, 200.0), short)
+    a = simulate(paper_gearset(0.5), OperatingCondition(speed_rpm=700.0, load_nm=200.0), short)
+    b = simulate(paper_gearset(0.5), OperatingCondition(speed_rpm=700.0, load_nm=200.0), short)
     c = simulate(
         paper_gearset(0.5),
-        OperatingCondition(700.0, 200.0),
+        OperatingCondition(speed_rpm=700.0, load_nm=200.0),
         SimulationOptions(duration_s=0.1, transient_s=0.02, seed=8),
     )
     np.testing.assert_array_equal(a.sensors["sun2_accel"], b.sensors["sun2_accel"])
@@ -239,4 +243,24 @@ def test_simulate_cli_writes_signals_and_plots(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary[1]["crack_level"] == 0.5
     assert main(["simulate", "--duration-s", "0.1", "--format", "csv", "--out", str(out)]) == 0
-    assert main(["simulate", "--load-nm", "-5", "--out", str(out)]) == 2
+    assert main(["simulate", "--load-nm", "-5", "--out", str(out)]) == 1
+
+
+def test_simulate_cli_refuses_unresolvable_inputs_in_one_line(tmp_path, capsys):
+    """Issue 12: fs below twice the mesh line, and a speed whose mesh period the step cannot resolve,
+    are errors naming the numbers (exit 1, one line, nothing written); aliasing can be allowed."""
+    out = tmp_path / "sim"
+    short = ["--duration-s", "0.05", "--transient-s", "0", "--out", str(out)]
+    assert main(["simulate", "--fs-hz", "200", *short]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gearml simulate: error: fs_hz=200 Hz is below 2 x")
+    assert "182.0 Hz" in err[0] and "--allow-aliasing" in err[0]
+    assert main(["simulate", "--speed-rpm", "1e6", *short]) == 1  # aliasing first: 260 kHz mesh at 5120 Hz
+    assert "fs_hz=5120 Hz is below" in capsys.readouterr().err
+    long = ["--duration-s", "2", "--out", str(out)]  # 2.2 s at 5079 steps per sample: 5.7e7 steps
+    assert main(["simulate", "--speed-rpm", "1e6", "--allow-aliasing", *long]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the fastest mesh runs at 2.6e+05 Hz" in err[0] and "steps" in err[0]
+    assert not out.exists()
+    assert main(["simulate", "--fs-hz", "200", "--allow-aliasing", *short]) == 0
+    assert (out / "summary.json").is_file()

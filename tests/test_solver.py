@@ -1,143 +1,226 @@
 """Fast fixed-step RK4 kernel against scipy solve_ivp (LSODA, rtol 1e-8) on the same model, the
-plain-Python right-hand side, the analytic Jacobian, the stiffness representation, divergence."""
+plain-Python right-hand side, the analytic Jacobian, the stiffness lookup, batches, step bounds,
+divergence."""
 
 from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from gearml.physics import solver
+from gearml.errors import InputError
+from gearml.physics import kernels
+from gearml.physics.model import compile_model, initial_state, pack_batch
 from gearml.physics.presets import paper_gearset
 from gearml.physics.simulate import (
+    MIN_STEPS_PER_MESH_CYCLE,
     OperatingCondition,
     SimulationDivergedError,
     SimulationOptions,
     _sensors,
+    choose_substeps,
     kinematic_parameters,
     relative_rms_error,
     simulate,
+    simulate_batch,
     simulate_reference,
 )
+from gearml.physics.stiffness_fit import fit_table, ramp_width, smooth_stiffness
 
-CONDITION = OperatingCondition(700.0, 500.0)
-# full 2 s record; a short transient keeps the reference solve lean (both solvers see the same run)
-OPTIONS = SimulationOptions(duration_s=2.0, transient_s=0.02)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from reference_rhs import python_rhs  # noqa: E402
 
-
-@pytest.fixture(scope="module", params=[0.0, 0.7], ids=["healthy", "crack70"])
-def fast_and_reference(request):
-    gs = paper_gearset(request.param)
-    fast = simulate(gs, CONDITION, OPTIONS)
-    ref = simulate_reference(gs, CONDITION, OPTIONS, method="LSODA", rtol=1e-8)
-    return fast, ref
+SENSORS = ("sun2_accel", "housing_accel", "sun2_torsional_accel")
+# the four corner cases of the acceptance (healthy / 70 % crack, 0 / 1000 N·m); a 0.3 s record keeps the
+# LSODA reference short here, benchmarks/bench_simulate.py checks the full 2 s records
+CORNERS = [(0.0, 0.0), (0.0, 1000.0), (0.7, 0.0), (0.7, 1000.0)]
+SHORT = SimulationOptions(duration_s=0.3, transient_s=0.02)
 
 
 @pytest.mark.slow
-def test_fast_solver_matches_solve_ivp_within_one_percent(fast_and_reference):
-    fast, ref = fast_and_reference
-    assert len(fast.time_s) == 10240 and fast.time_s[-1] == pytest.approx(2.0 - 1 / 5120)
-    for sensor in ("sun2_accel", "sun2_torsional_accel", "housing_accel"):
+@pytest.mark.parametrize(
+    "crack,load", CORNERS, ids=["healthy-0Nm", "healthy-1000Nm", "crack70-0Nm", "crack70-1000Nm"]
+)
+def test_fast_solver_matches_solve_ivp_within_half_a_percent(crack, load):
+    gs = paper_gearset(crack)
+    condition = OperatingCondition(speed_rpm=700.0, load_nm=load)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # tooth separation at 0 N·m
+        fast = simulate(gs, condition, SHORT)
+        ref = simulate_reference(gs, condition, SHORT, method="LSODA", rtol=1e-8)
+    assert len(fast.time_s) == 1536 and fast.time_s[-1] == pytest.approx(0.3 - 1 / 5120)
+    for sensor in SENSORS:
         err = relative_rms_error(fast.sensors[sensor], ref.sensors[sensor])
-        assert err < 0.01, (sensor, err)
+        assert err < 0.005, (sensor, err)
     for dof in ("sun2.x", "sun2.y", "sun2.u"):
-        assert relative_rms_error(fast.dof(dof), ref.dof(dof)) < 0.01, dof
-    # and the fast solver really is a different integration (not the reference replayed)
+        assert relative_rms_error(fast.dof(dof), ref.dof(dof)) < 0.005, dof
+    # the same contact states, and really a different integration (not the reference replayed)
+    for mesh, loss in ref.contact_loss_fraction.items():
+        assert fast.contact_loss_fraction[mesh] == pytest.approx(loss, abs=0.01), mesh
     assert fast.stats["method"] == "rk4-fixed" and ref.stats["method"] == "solve_ivp-LSODA"
     assert fast.stats["rhs_evaluations"] == 4 * fast.stats["steps"]
+    assert fast.stats["steps"] == (1536 + 102 + 16) * fast.stats["substeps"]
 
 
 def _model(crack=0.7, load=500.0):
     gs = paper_gearset(crack)
-    model = solver.compile_model(gs, load, _sensors(gs, SimulationOptions()))
-    return gs, model, kinematic_parameters(gs, OperatingCondition(700.0, load))
+    model = compile_model(gs, load, _sensors(gs, SimulationOptions()))
+    return gs, model, kinematic_parameters(gs, OperatingCondition(speed_rpm=700.0, load_nm=load))
 
 
 def test_python_rhs_is_the_same_model_as_the_compiled_one():
     gs, model, kin = _model()
-    python = solver.python_rhs(model, kin)
-    q0, _ = solver.initial_state(model, kin)
+    python = python_rhs(model, kin)
+    packed = pack_batch([model], [kin])
+    q0, _ = initial_state(model, kin)
     rng = np.random.default_rng(3)
-    args = model.kernel_args(kin)
     for t in rng.uniform(0, 2, 5):
         y = np.concatenate([q0 * (1 + 0.3 * rng.normal(size=q0.size)), rng.normal(scale=1e-3, size=q0.size)])
-        np.testing.assert_allclose(python(t, y), solver._rhs_state(t, y, args), rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(python(t, y), kernels.rhs_state(t, y, packed), rtol=1e-9, atol=1e-6)
 
 
 def test_analytic_jacobian_matches_finite_differences():
     gs, model, kin = _model()
-    q0, _ = solver.initial_state(model, kin)
-    args = model.kernel_args(kin)
+    packed = pack_batch([model], [kin])
+    q0, _ = initial_state(model, kin)
     y = np.concatenate([q0, np.zeros_like(q0)])
     t = 0.0123
-    jac = solver._jac_state(t, y, args)
-    f0 = solver._rhs_state(t, y, args)
+    jac = kernels.jac_state(t, y, packed)
+    f0 = kernels.rhs_state(t, y, packed)
     for i in (0, 5, 20, 45, 70):
         h = 1e-10 if i < q0.size else 1e-6
         e = np.zeros_like(y)
         e[i] = h
-        fd = (solver._rhs_state(t, y + e, args) - f0) / h
+        fd = (kernels.rhs_state(t, y + e, packed) - f0) / h
         np.testing.assert_allclose(jac[:, i], fd, rtol=1e-4, atol=1e-3 * np.abs(fd).max() + 1e-9)
 
 
-def test_stiffness_representation_follows_the_tables():
+def test_stiffness_lookup_follows_the_tables_and_the_smooth_definition():
     gs, model, kin = _model(crack=0.7)
     rng = np.random.default_rng(0)
     for j, mesh in enumerate(gs.meshes[:9]):
-        table = mesh.stiffness
+        table, lookup = mesh.stiffness, model.stiffness[j]
         phase = rng.uniform(0, table.period_cycles, 4000)
-        k = np.array(
-            [
-                solver._stiffness(
-                    j,
-                    p,
-                    model.tab_coef,
-                    model.tab_start,
-                    model.tab_split,
-                    model.tab_period,
-                    model.tab_nseg,
-                    model.tab_ramp,
-                )
-                for p in phase
-            ]
-        )
+        k = lookup.at(phase)
         rel = np.abs(k - table.at(phase)) / table.mean_n_per_m
-        assert np.median(rel) < 1e-4  # exact away from the contact changes
+        assert np.median(rel) < 1e-4  # the table itself away from the contact changes
+        coef, period, split = fit_table(table)
+        smooth = smooth_stiffness(coef, period, split, ramp_width(coef, split, 0.04), phase)
+        dev = np.abs(k - smooth) / table.mean_n_per_m  # the lookup of the smooth curve: C² spline of a C²
+        assert dev.max() < 1e-4 and np.median(dev) < 1e-7  # curve, largest at the contact ramps' edges
         grid = (np.arange(200 * round(table.period_cycles)) + 0.5) / 200
-        k_grid = np.array(
-            [
-                solver._stiffness(
-                    j,
-                    p,
-                    model.tab_coef,
-                    model.tab_start,
-                    model.tab_split,
-                    model.tab_period,
-                    model.tab_nseg,
-                    model.tab_ramp,
-                )
-                for p in grid
-            ]
-        )
+        k_grid = lookup.at(grid)
         assert np.mean(k_grid) == pytest.approx(table.mean_n_per_m, rel=3e-3)  # ramps keep the mean
         assert k_grid.min() > 0
 
 
 def test_dead_zone_force_vanishes_out_of_contact():
     gs, model, kin = _model(crack=0.0)
-    python = solver.python_rhs(model, kin)
+    python = python_rhs(model, kin)
+    packed = pack_batch([model], [kin])
     n = model.n_dof
     y = np.zeros(2 * n)
     y[gs.dof("sun2", "u")] = -1e-6 * gs.load_direction  # separate the sun-2 meshes only
     # with every other DOF at rest only the load force and the sun-2 meshes can act on sun 2
-    acc = python(0.0, y)[n + gs.dof("sun2", "u")]
     free = model.force[gs.dof("sun2", "u")] * model.inv_mass[gs.dof("sun2", "u")]
     g = gs.mesh_rows()
     sun2_meshes = [j for j, m in enumerate(gs.meshes) if m.body_a == "sun2"]
     assert all(g[j] @ y[:n] < 0 for j in sun2_meshes)
-    assert acc == pytest.approx(free, rel=1e-12)
+    assert python(0.0, y)[n + gs.dof("sun2", "u")] == pytest.approx(free, rel=1e-12)
+    assert kernels.rhs_state(0.0, y, packed)[n + gs.dof("sun2", "u")] == pytest.approx(free, rel=1e-12)
+
+
+def test_a_recording_is_bit_identical_alone_and_in_any_batch():
+    short = SimulationOptions(duration_s=0.02, transient_s=0.0, seed=4, store_dofs=False)
+    runs = [
+        (paper_gearset(0.3), OperatingCondition(speed_rpm=700.0, load_nm=600.0), short),
+        (
+            paper_gearset(0.0),
+            OperatingCondition(
+                speed_rpm=712.0, load_nm=0.0, speed_fluctuation=0.002, speed_fluctuation_hz=0.5
+            ),
+            SimulationOptions(duration_s=0.02, transient_s=0.0, seed=5, store_dofs=False),
+        ),
+        (
+            paper_gearset(0.7, mesh_damping_s=3.3e-6),
+            OperatingCondition(speed_rpm=690.0, load_nm=1000.0),
+            short,
+        ),
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        alone = [simulate(*run) for run in runs]
+        together = simulate_batch(runs)
+        reordered = simulate_batch(runs[::-1])[::-1]
+    for a, b, c in zip(alone, together, reordered, strict=True):
+        assert b.stats["batch_size"] == 3
+        for sensor in SENSORS:
+            np.testing.assert_array_equal(a.sensors[sensor], b.sensors[sensor])
+            np.testing.assert_array_equal(a.sensors[sensor], c.sensors[sensor])
+    assert together[0].displacement.shape == (0, 39)  # store_dofs=False
+
+
+def test_step_is_bounded_by_the_highest_mode_the_band_and_the_mesh_period():
+    gs = paper_gearset(0.0)
+    options = SimulationOptions()
+    paper = choose_substeps(gs, OperatingCondition(speed_rpm=700.0), options)
+    assert paper == 17  # the accuracy bound π/0.19 at 700 rpm (highest mode: 120e3 rad/s -> 10)
+    dt = 1 / (5120 * paper)
+    assert 120e3 * dt < 2.5 and np.pi * 5120 * dt <= 0.19
+    # far above the paper's speed the mesh period binds: shortened with a warning naming the numbers
+    fast = OperatingCondition(speed_rpm=30_000.0)
+    with pytest.warns(RuntimeWarning, match=r"speed_rpm=30000: .* exceeds 1/100 of the mesh period"):
+        sub = choose_substeps(gs, fast, SimulationOptions(allow_aliasing=True))
+    f_mesh = 78 * 0.2 * 30_000 / 60  # ring-2 teeth x carrier speed
+    assert 1 / (5120 * sub) <= 1 / (MIN_STEPS_PER_MESH_CYCLE * f_mesh) < 1 / (5120 * (sub - 1))
+    # 1e6 rpm: refused before any work, naming the mesh frequency and the steps it would need
+    with pytest.raises(InputError, match=r"speed_rpm=1e\+06: the fastest mesh runs at 2\.6e\+05 Hz.*steps"):
+        choose_substeps(gs, OperatingCondition(speed_rpm=1e6), SimulationOptions(allow_aliasing=True))
+
+
+def test_sampling_below_twice_the_mesh_frequency_is_refused_unless_allowed():
+    gs = paper_gearset(0.0)
+    short = {"duration_s": 0.05, "transient_s": 0.0}
+    with pytest.raises(
+        InputError, match=r"fs_hz=200 Hz is below 2 x the highest mesh harmonic.*182\.0 Hz.*364\.0 Hz"
+    ):
+        simulate(
+            gs, OperatingCondition(speed_rpm=700.0, load_nm=500.0), SimulationOptions(fs_hz=200, **short)
+        )
+    with pytest.raises(InputError, match=r"5 x 182\.0 Hz"):
+        simulate(
+            gs, OperatingCondition(speed_rpm=700.0), SimulationOptions(fs_hz=1000, mesh_harmonics=5, **short)
+        )
+    r = simulate(
+        gs,
+        OperatingCondition(speed_rpm=700.0, load_nm=500.0),
+        SimulationOptions(fs_hz=200, allow_aliasing=True, **short),
+    )
+    assert r.sensors["sun2_accel"].shape == (10,) and np.all(np.isfinite(r.sensors["sun2_accel"]))
 
 
 def test_divergence_is_detected_and_names_the_parameter_set():
     gs = paper_gearset(0.0)
-    with pytest.raises(SimulationDivergedError, match="load_torque_nm=500"):
-        simulate(gs, CONDITION, SimulationOptions(duration_s=0.05, transient_s=0.0, substeps=1))
+    with pytest.raises(SimulationDivergedError, match="load_nm=500"):
+        simulate(
+            gs,
+            OperatingCondition(speed_rpm=700.0, load_nm=500.0),
+            SimulationOptions(duration_s=0.05, transient_s=0.0, substeps=1),
+        )
+    runs = [
+        (
+            gs,
+            OperatingCondition(speed_rpm=700.0, load_nm=500.0),
+            SimulationOptions(duration_s=0.02, transient_s=0.0, substeps=1),
+        ),
+        (
+            gs,
+            OperatingCondition(speed_rpm=700.0, load_nm=500.0),
+            SimulationOptions(duration_s=0.02, transient_s=0.0, substeps=1, seed=1),
+        ),
+    ]
+    out = simulate_batch(runs, return_exceptions=True)
+    assert all(isinstance(r, SimulationDivergedError) for r in out)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from pathlib import Path
 
 
@@ -17,7 +18,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--speed-rpm", type=float, default=700.0, help="input (sun 1) speed, rpm")
     parser.add_argument("--load-nm", type=float, default=500.0, help="load torque on sun 2, N·m")
-    parser.add_argument("--fs-hz", type=float, default=5120.0)
+    parser.add_argument("--fs-hz", type=float, default=5120.0, help="output sampling rate, Hz")
+    parser.add_argument("--fs", type=float, dest="fs_hz", help=argparse.SUPPRESS)  # hidden alias, one release
+    parser.add_argument(
+        "--allow-aliasing",
+        action="store_true",
+        help="allow --fs-hz below twice the mesh frequency (the mesh content then aliases)",
+    )
     parser.add_argument("--duration-s", type=float, default=2.0)
     parser.add_argument("--transient-s", type=float, default=0.2)
     parser.add_argument("--seed", type=int, default=None, help="random mesh phase (default: none)")
@@ -28,25 +35,34 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from gearml.physics.presets import paper_gearset
-    from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate
+    from gearml.physics.simulate import (
+        OperatingCondition,
+        SimulationOptions,
+        check_sampling,
+        choose_substeps,
+        simulate,
+    )
 
-    try:
-        condition = OperatingCondition(args.speed_rpm, args.load_nm)
-        options = SimulationOptions(
-            fs_hz=args.fs_hz, duration_s=args.duration_s, transient_s=args.transient_s, seed=args.seed
-        )
-        gearsets = [(c, paper_gearset(c)) for c in args.crack_level]
-    except (ValueError, TypeError) as exc:
-        print(f"gearml simulate: error: {exc}", file=sys.stderr)
-        return 2
+    condition = OperatingCondition(speed_rpm=args.speed_rpm, load_nm=args.load_nm)
+    options = SimulationOptions(
+        fs_hz=args.fs_hz,
+        duration_s=args.duration_s,
+        transient_s=args.transient_s,
+        seed=args.seed,
+        allow_aliasing=args.allow_aliasing,
+    )
+    gearsets = [(c, paper_gearset(c)) for c in args.crack_level]
+    for _, gearset in gearsets:  # every input checked before anything is written (simulate warns itself)
+        check_sampling(gearset, condition, options)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            choose_substeps(gearset, condition, options)
     args.out.mkdir(parents=True, exist_ok=True)
     summary = []
     for crack, gearset in gearsets:
@@ -72,8 +88,8 @@ def run(args: argparse.Namespace) -> int:
             }
         )
         print(
-            f"crack {crack:.0%}: {signal_path} ({result.stats['steps']} steps, "
-            f"{result.stats['wall_time_s']:.2f} s solver wall time)"
+            f"crack {crack:.0%}: {signal_path} ({result.stats['steps']} steps of "
+            f"{result.stats['dt_s'] * 1e6:.2f} µs, {result.stats['wall_time_s']:.2f} s solver wall time)"
         )
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     return 0

@@ -142,8 +142,8 @@ def simulate_unit(config: GenerationConfig, unit: WorkUnit) -> dict[str, Any]:
         paper_gearset(crack_level=unit.crack_level, **config.gearset), rng, sc.tolerance_fraction
     )
     condition = OperatingCondition(
-        input_speed_rpm=speed,
-        load_torque_nm=unit.load_nm,
+        speed_rpm=speed,
+        load_nm=unit.load_nm,
         speed_fluctuation=sc.speed_fluctuation_fraction,
         speed_fluctuation_hz=sc.speed_fluctuation_hz if sc.speed_fluctuation_fraction > 0 else 0.0,
         speed_fluctuation_phase_rad=fluctuation_phase if sc.speed_fluctuation_fraction > 0 else 0.0,

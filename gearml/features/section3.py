@@ -127,7 +127,7 @@ def paper_section3_sweep(
         raise ValueError("seeds must name at least one simulation seed")
     if snr_db is not None and not np.isfinite(snr_db):
         raise ValueError(f"snr_db must be a finite SNR in dB or None (noise-free), got {snr_db!r}")
-    condition = OperatingCondition(input_speed_rpm, load_torque_nm)
+    condition = OperatingCondition(speed_rpm=input_speed_rpm, load_nm=load_torque_nm)
     rng = np.random.default_rng(noise_seed)
     rows, meta, wall = [], [], 0.0
     fs_hz = None

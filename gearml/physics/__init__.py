@@ -24,6 +24,7 @@ _LAZY = {
     "SimulationOptions": "gearml.physics.simulate",
     "SimulationResult": "gearml.physics.simulate",
     "SimulationDivergedError": "gearml.physics.simulate",
+    "simulate_batch": "gearml.physics.simulate",
 }
 
 __all__ = sorted(_LAZY)

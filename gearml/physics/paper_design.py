@@ -88,8 +88,8 @@ class PaperDesign:
     properties.
     """
 
-    drive_speed_rpm: float = 700.0
-    """Sun-1 (input) speed (rpm); the ring is held (paper: 700 rpm drive motor)."""
+    speed_rpm: float = 700.0
+    """Input (drive, sun-1) shaft speed (rev/min); the ring is held (paper: 700 rpm drive motor)."""
     sun1_teeth: int = 18
     planet1_teeth: int = 27
     ring1_teeth: int = 72
@@ -267,8 +267,8 @@ class PaperDesign:
 
     @cached_property
     def kinematics(self) -> TrainKinematics:
-        """Ring held, sun 1 at ``drive_speed_rpm``."""
-        return self.train.solve({"sun1": self.drive_speed_rpm / 60.0, "ring": 0.0})
+        """Ring held, sun 1 at ``speed_rpm``."""
+        return self.train.solve({"sun1": self.speed_rpm / 60.0, "ring": 0.0})
 
     @property
     def mesh_frequencies_hz(self) -> dict[str, float]:

@@ -176,7 +176,7 @@ def _paper_gearset(design, tables, dyn: PaperDynamics, crack_level: float) -> Ge
     width = design.face_width_m
     rho = dyn.density_kg_per_m3
     kin = design.kinematics
-    f_in = design.drive_speed_rpm / 60.0
+    f_in = design.speed_rpm / 60.0
     mesh_f = design.mesh_frequencies_hz
     offsets = design.planet_phase_offsets_cycles
 

@@ -1,7 +1,8 @@
-"""Time response of a gear set: ``simulate(gearset, condition, options) -> SimulationResult``.
+"""Time response of a gear set: ``simulate(gearset, condition, options) -> SimulationResult``, and
+``simulate_batch`` for several recordings in one compiled loop.
 
 The run starts from the static equilibrium under the load (stiffness frozen at t = 0), integrates
-``transient_s + duration_s`` with the compiled fixed-step RK4 kernel (:mod:`gearml.physics.solver`)
+``transient_s + duration_s`` with the compiled fixed-step RK4 kernel (:mod:`gearml.physics.kernels`)
 and discards the start-up transient. DOF displacements, velocities and accelerations are sampled at
 the output rate; sensor signals (fixed-frame accelerations, m/s²) are computed at every internal
 step and decimated to the output rate with an anti-alias FIR filter (scipy ``resample_poly``), as a
@@ -11,7 +12,7 @@ Example::
 
     from gearml.physics.presets import paper_gearset
     from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate
-    result = simulate(paper_gearset(crack_level=0.5), OperatingCondition(700.0, 500.0), SimulationOptions())
+    result = simulate(paper_gearset(crack_level=0.5), OperatingCondition(speed_rpm=700.0, load_nm=500.0))
     result.sensors["sun2_accel"]          # (10240,) m/s²
     result.plot()
 """
@@ -21,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -28,11 +30,19 @@ import pandas as pd
 import scipy.linalg
 import scipy.signal
 
-from gearml.physics import solver
+from gearml.errors import InputError
+from gearml.physics import integrators
 from gearml.physics.gearset import GearSet
+from gearml.physics.model import CompiledModel, KinematicParameters, compile_model, initial_state
 
 DEFAULT_SENSOR_DIRECTION_RAD = math.pi / 2  # fixed y
 DECIMATION_TAIL_SAMPLES = 16  # extra output samples simulated so the anti-alias filter has no edge at the end
+MIN_STEPS_PER_MESH_CYCLE = 100
+"""Smallest number of steps per cycle of the fastest mesh: 4 steps across each 0.04-cycle contact
+change (``CONTACT_RAMP_CYCLES``). Binding only at speeds far above the paper's (about 14,000 rpm for the
+paper preset at 5120 Hz); then the step is shortened, with a warning."""
+MAX_STEPS = 20_000_000
+"""Refuse a simulation needing more steps than this (about 2 min of CPU): the inputs are out of range."""
 
 
 class SimulationDivergedError(RuntimeError):
@@ -41,74 +51,89 @@ class SimulationDivergedError(RuntimeError):
 
 @dataclass(frozen=True)
 class OperatingCondition:
-    """Input (motor) speed (rpm, > 0) and load torque on the load body (N·m, >= 0).
+    """Input (drive) shaft speed ``speed_rpm`` (rev/min, > 0) and load torque ``load_nm`` on the load
+    body (N·m, >= 0).
 
     Speed fluctuation (scatter): speed = nominal·(1 + ``speed_fluctuation``·cos(2π
     ``speed_fluctuation_hz`` t + ``speed_fluctuation_phase_rad``)), applied to the mesh phases
     and the carrier angle (quasi-static: the inertia of the fluctuation itself is neglected).
     """
 
-    input_speed_rpm: float = 700.0
-    load_torque_nm: float = 0.0
+    speed_rpm: float = 700.0
+    load_nm: float = 0.0
     speed_fluctuation: float = 0.0
     speed_fluctuation_hz: float = 0.0
     speed_fluctuation_phase_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.input_speed_rpm) and self.input_speed_rpm > 0):
-            raise ValueError(
-                f"input_speed_rpm must be a positive finite number, got {self.input_speed_rpm!r}"
-            )
-        if not (math.isfinite(self.load_torque_nm) and self.load_torque_nm >= 0):
-            raise ValueError(f"load_torque_nm must be finite and >= 0 N·m, got {self.load_torque_nm!r}")
+        if not (math.isfinite(self.speed_rpm) and self.speed_rpm > 0):
+            raise InputError(f"speed_rpm must be a positive finite number, got {self.speed_rpm!r}")
+        if not (math.isfinite(self.load_nm) and self.load_nm >= 0):
+            raise InputError(f"load_nm must be finite and >= 0 N·m, got {self.load_nm!r}")
         if not 0.0 <= self.speed_fluctuation < 1.0:
-            raise ValueError(
+            raise InputError(
                 f"speed_fluctuation must be a fraction in [0, 1), got {self.speed_fluctuation!r}"
             )
         if not (math.isfinite(self.speed_fluctuation_hz) and self.speed_fluctuation_hz >= 0):
-            raise ValueError(f"speed_fluctuation_hz must be >= 0 Hz, got {self.speed_fluctuation_hz!r}")
+            raise InputError(f"speed_fluctuation_hz must be >= 0 Hz, got {self.speed_fluctuation_hz!r}")
 
     @property
-    def input_speed_hz(self) -> float:
-        return self.input_speed_rpm / 60.0
+    def speed_hz(self) -> float:
+        return self.speed_rpm / 60.0
 
 
 @dataclass(frozen=True)
 class SimulationOptions:
     """Output rate and record length (s), discarded start-up ``transient_s`` (s), sensors.
 
-    ``substeps``: internal RK4 steps per output sample (None: chosen so that
-    ω_max·dt <= ``max_omega_dt`` with ω_max the highest natural frequency at the stiffest mesh
-    state). ``seed``: with ``random_mesh_phase`` (default on when a seed is given), each stage's
-    meshes get a common random phase shift (uniform over the stage's longest table period: where
-    the cracked tooth starts), the planet phasing inside a stage is kept.
+    ``substeps``: internal RK4 steps per output sample (None: the largest step meeting three bounds,
+    see :func:`choose_substeps`): stability, ω_max·dt <= ``max_omega_dt`` (ω_max the highest natural
+    frequency at the stiffest mesh state; RK4's limit is 2.8); accuracy, ω_N·dt <= ``band_omega_dt``
+    (ω_N = π·fs_hz, the top of the band the anti-alias filter keeps: RK4's error on the mesh harmonics
+    up to fs/2, amplified by the lightly damped 1-3 kHz mesh modes, scales as (ω_N·dt)⁴; 0.19 keeps
+    every sensor within 0.5 % of LSODA at rtol 1e-8, 0.23 does not); and at least
+    ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh.
+    ``mesh_harmonics``: the highest mesh harmonic of interest; ``fs_hz`` below twice that harmonic of
+    the fastest mesh is an error (the mesh content would alias) unless ``allow_aliasing``.
+    ``seed``: with ``random_mesh_phase`` (default on when a seed is given), each stage's meshes get a
+    common random phase shift (uniform over the stage's longest table period: where the cracked tooth
+    starts), the planet phasing inside a stage is kept.
     ``blowup_limit_m``: a displacement beyond this (or 100 times the static one) counts as divergence.
+    ``store_dofs``: keep the DOF displacements/velocities/accelerations (dataset generation does not).
     """
 
     fs_hz: float = 5120.0
     duration_s: float = 2.0
     transient_s: float = 0.2
     substeps: int | None = None
-    max_omega_dt: float = 1.4
+    max_omega_dt: float = 2.5
+    band_omega_dt: float = 0.19
     sensor_direction_rad: float = DEFAULT_SENSOR_DIRECTION_RAD
     seed: int | None = None
     random_mesh_phase: bool | None = None
     blowup_limit_m: float = 1e-2
     warn_contact_loss: bool = True
+    mesh_harmonics: int = 1
+    allow_aliasing: bool = False
+    store_dofs: bool = True
 
     def __post_init__(self) -> None:
         for name in ("fs_hz", "duration_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+                raise InputError(f"{name} must be a positive finite number, got {value!r}")
         if not (math.isfinite(self.transient_s) and self.transient_s >= 0):
-            raise ValueError(f"transient_s must be >= 0 s, got {self.transient_s!r}")
+            raise InputError(f"transient_s must be >= 0 s, got {self.transient_s!r}")
         if self.substeps is not None and (int(self.substeps) != self.substeps or self.substeps < 1):
-            raise ValueError(f"substeps must be a positive integer or None, got {self.substeps!r}")
+            raise InputError(f"substeps must be a positive integer or None, got {self.substeps!r}")
         if not 0 < self.max_omega_dt <= 2.5:
-            raise ValueError(
+            raise InputError(
                 f"max_omega_dt must be in (0, 2.5] (RK4 stability 2.8), got {self.max_omega_dt!r}"
             )
+        if not 0 < self.band_omega_dt <= 1.0:
+            raise InputError(f"band_omega_dt must be in (0, 1], got {self.band_omega_dt!r}")
+        if int(self.mesh_harmonics) != self.mesh_harmonics or self.mesh_harmonics < 1:
+            raise InputError(f"mesh_harmonics must be a positive integer, got {self.mesh_harmonics!r}")
 
 
 @dataclass
@@ -117,7 +142,8 @@ class SimulationResult:
 
     ``time_s`` (n,), ``fs_hz``; ``sensors`` name -> (n,) m/s²; ``displacement`` / ``velocity`` /
     ``acceleration`` (n, n_dof) in m, m/s, m/s² (carrier frame, ``u`` = r·θ) with columns
-    ``dof_labels``; ``stats`` work counters (steps, rhs_evaluations, wall_time_s, ...);
+    ``dof_labels`` ((0, n_dof) with ``SimulationOptions(store_dofs=False)``); ``stats`` work counters
+    (method, steps, rhs_evaluations, time_per_rhs_evaluation_s, wall_time_s, batch_size, ...);
     ``frequencies_hz`` characteristic frequencies at this speed (f1, f2, fs2, ...);
     ``contact_loss_fraction`` mesh -> fraction of steps out of contact on the loaded flank.
     """
@@ -189,8 +215,7 @@ class SimulationResult:
         ax_t.set_xlabel("time (s)")
         ax_t.set_ylabel(f"{sensor} (m/s²)")
         ax_t.set_title(
-            f"(a) {self.gearset_name}: {self.condition.input_speed_rpm:g} rpm, "
-            f"{self.condition.load_torque_nm:g} N·m"
+            f"(a) {self.gearset_name}: {self.condition.speed_rpm:g} rpm, {self.condition.load_nm:g} N·m"
         )
         freq, amp = self.spectrum(sensor)
         keep = freq <= max_frequency_hz
@@ -220,9 +245,9 @@ class SimulationResult:
 
 
 # ------------------------------------------------------------------------------------ set-up
-def kinematic_parameters(gearset: GearSet, condition: OperatingCondition) -> solver.KinematicParameters:
-    f_in = condition.input_speed_hz
-    return solver.KinematicParameters(
+def kinematic_parameters(gearset: GearSet, condition: OperatingCondition) -> KinematicParameters:
+    f_in = condition.speed_hz
+    return KinematicParameters(
         mesh_rate_hz=np.array([m.cycles_per_input_rev * f_in for m in gearset.meshes], dtype=float),
         carrier_rate_hz=gearset.carrier_rev_per_input_rev * f_in,
         fluctuation_amplitude=condition.speed_fluctuation,
@@ -243,10 +268,61 @@ def highest_angular_frequency(gearset: GearSet) -> float:
     return float(np.sqrt(max(eig.max(), 0.0)))
 
 
-def choose_substeps(gearset: GearSet, options: SimulationOptions) -> int:
+def highest_mesh_frequency_hz(gearset: GearSet, condition: OperatingCondition) -> float:
+    """Largest mesh frequency (Hz) at the condition's peak speed (nominal × (1 + fluctuation))."""
+    if not gearset.meshes:
+        return 0.0
+    rate = max(abs(m.cycles_per_input_rev) for m in gearset.meshes) * condition.speed_hz
+    return rate * (1.0 + condition.speed_fluctuation)
+
+
+def check_sampling(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> None:
+    """``InputError`` when ``fs_hz`` is below twice the highest mesh harmonic of interest
+    (``mesh_harmonics`` × the fastest mesh frequency), unless ``options.allow_aliasing``."""
+    f_mesh = highest_mesh_frequency_hz(gearset, condition)
+    needed = 2.0 * options.mesh_harmonics * f_mesh
+    if options.allow_aliasing or not needed > options.fs_hz:
+        return
+    raise InputError(
+        f"fs_hz={options.fs_hz:g} Hz is below 2 x the highest mesh harmonic of interest "
+        f"({options.mesh_harmonics} x {f_mesh:.1f} Hz at speed_rpm={condition.speed_rpm:g}), i.e. "
+        f"{needed:.1f} Hz: the mesh content would alias; raise fs_hz or allow it explicitly "
+        "(SimulationOptions(allow_aliasing=True), --allow-aliasing)"
+    )
+
+
+def choose_substeps(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> int:
+    """RK4 steps per output sample: the largest step with ω_max·dt <= ``max_omega_dt`` (highest mode,
+    stability), π·fs_hz·dt <= ``band_omega_dt`` (accuracy up to the output band's edge) and at least
+    ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh. Warns when the mesh bound shortens
+    the step; ``InputError`` when the run would need more than ``MAX_STEPS`` steps. Given
+    ``options.substeps`` are used as they are (no bounds)."""
     if options.substeps is not None:
         return int(options.substeps)
-    return max(4, int(math.ceil(highest_angular_frequency(gearset) / (options.fs_hz * options.max_omega_dt))))
+    by_stability = math.ceil(highest_angular_frequency(gearset) / (options.fs_hz * options.max_omega_dt))
+    by_accuracy = math.ceil(math.pi / options.band_omega_dt)
+    by_mode = max(4, by_stability, by_accuracy)
+    f_mesh = highest_mesh_frequency_hz(gearset, condition)
+    by_mesh = int(math.ceil(MIN_STEPS_PER_MESH_CYCLE * f_mesh / options.fs_hz))
+    substeps = max(by_mode, by_mesh)
+    steps = substeps * (options.duration_s + options.transient_s) * options.fs_hz
+    per_cycle = MIN_STEPS_PER_MESH_CYCLE
+    if steps > MAX_STEPS:
+        raise InputError(
+            f"speed_rpm={condition.speed_rpm:g}: the fastest mesh runs at {f_mesh:.4g} Hz, so a step of at "
+            f"most 1/{per_cycle} of its period ({1 / (per_cycle * f_mesh):.3g} s) would need "
+            f"{steps:.3g} steps (limit {MAX_STEPS:.0e}): outside the range the simulator resolves"
+        )
+    if by_mesh > by_mode:
+        warnings.warn(
+            f"speed_rpm={condition.speed_rpm:g}: the step from the highest mode and the accuracy bound "
+            f"({1 / (options.fs_hz * by_mode):.3g} s) exceeds 1/{per_cycle} of the mesh period "
+            f"({1 / f_mesh:.3g} s at {f_mesh:.4g} Hz); step shortened to "
+            f"{1 / (options.fs_hz * substeps):.3g} s ({substeps} substeps per sample)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return substeps
 
 
 def _phase_offsets(gearset: GearSet, options: SimulationOptions) -> np.ndarray:
@@ -264,9 +340,9 @@ def _phase_offsets(gearset: GearSet, options: SimulationOptions) -> np.ndarray:
     return offsets
 
 
-def _sensors(gearset: GearSet, options: SimulationOptions) -> dict[str, tuple[str, float]]:
+def _sensors(gearset: GearSet, options: SimulationOptions) -> dict[str, tuple[str, float | str]]:
     if not gearset.sensor_bodies:
-        raise ValueError(
+        raise InputError(
             f"gear set {gearset.name!r} defines no sensor_bodies (e.g. {{'sun2_accel': 'sun2'}})"
         )
     return {
@@ -277,117 +353,122 @@ def _sensors(gearset: GearSet, options: SimulationOptions) -> dict[str, tuple[st
 
 @dataclass
 class _Setup:
-    model: solver.CompiledModel
-    kin: solver.KinematicParameters
+    gearset: GearSet
+    condition: OperatingCondition
+    options: SimulationOptions
+    model: CompiledModel
+    kin: KinematicParameters
     q0: np.ndarray
     v0: np.ndarray
     substeps: int
     n_out: int
     n_transient: int
     n_record: int
+    limit_m: float
+    setup_s: float
 
 
 def _prepare(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> _Setup:
+    start = time.perf_counter()
     if not isinstance(gearset, GearSet):
         raise TypeError(f"gearset must be a GearSet, got {type(gearset).__name__}")
     if not isinstance(condition, OperatingCondition):
         raise TypeError(f"condition must be an OperatingCondition, got {type(condition).__name__}")
     if gearset.load_body is None:
-        raise ValueError(f"gear set {gearset.name!r} has no load_body: cannot apply the load torque")
-    if condition.load_torque_nm > gearset.rated_torque_nm:
+        raise InputError(f"gear set {gearset.name!r} has no load_body: cannot apply the load torque")
+    check_sampling(gearset, condition, options)
+    if condition.load_nm > gearset.rated_torque_nm:
         warnings.warn(
-            f"load_torque_nm={condition.load_torque_nm:g} exceeds the rated "
-            f"{gearset.rated_torque_nm:g} N·m of "
+            f"load_nm={condition.load_nm:g} exceeds the rated {gearset.rated_torque_nm:g} N·m of "
             f"gear set {gearset.name!r}: outside the range the model's parameters were chosen for",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
-    model = solver.compile_model(
+    substeps = choose_substeps(gearset, condition, options)
+    model = compile_model(
         gearset,
-        condition.load_torque_nm,
+        condition.load_nm,
         _sensors(gearset, options),
         mesh_overrides={"phase_offset_cycles": _phase_offsets(gearset, options)},
     )
     kin = kinematic_parameters(gearset, condition)
     try:
-        q0, v0 = solver.initial_state(model, kin)
+        q0, v0 = initial_state(model, kin)
     except np.linalg.LinAlgError as exc:
-        raise ValueError(
+        raise InputError(
             f"gear set {gearset.name!r}: singular stiffness matrix (an unsupported rigid-body "
             "mode); give the input body a torsional support (motor shaft)"
         ) from exc
     n_transient = int(round(options.transient_s * options.fs_hz))
     n_record = int(round(options.duration_s * options.fs_hz))
+    limit = max(options.blowup_limit_m, 100.0 * float(np.max(np.abs(q0))))
     return _Setup(
+        gearset,
+        condition,
+        options,
         model,
         kin,
         q0,
         v0,
-        choose_substeps(gearset, options),
+        substeps,
         n_transient + n_record + DECIMATION_TAIL_SAMPLES,
         n_transient,
         n_record,
+        limit,
+        time.perf_counter() - start,
     )
 
 
 def _describe(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> str:
     return (
-        f"gear set {gearset.name!r}, input_speed_rpm={condition.input_speed_rpm:g}, "
-        f"load_torque_nm={condition.load_torque_nm:g}, speed_fluctuation={condition.speed_fluctuation:g}, "
+        f"gear set {gearset.name!r}, speed_rpm={condition.speed_rpm:g}, "
+        f"load_nm={condition.load_nm:g}, speed_fluctuation={condition.speed_fluctuation:g}, "
         f"fs_hz={options.fs_hz:g}, substeps={options.substeps}, seed={options.seed}"
     )
 
 
-def _finish(
-    gearset: GearSet,
-    condition: OperatingCondition,
-    options: SimulationOptions,
-    setup: _Setup,
-    q: np.ndarray,
-    v: np.ndarray,
-    a: np.ndarray,
-    sensor_signals: np.ndarray,
-    contact_loss: np.ndarray,
-    stats: dict,
-) -> SimulationResult:
+def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np.ndarray | None = None):
+    gearset, condition, options = setup.gearset, setup.condition, setup.options
     sl = slice(setup.n_transient, setup.n_transient + setup.n_record)
     sensors = {}
     for s, name in enumerate(gearset.sensor_bodies):
-        decimated = scipy.signal.resample_poly(sensor_signals[s], 1, setup.substeps)
+        decimated = scipy.signal.resample_poly(solution.sensor_signals[s], 1, setup.substeps)
         sensors[name] = np.ascontiguousarray(decimated[sl])
-    arrays = [q[sl], v[sl], a[sl], *sensors.values()]
-    if not all(np.all(np.isfinite(x)) for x in arrays):
+    dofs = [solution.displacement, solution.velocity, solution.acceleration]
+    dofs = [np.ascontiguousarray(x[sl]) if len(x) else np.zeros((0, gearset.n_dof)) for x in dofs]
+    if not all(np.all(np.isfinite(x)) for x in [*dofs, *sensors.values()]):
         raise SimulationDivergedError(
             f"simulation produced non-finite values: {_describe(gearset, condition, options)}"
         )
-    f_in = condition.input_speed_hz
+    f_in = condition.speed_hz
     freqs = {k: abs(v_) * f_in for k, v_ in gearset.frequency_markers.items()}
-    loss = {m.name: float(x) for m, x in zip(gearset.meshes, contact_loss, strict=True)}
+    loss = {m.name: float(x) for m, x in zip(gearset.meshes, solution.contact_loss_fraction, strict=True)}
     if options.warn_contact_loss:
         lost = [name for name, x in loss.items() if x > 0.01]
         if lost and len(lost) == len(loss):
             warnings.warn(
                 f"tooth separation on every mesh (up to {max(loss.values()):.0%} of the time) at "
-                f"load_torque_nm={condition.load_torque_nm:g}: the load is outside what the model carries "
+                f"load_nm={condition.load_nm:g}: the load is outside what the model carries "
                 f"in contact; {_describe(gearset, condition, options)}",
                 RuntimeWarning,
-                stacklevel=3,
+                stacklevel=4,
             )
         elif lost:
             warnings.warn(
                 f"tooth separation on meshes {lost} (up to {max(loss.values()):.0%} of the time) at "
-                f"load_torque_nm={condition.load_torque_nm:g}",
+                f"load_nm={condition.load_nm:g}",
                 RuntimeWarning,
-                stacklevel=3,
+                stacklevel=4,
             )
-    time_s = np.arange(setup.n_record) / options.fs_hz
+    stats = dict(solution.stats)
+    stats["setup_s"] = setup.setup_s
     return SimulationResult(
-        time_s=time_s,
+        time_s=np.arange(setup.n_record) / options.fs_hz,
         fs_hz=options.fs_hz,
         sensors=sensors,
-        displacement=np.ascontiguousarray(q[sl]),
-        velocity=np.ascontiguousarray(v[sl]),
-        acceleration=np.ascontiguousarray(a[sl]),
+        displacement=dofs[0],
+        velocity=dofs[1],
+        acceleration=dofs[2],
         dof_labels=tuple(gearset.dof_labels),
         stats=stats,
         condition=condition,
@@ -404,39 +485,69 @@ def simulate(
 ) -> SimulationResult:
     """Simulate ``gearset`` at ``condition`` with the compiled fixed-step RK4 solver.
 
-    Raises ValueError/TypeError for bad input, :class:`SimulationDivergedError` (naming the
-    parameter set) when the response blows up; warns (RuntimeWarning) on tooth separation.
+    Raises ``InputError`` (a ValueError)/TypeError for bad input, :class:`SimulationDivergedError`
+    (naming the parameter set) when the response blows up; warns (RuntimeWarning) on tooth separation.
     """
-    condition = condition or OperatingCondition()
-    options = options or SimulationOptions()
-    start = time.perf_counter()
-    setup = _prepare(gearset, condition, options)
-    limit = max(options.blowup_limit_m, 100.0 * float(np.max(np.abs(setup.q0))))
-    raw = solver.integrate_fixed_step(
-        setup.model, setup.kin, setup.q0, setup.v0, options.fs_hz, setup.n_out, setup.substeps, limit_m=limit
-    )
-    if raw.status != solver.STATUS_OK:
-        raise SimulationDivergedError(
-            f"simulation diverged at t = {raw.failed_at_s:.4f} s (displacement beyond {limit:.3g} m "
-            f"or NaN): {_describe(gearset, condition, options)}; reduce max_omega_dt/raise substeps or check "
-            "stiffness, mass and damping values"
-        )
-    stats = dict(raw.stats)
-    stats["setup_s"] = time.perf_counter() - start - raw.stats["wall_time_s"]
-    result = _finish(
-        gearset,
-        condition,
-        options,
-        setup,
-        raw.displacement,
-        raw.velocity,
-        raw.acceleration,
-        raw.sensor_signals,
-        raw.contact_loss_fraction,
-        stats,
-    )
-    stats["total_s"] = time.perf_counter() - start
+    result = simulate_batch([(gearset, condition or OperatingCondition(), options or SimulationOptions())])[0]
     return result
+
+
+def simulate_batch(
+    runs: Sequence[tuple[GearSet, OperatingCondition, SimulationOptions]], return_exceptions: bool = False
+) -> list[SimulationResult | Exception]:
+    """Simulate several recordings in one compiled loop (the batch index innermost, one vector loop).
+
+    ``runs``: (gear set, condition, options) per recording; the gear sets must share their topology
+    (e.g. the paper preset at different crack levels, loads, speeds, tolerances, seeds). Recordings
+    with the same step and length run together; each result is bit-identical to ``simulate`` of that
+    recording alone. ``return_exceptions``: a failing recording gives its exception in its place
+    instead of raising (the others still run).
+    """
+    start = time.perf_counter()
+    results: list[SimulationResult | Exception | None] = [None] * len(runs)
+    setups: dict[int, _Setup] = {}
+    for i, (gearset, condition, options) in enumerate(runs):
+        try:
+            setups[i] = _prepare(gearset, condition, options)
+        except Exception as exc:
+            if not return_exceptions:
+                raise
+            results[i] = exc
+    groups: dict[tuple, list[int]] = {}
+    for i, s in setups.items():
+        groups.setdefault((s.options.fs_hz, s.n_out, s.substeps, s.options.store_dofs), []).append(i)
+    for (fs_hz, n_out, substeps, store_dofs), members in groups.items():
+        chosen = [setups[i] for i in members]
+        solutions = integrators.integrate_fixed_step(
+            [s.model for s in chosen],
+            [s.kin for s in chosen],
+            [s.q0 for s in chosen],
+            [s.v0 for s in chosen],
+            fs_hz,
+            n_out,
+            substeps,
+            [s.limit_m for s in chosen],
+            store_dofs,
+        )
+        for i, setup, solution in zip(members, chosen, solutions, strict=True):
+            try:
+                if solution.status != integrators.STATUS_OK:
+                    described = _describe(setup.gearset, setup.condition, setup.options)
+                    raise SimulationDivergedError(
+                        f"simulation diverged at t = {solution.failed_at_s:.4f} s (displacement beyond "
+                        f"{setup.limit_m:.3g} m or NaN): {described}; reduce max_omega_dt/raise substeps or "
+                        "check stiffness, mass and damping values"
+                    )
+                results[i] = _finish(setup, solution)
+            except Exception as exc:
+                if not return_exceptions:
+                    raise
+                results[i] = exc
+    total = time.perf_counter() - start
+    for r in results:
+        if isinstance(r, SimulationResult):
+            r.stats["total_s"] = total / len(runs)
+    return results  # type: ignore[return-value]
 
 
 def simulate_reference(
@@ -446,46 +557,39 @@ def simulate_reference(
     method: str = "LSODA",
     rtol: float = 1e-8,
     atol: float | None = None,
-    rhs: str = "compiled",
+    rhs=None,
 ) -> SimulationResult:
-    """The same model solved with scipy ``solve_ivp`` (``method`` Radau/LSODA/BDF, ``rtol``),
-    evaluated on the fast solver's internal time grid and post-processed identically."""
+    """The same model solved with scipy ``solve_ivp`` (``method`` LSODA/Radau/BDF, ``rtol``), evaluated
+    on the fast solver's internal time grid and post-processed identically (same result type).
+
+    ``rhs``: None for the compiled right-hand side with analytic Jacobian, or a callable
+    ``rhs(model, kin) -> f(t, y)`` building another implementation of the same equations (the
+    plain-Python baseline ``benchmarks/reference_rhs.py``)."""
     condition = condition or OperatingCondition()
     options = options or SimulationOptions()
     setup = _prepare(gearset, condition, options)
     dt = 1.0 / (options.fs_hz * setup.substeps)
     n_internal = setup.n_out * setup.substeps
     t_grid = np.arange(n_internal) * dt
-    sol, stats = solver.integrate_reference(
+    out_index = np.arange(setup.n_out) * setup.substeps
+    if not options.store_dofs:
+        out_index = out_index[:0]
+    solution = integrators.integrate_reference(
         setup.model,
         setup.kin,
         setup.q0,
         setup.v0,
-        t_grid[-1],
         t_grid,
+        out_index,
         method=method,
         rtol=rtol,
         atol=atol,
-        rhs=rhs,
+        rhs=None if rhs is None else rhs(setup.model, setup.kin),
     )
-    n = setup.model.n_dof
-    sensor_signals, acc = solver.reference_sensors(setup.model, setup.kin, t_grid, sol.y)
-    out_idx = np.arange(setup.n_out) * setup.substeps
-    ys = sol.y[:, out_idx]
-    contact_loss = np.zeros(setup.model.n_mesh)
-    stats["substeps"] = setup.substeps
-    return _finish(
-        gearset,
-        condition,
-        options,
-        setup,
-        ys[:n].T,
-        ys[n:].T,
-        acc[out_idx],
-        sensor_signals,
-        contact_loss,
-        stats,
-    )
+    solution.stats["substeps"] = setup.substeps
+    result = _finish(setup, solution)
+    result.stats["total_s"] = result.stats["wall_time_s"] + setup.setup_s
+    return result
 
 
 def relative_rms_error(signal: np.ndarray, reference: np.ndarray) -> float:

@@ -1,0 +1,223 @@
+"""The mesh-stiffness representation the solvers integrate, and its cheap lookup.
+
+A :class:`~gearml.physics.stiffness.MeshStiffnessTable` (issue 2) is a sampled, piecewise-linear
+curve with kinks and smeared jumps. The solvers integrate a smooth version of it, built in two steps:
+
+1. **Smooth definition** (:func:`fit_table`, :func:`smooth_stiffness`): each mesh cycle is cut at the
+   contact changes (phase fraction 0 and ε − 1, ε the contact ratio) into a double- and a
+   single-contact segment; on each, the table is fitted by a degree-8 Chebyshev polynomial from
+   interior samples, and every contact change is blended over ``CONTACT_RAMP_CYCLES`` with a C²
+   smoothstep (an assumption standing in for tip relief / load-induced early contact).
+2. **Lookup** (:func:`lookup_table`, :func:`lookup`): the smooth curve sampled at
+   ``LOOKUP_POINTS_PER_CYCLE`` points per mesh cycle and interpolated by a periodic C² cubic spline,
+   stored as 4 coefficients per interval. Evaluating it costs one floor, one gather and a cubic
+   (instead of locating the segment, a degree-8 Horner scheme and, near a contact change, a second
+   polynomial and the smoothstep); it deviates from the smooth definition by < 1e-4 of the mean at
+   the edges of the contact ramps (where the smoothstep is C² only), < 1e-7 in the median
+   (``tests/test_solver.py``). Both the fast solver and the ``solve_ivp`` reference use the lookup.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import scipy.interpolate
+
+POLY_DEGREE = 8
+CONTACT_RAMP_CYCLES = 0.04
+LOOKUP_POINTS_PER_CYCLE = 512
+
+
+def fit_table(stiffness, degree: int = POLY_DEGREE) -> tuple[np.ndarray, float, float]:
+    """Piecewise-polynomial form of a stiffness table: (coefficients (n_seg, degree+1), period, split).
+
+    Each mesh cycle is cut at the contact changes into a double- and a single-contact segment; on
+    each, the table is fitted by a Chebyshev polynomial (power basis in s ∈ [−1, 1] over the
+    segment) from interior samples, away from the table's smeared jumps.
+    """
+    if isinstance(stiffness, (int, float)):
+        coef = np.zeros((1, degree + 1))
+        coef[0, 0] = float(stiffness)
+        return coef, 1.0, 0.0
+    period = float(stiffness.period_cycles)
+    n_cycles = max(int(round(period)), 1)
+    eps = float(getattr(stiffness, "contact_ratio", float("nan")))
+    split = eps - math.floor(eps) if math.isfinite(eps) and eps > 1.0 else 0.0
+    table_step = period / max(len(stiffness.phase_cycles), 1)
+    nodes = np.cos(np.pi * (np.arange(4 * degree) + 0.5) / (4 * degree))  # Chebyshev nodes in (-1, 1)
+    coefs = []
+    for c in range(n_cycles):
+        bounds = [(c, c + split), (c + split, c + 1.0)] if split > 0 else [(c, c + 1.0)]
+        for lo, hi in bounds:
+            margin = min(1.5 * table_step, 0.1 * (hi - lo))
+            a, b = lo + margin, hi - margin
+            x = 0.5 * (a + b) + 0.5 * (b - a) * nodes
+            s_local = 2.0 * (x - lo) / (hi - lo) - 1.0
+            cheb = np.polynomial.chebyshev.Chebyshev.fit(s_local, stiffness.at(x), degree, domain=[-1, 1])
+            coefs.append(cheb.convert(kind=np.polynomial.Polynomial, domain=[-1, 1], window=[-1, 1]).coef)
+    out = np.zeros((len(coefs), degree + 1))
+    for i, c_ in enumerate(coefs):
+        out[i, : len(c_)] = c_
+    return out, period, split
+
+
+def ramp_width(coef: np.ndarray, split: float, contact_ramp_cycles: float) -> float:
+    """Blend width (cycles) of the contact changes: at most half the shorter contact segment."""
+    if len(coef) <= 1:
+        return 0.0
+    shortest = min(split, 1.0 - split) if split > 0 else 1.0
+    return min(contact_ramp_cycles, 0.5 * shortest)
+
+
+@numba.njit(cache=True)
+def _segment_bounds(seg, split):
+    if split > 0.0:
+        c = seg // 2
+        if seg % 2 == 0:
+            return c * 1.0, c + split
+        return c + split, c + 1.0
+    return seg * 1.0, seg + 1.0
+
+
+@numba.njit(cache=True)
+def _segment_poly(row, x, lo, hi, coef):
+    s = 2.0 * (x - lo) / (hi - lo) - 1.0
+    deg = coef.shape[1] - 1
+    k = coef[row, deg]
+    for d in range(deg - 1, -1, -1):
+        k = k * s + coef[row, d]
+    return k
+
+
+@numba.njit(cache=True)
+def _smoothstep(z):
+    if z <= 0.0:
+        return 0.0
+    if z >= 1.0:
+        return 1.0
+    return z * z * z * (10.0 - 15.0 * z + 6.0 * z * z)
+
+
+@numba.njit(cache=True)
+def smooth_stiffness(coef, period, split, ramp, phases):
+    """The smooth definition at ``phases`` (cycles): piecewise polynomial, contact changes blended
+    over ``ramp`` cycles with a C² smoothstep. Returns N/m, same shape as ``phases``."""
+    out = np.empty(phases.shape[0])
+    nseg = coef.shape[0]
+    for n in range(phases.shape[0]):
+        p = phases[n] % period
+        cycle = math.floor(p)
+        frac = p - cycle
+        if split > 0.0:
+            seg = 2 * int(cycle) + (1 if frac >= split else 0)
+        else:
+            seg = int(cycle)
+        if seg >= nseg:
+            seg = nseg - 1
+        lo, hi = _segment_bounds(seg, split)
+        k = _segment_poly(seg, p, lo, hi, coef)
+        if ramp > 0.0:
+            hw = 0.5 * ramp
+            if p - lo < hw:
+                prev = seg - 1
+                x = p
+                if prev < 0:
+                    prev = nseg - 1
+                    x = p + period
+                plo, phi = _segment_bounds(prev, split)
+                kp = _segment_poly(prev, x, plo, phi, coef)
+                h = _smoothstep((p - lo + hw) / ramp)
+                k = (1.0 - h) * kp + h * k
+            elif hi - p < hw:
+                nxt = seg + 1
+                x = p
+                if nxt >= nseg:
+                    nxt = 0
+                    x = p - period
+                nlo, nhi = _segment_bounds(nxt, split)
+                kn = _segment_poly(nxt, x, nlo, nhi, coef)
+                h = _smoothstep((p - hi + hw) / ramp)
+                k = (1.0 - h) * k + h * kn
+        out[n] = k
+    return out
+
+
+@dataclass(frozen=True)
+class StiffnessLookup:
+    """Periodic cubic lookup of one mesh's stiffness: ``coef`` (n_intervals, 4), the cubic in the local
+    coordinate s ∈ [0, 1) of each interval (k = c0 + s(c1 + s(c2 + s c3))), over ``period_cycles``."""
+
+    coef: np.ndarray
+    period_cycles: float
+
+    @property
+    def n_intervals(self) -> int:
+        return self.coef.shape[0]
+
+    def at(self, phase_cycles) -> np.ndarray:
+        """Stiffness (N/m) at the phases (cycles), vectorised numpy (same arithmetic as :func:`lookup`)."""
+        phase = np.asarray(phase_cycles, dtype=np.float64)
+        u = phase * (1.0 / self.period_cycles)
+        u = u - np.floor(u)
+        x = u * self.n_intervals
+        i = np.minimum(x.astype(np.int64), self.n_intervals - 1)
+        s = x - i
+        c = self.coef[i]
+        return c[..., 0] + s * (c[..., 1] + s * (c[..., 2] + s * c[..., 3]))
+
+
+def build_lookup(
+    stiffness,
+    contact_ramp_cycles: float = CONTACT_RAMP_CYCLES,
+    points_per_cycle: int = LOOKUP_POINTS_PER_CYCLE,
+) -> StiffnessLookup:
+    """The lookup of a table (or a constant stiffness): spline of the smooth definition."""
+    coef, period, split = fit_table(stiffness)
+    if len(coef) == 1 and not np.any(coef[0, 1:]):
+        return StiffnessLookup(np.array([[coef[0, 0], 0.0, 0.0, 0.0]]), 1.0)
+    ramp = ramp_width(coef, split, contact_ramp_cycles)
+    n = int(round(points_per_cycle * period))
+    x = np.arange(n + 1) * (period / n)
+    y = smooth_stiffness(coef, period, split, ramp, x)
+    y[-1] = y[0]
+    spline = scipy.interpolate.CubicSpline(x, y, bc_type="periodic")
+    h = period / n
+    c = spline.c  # (4, n): c[0] (x-xi)^3 + c[1] (x-xi)^2 + c[2] (x-xi) + c[3]
+    local = np.stack([c[3], c[2] * h, c[1] * h**2, c[0] * h**3], axis=1)
+    return StiffnessLookup(np.ascontiguousarray(local), period)
+
+
+_LOOKUP_CACHE: dict[tuple[int, float], tuple[object, StiffnessLookup]] = {}
+
+
+def lookup_table(stiffness, contact_ramp_cycles: float = CONTACT_RAMP_CYCLES) -> StiffnessLookup:
+    """Cached :func:`build_lookup` (keyed by the table object: stiffness tables are immutable)."""
+    if isinstance(stiffness, (int, float)):
+        return build_lookup(stiffness, contact_ramp_cycles)
+    key = (id(stiffness), float(contact_ramp_cycles))
+    hit = _LOOKUP_CACHE.get(key)
+    if hit is not None and hit[0] is stiffness:
+        return hit[1]
+    if len(_LOOKUP_CACHE) > 256:
+        _LOOKUP_CACHE.clear()
+    result = build_lookup(stiffness, contact_ramp_cycles)
+    _LOOKUP_CACHE[key] = (stiffness, result)
+    return result
+
+
+@numba.njit(cache=True, inline="always")
+def lookup(coef, start, n_intervals, inv_period, phase):
+    """Stiffness (N/m) at ``phase`` (cycles) from rows ``start .. start + n_intervals`` of ``coef``
+    (``start``, ``n_intervals`` unsigned: no negative-index wraparound)."""
+    u = phase * inv_period
+    u -= math.floor(u)
+    x = u * n_intervals
+    i = np.uint64(x)
+    if i >= n_intervals:
+        i = n_intervals - np.uint64(1)
+    s = x - i
+    r = start + i
+    return coef[r, 0] + s * (coef[r, 1] + s * (coef[r, 2] + s * coef[r, 3]))
