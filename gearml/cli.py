@@ -4,7 +4,8 @@ Each command lives in ``gearml.commands.<name>`` and exposes ``configure_parser(
 ``run(args) -> int``; modules are imported only when their command runs. This module is the one place
 that turns failures into what a user sees, the same for every command:
 
-- exit 0: done; exit 2: usage error (argparse: unknown option, missing argument);
+- exit 0: done; exit 2: usage error (argparse: unknown option, missing argument; or
+  :class:`~gearml.errors.UsageError`: options that do not go together), usage and one error line;
 - exit 1: an expected failure (bad value, missing or unreadable file, unusable store): one line
   ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises);
 - exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``.
@@ -18,7 +19,7 @@ import os
 import sqlite3
 import sys
 
-from gearml.errors import GearmlError
+from gearml.errors import GearmlError, UsageError
 
 COMMANDS: dict[str, str] = {
     "stiffness": "time-varying mesh stiffness of the paper preset vs the paper's values",
@@ -68,6 +69,10 @@ def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except UsageError as exc:
+        parser.print_usage(sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except EXPECTED_ERRORS as exc:
         if os.environ.get("GEARML_DEBUG"):
             raise

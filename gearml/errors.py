@@ -15,5 +15,9 @@ class InputError(GearmlError, ValueError):
     """A value, name or file given by the user cannot be used; the message names it."""
 
 
+class UsageError(GearmlError):
+    """Options that do not go together (the command line exits 2, as for argparse's usage errors)."""
+
+
 class StoreError(GearmlError):
     """A tracking store or dataset folder exists but cannot be used (corrupt, unwritable, foreign)."""

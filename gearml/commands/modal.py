@@ -23,11 +23,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def build_gearset(args: argparse.Namespace):
+    from gearml.errors import UsageError
     from gearml.physics.gearset import load_gearset
     from gearml.physics.presets import lin_parker_1999, paper_gearset
 
     if (args.preset is None) == (args.gearset_file is None):
-        raise ValueError("give exactly one of --preset or a gear-set TOML file")
+        raise UsageError("give exactly one of --preset or a gear-set TOML file")
     if args.gearset_file:
         return load_gearset(args.gearset_file)
     if args.preset == "lin-parker-1999":
@@ -36,15 +37,9 @@ def build_gearset(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
-
     from gearml.physics.modal import modal_analysis
 
-    try:
-        gearset = build_gearset(args)
-    except ValueError as exc:
-        print(f"gearml modal: error: {exc}", file=sys.stderr)
-        return 2
+    gearset = build_gearset(args)
     result = modal_analysis(gearset, rel_tol=args.rel_tol)
     if args.json:
         print(result.to_json())

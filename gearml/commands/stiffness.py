@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gearml.errors import InputError
+
 FIGURE_NAME = "stiffness_vs_sun_angle.png"
 
 
@@ -82,8 +84,7 @@ def plot_figure(path: Path, points_per_cycle: int = 400) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     if args.points_per_cycle < 8:
-        print(f"--points-per-cycle must be >= 8, got {args.points_per_cycle}", file=sys.stderr)
-        return 2
+        raise InputError(f"--points-per-cycle must be >= 8, got {args.points_per_cycle}")
     rows = stiffness_table()
     if args.json:
         print(json.dumps([{k: r[k] for k in ("crack_level", "mean_stiffness", "paper")} for r in rows]))
