@@ -94,13 +94,14 @@ def select_channels(
 
 
 def predict_recording(path, model, fs_hz: float | None = None, overlap: float = 0.0) -> PredictionResult:
-    """Read, segment and classify one recording with a loaded classifier (:func:`load_classifier`)."""
+    """Read, segment and classify one recording with a loaded model
+    (:func:`gearml.tracking.export.load_model`)."""
     from gearml.datasets import read_recording, segment_channels
 
     fs = model.fs_hz if fs_hz is None else float(fs_hz)
     if not np.isfinite(fs) or fs <= 0:
         raise ValueError(f"--fs must be a positive sampling rate in Hz, got {fs_hz}")
-    model.model.check_fs(fs)  # before reading: a wrong rate is an error, not a prediction
+    model.check_fs(fs)  # before reading: a wrong rate is an error, not a prediction
     rec = read_recording(path, fs_hz=fs)
     chosen = select_channels(rec.signals, model.channel_names, str(path))
     cut, starts = segment_channels(
@@ -118,7 +119,7 @@ def predict_recording(path, model, fs_hz: float | None = None, overlap: float = 
     return PredictionResult(
         recording=str(path),
         fs_hz=rec.fs_hz,
-        class_names=list(model.model.class_names),
+        class_names=list(model.class_names),
         table=out.reset_index(drop=True),
     )
 
@@ -153,36 +154,20 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def resolve_model(args) -> str:
-    """The model URI: ``--model``, else the champion alias in the current tracking store."""
-    import mlflow
-
-    from gearml.tracking.store import ensure_store
-
-    if args.model and not str(args.model).startswith(("models:", "runs:")):
-        return str(args.model)  # a folder (or another URI): no store needed
-    store = ensure_store(args.tracking_uri)
-    mlflow.set_tracking_uri(store.uri)
-    mlflow.set_registry_uri(store.uri)
-    return args.model or f"models:/{args.model_name}@champion"
+    """The model URI: ``--model``, else the champion alias (looked up in the tracking store by
+    :func:`gearml.tracking.export.load_model`, which never creates a store)."""
+    return str(args.model) if args.model else f"models:/{args.model_name}@champion"
 
 
 def run(args: argparse.Namespace) -> int:
-    from mlflow.exceptions import MlflowException
-
-    from gearml.tracking.pyfunc import load_classifier
+    from gearml.tracking.export import load_model
     from gearml.tracking.store import LegacyFileStoreError
 
     try:
         uri = resolve_model(args)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                model = load_classifier(uri)
-        except MlflowException as exc:
-            raise ValueError(
-                f"--model {uri}: cannot load ({exc.message.splitlines()[0]}); train first with "
-                f"python -m gearml.train or pass --model"
-            ) from exc
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = load_model(uri, tracking_uri=args.tracking_uri)
         result = predict_recording(args.recording, model, fs_hz=args.fs, overlap=args.overlap)
     except LegacyFileStoreError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -110,6 +110,35 @@ def test_pickle_and_clone(circles):
     assert next(mlp.module_.parameters()).device.type == "cpu"
 
 
+def _values(obj):
+    yield obj
+    if isinstance(obj, dict):
+        for value in obj.values():
+            yield from _values(value)
+    elif isinstance(obj, list | tuple):
+        for value in obj:
+            yield from _values(value)
+
+
+def test_state_holds_numpy_weights_and_no_torch_object(circles):
+    X_train, X_test, y_train, _ = circles
+    mlp = TorchMLPClassifier(**{**SMALL, "max_epochs": 5, "dropout": 0.1}, random_state=0)
+    mlp.fit(X_train, y_train)
+    state = mlp.__getstate__()
+    assert hasattr(mlp, "module_") and "module_" not in state  # the fitted estimator keeps its network
+    assert not any(isinstance(v, torch.Tensor | torch.nn.Module) for v in _values(state))
+    weights = state["module_weights_"]
+    assert set(weights) == set(mlp.module_.state_dict())
+    assert all(isinstance(w, np.ndarray) and w.dtype == np.float64 for w in weights.values())
+    restored = TorchMLPClassifier.__new__(TorchMLPClassifier)
+    restored.__setstate__(state)  # what pickle and skops do: rebuild the network from the arrays
+    assert not restored.module_.training and "module_weights_" not in vars(restored)
+    np.testing.assert_array_equal(restored.predict_proba(X_test), mlp.predict_proba(X_test))
+    wrong = dict(state, module_weights_={k: v[..., :1] for k, v in weights.items()})
+    with pytest.raises(ValueError, match="do not fit the network of its parameters"):
+        TorchMLPClassifier.__new__(TorchMLPClassifier).__setstate__(wrong)
+
+
 @pytest.mark.parametrize(
     ("params", "name"),
     [

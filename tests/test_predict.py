@@ -1,4 +1,5 @@
-"""``gearml.predict`` and the exported model: JSON output, bad input, stores, ``mlflow models predict``.
+"""``gearml.predict`` and the exported model: JSON output, bad input, stores (``mlflow models predict``:
+tests/test_export.py).
 
 The model under test is a FeatureExtractor + LDA pipeline fitted on the synthetic example dataset
 (gearml.tracking.examples) and saved as an MLflow model folder; the recordings are example
@@ -17,8 +18,8 @@ import pytest
 
 from gearml import predict
 from gearml.datasets.examples import example_signals
-from gearml.tracking.examples import example_config
-from gearml.tracking.pyfunc import RawRecordClassifier, load_classifier, save_raw_record_model
+from gearml.learning.experiment import example_config
+from gearml.tracking.export import AssessmentModel, load_model, save_model
 from gearml.tracking.store import LegacyFileStoreError, ensure_store
 
 FS = 1024.0
@@ -38,9 +39,9 @@ def model_dir(tmp_path_factory):
     fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels)).set_output(transform="pandas")
     pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, y)
     names = meta.drop_duplicates("damage_level").sort_values("damage_level")["label"].tolist()
-    wrapper = RawRecordClassifier(pipe, FS, channels, signals[channels[0]].shape[1], [0, 1, 2], names)
+    wrapper = AssessmentModel(pipe, FS, channels, signals[channels[0]].shape[1], [0, 1, 2], names)
     path = tmp_path_factory.mktemp("model") / "model"
-    save_raw_record_model(wrapper, path, input_example=X[:1])
+    save_model(wrapper, path, input_example=X[:1])
     return path
 
 
@@ -95,7 +96,7 @@ def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys):
     rc, out, err = _run(capsys, recordings[2], "--fs", 2 * FS, "--model", model_dir, "--json")
     assert rc == 1 and out == ""
     assert "2048 Hz" in err and "trained at 1024 Hz" in err
-    clf = load_classifier(model_dir)
+    clf = load_model(model_dir)
     with pytest.raises(ValueError, match="fs_hz"):
         clf.predict(np.zeros((1, 2 * clf.record_length)), fs_hz=5000.0)
 
@@ -104,11 +105,11 @@ def test_wrong_channel_count_is_an_error(model_dir, recordings, capsys):
     rc, out, err = _run(capsys, recordings[2].with_name("level2_3ch.csv"), "--model", model_dir)
     assert rc == 1 and out == ""
     assert "3 channel(s)" in err and "expects 2 (acc_x, acc_y)" in err
-    clf = load_classifier(model_dir)
+    clf = load_model(model_dir)
     with pytest.raises(ValueError, match="1 channels, the model expects 2"):
-        clf.model.predict_records(np.zeros((2, 1, clf.record_length)))
+        clf.predict(np.zeros((2, 1, clf.record_length)))
     with pytest.raises(ValueError, match="samples per record"):
-        clf.model.predict_records(np.zeros((2, 2, 100)))
+        clf.predict(np.zeros((2, 2, 100)))
 
 
 def test_missing_model_is_a_clear_error(tmp_path, recordings, capsys, monkeypatch):
@@ -148,27 +149,6 @@ def test_legacy_file_store_detected_and_migration_command_works(tmp_path, record
     store = ensure_store()
     assert store.uri == f"sqlite:///{tmp_path.resolve()}/mlruns/mlflow.db"
     assert MlflowClient(tracking_uri=store.uri).get_run(run_id).data.metrics == {"acc": 0.75}
-
-
-def test_mlflow_models_predict_cli(model_dir, tmp_path):
-    """``mlflow models predict`` serves the exported folder offline (``--env-manager local``)."""
-    signals, _ = example_signals(fs_hz=FS, seed=3)
-    x = np.stack([signals["acc_x"][-2:], signals["acc_y"][-2:]], axis=1)  # level 2 records, (2, 2, n)
-    good = tmp_path / "in.json"
-    good.write_text(json.dumps({"inputs": x.tolist(), "params": {"fs_hz": FS}}))
-    out = tmp_path / "out.json"
-    cmd = ["mlflow", "models", "predict", "-m", str(model_dir), "-t", "json", "--env-manager", "local"]
-    subprocess.run([*cmd, "-i", str(good), "-o", str(out)], check=True, capture_output=True, timeout=120)
-    predictions = json.loads(out.read_text())["predictions"]
-    assert [p["label"] for p in predictions] == ["damage2", "damage2"]
-    assert all(
-        p["proba_healthy"] + p["proba_damage1"] + p["proba_damage2"] == pytest.approx(1) for p in predictions
-    )
-    # the same pyfunc entry point with a wrong rate: a clear error, not a prediction
-    import mlflow.pyfunc
-
-    with pytest.raises(ValueError, match="trained at 1024 Hz"):
-        mlflow.pyfunc.load_model(str(model_dir)).predict(x, params={"fs_hz": 2000.0})
 
 
 def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, monkeypatch):

@@ -4,6 +4,11 @@ CPU by default, float64 throughout (feature tables are small; float64 keeps pred
 of batch composition, which scikit-learn's invariance checks require). Inputs are standardised
 inside (``standardize=True``: mean and standard deviation of the training data), so the model needs
 no StandardScaler in front of it.
+
+Persistence holds no torch object: ``__getstate__`` replaces the fitted ``module_`` by its weights as
+plain float64 numpy arrays (``module_weights_``: parameter name -> array) and ``__setstate__``
+rebuilds the network from the estimator's parameters and loads them, so pickle, ``copy.deepcopy`` and
+skops (``gearml.tracking.export``) never serialise a ``torch.nn.Module``.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "gelu": nn.GELU}
+_WEIGHTS_KEY = "module_weights_"  # the persisted form of module_ (see __getstate__)
 
 
 @contextlib.contextmanager
@@ -78,7 +84,8 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
     Attributes
     ----------
     classes_, n_features_in_, feature_names_in_
-    module_ : the fitted ``torch.nn.Sequential`` (float64, on ``device``).
+    module_ : the fitted ``torch.nn.Sequential`` (float64, on ``device``); persisted as its weights
+        (numpy arrays) and rebuilt on load, see the module docstring.
     mean_, scale_ : (n_features,) standardisation constants (0 and 1 when ``standardize=False``).
     n_epochs_ : epochs run; best_epoch_ : epoch of the restored weights (1-based).
     loss_curve_ : training loss per epoch; validation_loss_curve_ : validation loss per epoch
@@ -156,6 +163,42 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
             width = size
         layers.append(nn.Linear(width, n_classes))
         return nn.Sequential(*layers).to(dtype=torch.float64, device=self.device)
+
+    def __getstate__(self):
+        """State without torch objects: ``module_`` becomes ``module_weights_`` (name -> float64 array)."""
+        state = dict(super().__getstate__())  # a copy: object.__getstate__ returns __dict__ itself
+        module = state.pop("module_", None)
+        if module is not None:
+            state[_WEIGHTS_KEY] = {
+                name: value.detach().cpu().numpy().astype(np.float64, copy=True)
+                for name, value in module.state_dict().items()
+            }
+        return state
+
+    def __setstate__(self, state):
+        """Restore the state of :meth:`__getstate__`, rebuilding ``module_`` from the stored weights."""
+        state = dict(state)
+        weights = state.pop(_WEIGHTS_KEY, None)
+        super().__setstate__(state)
+        if weights is not None:
+            self.module_ = self._module_from_weights(weights)
+
+    def _module_from_weights(self, weights):
+        """The network of this estimator's parameters (and fitted ``n_features_in_``, ``classes_``) with
+        ``weights``; ``ValueError`` when they do not fit that architecture."""
+        if not isinstance(weights, dict) or not all(isinstance(v, np.ndarray) for v in weights.values()):
+            raise ValueError("TorchMLPClassifier state: module weights must be a dict of numpy arrays")
+        module = self._build(int(self.n_features_in_), len(self.classes_), self._check_params())
+        expected = {name: tuple(v.shape) for name, v in module.state_dict().items()}
+        given = {str(name): tuple(np.shape(v)) for name, v in weights.items()}
+        if given != expected:
+            raise ValueError(
+                f"TorchMLPClassifier state: weights {given} do not fit the network of its parameters "
+                f"{expected}"
+            )
+        tensors = {name: torch.as_tensor(np.array(v, dtype=np.float64)) for name, v in weights.items()}
+        module.load_state_dict(tensors, strict=True)
+        return module.eval()
 
     def _tensor(self, X):
         return torch.as_tensor((X - self.mean_) / self.scale_, dtype=torch.float64, device=self.device)

@@ -1,28 +1,42 @@
-"""The MLflow tracking store of a gearml checkout: URI, creation, legacy file-store detection.
+"""The MLflow tracking store of a gearml checkout: URI, creation, checks before MLflow opens it.
 
 Default store: ``sqlite:///<cwd>/mlruns/mlflow.db`` with the artifacts in ``<cwd>/mlruns/artifacts/``.
-``MLFLOW_TRACKING_URI`` (or an explicit ``uri``) overrides it. A missing or empty store is created;
-a legacy MLflow file store (``mlruns/`` holding ``meta.yaml`` experiment folders and no database)
-is refused with :class:`LegacyFileStoreError`, whose message is the migration command.
+``MLFLOW_TRACKING_URI`` (or an explicit ``uri``) overrides it.
 
-Create the store once (:func:`ensure_store`) in the parent process before any parallel work:
-SQLite schema migrations race when several processes open a fresh database at once.
+- :func:`ensure_store` (training): creates a missing or empty SQLite store (schema included). Call it
+  once in the parent process before any parallel work: SQLite schema migrations race when several
+  processes open a fresh database at once.
+- :func:`open_store` (prediction): opens an existing store and never creates one; a missing store is an
+  :class:`~gearml.errors.InputError` ("no tracking store at ..., train first").
+
+Both look at an SQLite store before MLflow does (read-only, with :mod:`sqlite3`) and raise a one-line
+:class:`~gearml.errors.StoreError` naming the file and what to do when it cannot be used: a file that is
+not an SQLite database, an SQLite database of something else, an unreadable file, or (training) a
+store or folder that is not writable. A legacy MLflow file store (``mlruns/`` holding ``meta.yaml``
+experiment folders and no database) is refused with :class:`LegacyFileStoreError`, whose message ends
+with the migration command.
 """
 
 from __future__ import annotations
 
 import os
+import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
+from gearml.errors import InputError, StoreError
+
 DEFAULT_DB_NAME = "mlflow.db"
 DEFAULT_STORE_DIR = "mlruns"
 ARTIFACTS_DIR = "artifacts"
+_ELSEWHERE = "set --tracking-uri or MLFLOW_TRACKING_URI to another store"
 
 
-class LegacyFileStoreError(RuntimeError):
-    """The tracking location is an MLflow file store (yaml folders), which MLflow 3 no longer opens."""
+class LegacyFileStoreError(StoreError):
+    """The tracking location is an MLflow file store (yaml folders), which MLflow 3 no longer opens.
+
+    The message is one line ending with the migration command (also in ``command``)."""
 
     def __init__(self, store_dir: Path, target_uri: str):
         self.store_dir = Path(store_dir)
@@ -30,8 +44,7 @@ class LegacyFileStoreError(RuntimeError):
         self.command = migration_command(self.store_dir, target_uri)
         super().__init__(
             f"{self.store_dir} is a legacy MLflow file store (experiment folders with meta.yaml, no "
-            f"database). MLflow 3 reads only database stores; migrate it once with\n\n    {self.command}\n\n"
-            f"then run again (or set MLFLOW_TRACKING_URI to another store)."
+            f"database), which MLflow 3 does not open; migrate it with: {self.command}"
         )
 
 
@@ -109,7 +122,7 @@ def check_not_legacy(uri: str) -> None:
         target = f"sqlite:///{file_dir.resolve() / DEFAULT_DB_NAME}"
         if is_legacy_file_store(file_dir):
             raise LegacyFileStoreError(file_dir, target)
-        raise ValueError(
+        raise InputError(
             f"tracking URI {uri!r} is a file store, which MLflow 3 no longer opens; use a database URI "
             f"such as {target!r}"
         )
@@ -118,26 +131,126 @@ def check_not_legacy(uri: str) -> None:
         raise LegacyFileStoreError(db.parent, uri)
 
 
-def ensure_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> TrackingStore:
-    """Resolve the tracking URI, refuse legacy file stores, create a missing or empty SQLite store.
+def _sqlite_kind(db: Path) -> str:
+    """What the file ``db`` is, read-only and without MLflow: ``"missing"``, ``"empty"`` (no file content
+    or no table) or ``"mlflow"`` (has MLflow's ``experiments`` table); :class:`StoreError` otherwise."""
+    if not db.exists():
+        return "missing"
+    if db.is_dir():
+        raise StoreError(f"tracking store {db} is a folder, not an SQLite database file; {_ELSEWHERE}")
+    if db.stat().st_size == 0:
+        return "empty"
+    try:
+        connection = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            rows = connection.execute("SELECT name FROM sqlite_master WHERE type='table'").fetchall()
+            tables = {row[0] for row in rows}
+        finally:
+            connection.close()
+    except sqlite3.DatabaseError as exc:  # includes "file is not a database", "unable to open"
+        if not os.access(db, os.R_OK):
+            raise StoreError(
+                f"tracking store {db} is not readable ({exc}); fix its permissions or {_ELSEWHERE}"
+            ) from exc
+        raise StoreError(
+            f"tracking store {db} is not an SQLite database ({exc}); move the file away (training then "
+            f"creates a new store there) or {_ELSEWHERE}"
+        ) from exc
+    if not tables:
+        return "empty"
+    if "experiments" not in tables:
+        raise StoreError(
+            f"{db} is an SQLite database but not an MLflow tracking store (no experiments table; tables "
+            f"{sorted(tables)[:5]}); {_ELSEWHERE}"
+        )
+    return "mlflow"
 
-    Opens the store once, which creates (or upgrades) the schema; call it in the parent process
-    before starting worker processes. Returns the :class:`TrackingStore`.
-    """
+
+def _nearest_existing(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _check_writable(db: Path, artifact_root: Path) -> None:
+    """:class:`StoreError` unless training can write the database (and its journal next to it) and the
+    artifact folder, creating what is missing."""
+    targets = [db] if db.exists() else []
+    targets += [_nearest_existing(db.parent), _nearest_existing(artifact_root)]
+    for target in dict.fromkeys(targets):
+        mode = os.W_OK | (os.X_OK if target.is_dir() else 0)
+        if not os.access(target, mode):
+            what = "folder" if target.is_dir() else "file"
+            raise StoreError(
+                f"tracking store {db}: the {what} {target} is not writable and training writes runs and "
+                f"artifacts there; make it writable or {_ELSEWHERE}"
+            )
+
+
+def _open_with_mlflow(uri: str, where: str) -> None:
+    """Open the store once through MLflow (creates the schema of an empty SQLite database); failures
+    become one-line :class:`StoreError` messages."""
+    import sqlalchemy.exc
+    from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
+    try:
+        MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
+    except (MlflowException, sqlalchemy.exc.SQLAlchemyError, sqlite3.Error, OSError) as exc:
+        text = getattr(exc, "message", None) or str(exc)
+        first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
+        raise StoreError(f"tracking store {where} cannot be opened: {first}; {_ELSEWHERE}") from exc
+
+
+def ensure_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> TrackingStore:
+    """The store training writes to: resolve the URI, refuse legacy file stores and unusable files, create
+    a missing or empty SQLite store (folders, schema, artifact folder).
+
+    Opens the store once, which creates the schema; call it in the parent process before starting
+    worker processes. Raises :class:`StoreError` (one line, naming the file and what to do) for a file
+    that is not an MLflow SQLite store or a store/folder that is not writable.
+    """
     uri = resolve_tracking_uri(uri, cwd)
     check_not_legacy(uri)
     db = sqlite_path(uri)
-    created = False
-    artifact_root = None
-    if db is not None:
-        created = not db.exists() or db.stat().st_size == 0
+    if db is None:
+        _open_with_mlflow(uri, uri)
+        return TrackingStore(uri=uri, artifact_root=None, created=False)
+    kind = _sqlite_kind(db)
+    artifact_root = db.parent / ARTIFACTS_DIR
+    _check_writable(db, artifact_root)
+    try:
         db.parent.mkdir(parents=True, exist_ok=True)
-        artifact_root = db.parent / ARTIFACTS_DIR
         artifact_root.mkdir(parents=True, exist_ok=True)
-    MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
-    return TrackingStore(uri=uri, artifact_root=artifact_root, created=created)
+    except OSError as exc:
+        where = exc.filename or db.parent
+        raise StoreError(
+            f"tracking store {db}: cannot create {where} ({exc.strerror or exc}); {_ELSEWHERE}"
+        ) from exc
+    _open_with_mlflow(uri, str(db))
+    return TrackingStore(uri=uri, artifact_root=artifact_root, created=kind != "mlflow")
+
+
+def open_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> TrackingStore:
+    """An existing store for reading (prediction); never creates or changes one.
+
+    A missing (or empty) SQLite store is an :class:`~gearml.errors.InputError` "no tracking store at ...,
+    train first"; a file that is not an MLflow store a :class:`StoreError`. A read-only store is fine.
+    Non-SQLite URIs (a tracking server, another database) are returned as they are.
+    """
+    uri = resolve_tracking_uri(uri, cwd)
+    check_not_legacy(uri)
+    db = sqlite_path(uri)
+    if db is None:
+        return TrackingStore(uri=uri, artifact_root=None, created=False)
+    if _sqlite_kind(db) != "mlflow":
+        raise InputError(
+            f"no tracking store at {db}, train first (python -m gearml.train), or set --tracking-uri / "
+            f"MLFLOW_TRACKING_URI to an existing store"
+        )
+    _open_with_mlflow(uri, str(db))
+    return TrackingStore(uri=uri, artifact_root=db.parent / ARTIFACTS_DIR, created=False)
 
 
 def get_or_create_experiment(store: TrackingStore, name: str) -> str:

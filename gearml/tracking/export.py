@@ -1,0 +1,721 @@
+"""The exported damage assessment model: persisted without pickle, loaded without running its files.
+
+:class:`AssessmentModel` is the fitted scikit-learn pipeline from raw records to damage levels (its
+features step is gearml's :class:`~gearml.features.FeatureExtractor`) plus what it was trained on: sampling
+rate, channels, record length, levels and class names, the operating conditions it needs per record
+(``condition_inputs``) and whether it compares with healthy reference records of the machine
+(``baseline="change"``). ``predict`` checks the input (clear :class:`~gearml.errors.InputError`
+messages, never a prediction on the wrong input) and hands ``conditions`` / ``reference`` to the pipeline
+by scikit-learn metadata routing.
+
+Persistence (:func:`save_model`, :func:`log_model`) writes an MLflow model folder whose pyfunc flavour
+names this module as ``loader_module`` and whose data folder holds the pipeline as a skops file
+(``pipeline.skops``) and the model's attributes as JSON (``model.json``); nothing is pickled.
+:func:`load_model` resolves a model URI or folder, checks the folder is a gearml model before reading
+anything else (:func:`check_model_folder`), and loads the skops file accepting only the types of
+:data:`TRUSTED_TYPES` besides skops' own defaults. MLflow (``mlflow models predict``,
+``mlflow.pyfunc.load_model``) enters through :func:`_load_pyfunc`, which loads the same files the same way.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from urllib.parse import unquote, urlparse
+
+import numpy as np
+import pandas as pd
+
+from gearml.errors import InputError
+
+LOADER_MODULE = "gearml.tracking.export"
+METADATA_KEY = "gearml"
+DATA_SUBDIR = "gearml"  # the pyfunc data folder: <model folder>/data/gearml
+PIPELINE_FILE = "pipeline.skops"
+ATTRIBUTES_FILE = "model.json"
+FORMAT_VERSION = 1
+BASELINE_MODES = ("none", "change")
+FS_REL_TOL = 1e-6
+
+#: Types a gearml pipeline file may hold beyond skops' defaults (builtins, numpy arrays and dtypes,
+#: scikit-learn's public estimators). Every entry is used by some model of
+#: ``gearml.learning.make_model`` / ``make_tuned_model`` and tests/test_export.py asserts that the union of
+#: the types the saved models need is exactly this list, so a new class fails that test instead of
+#: silently failing to load. Add a type only if constructing it from stored attributes cannot run code.
+TRUSTED_TYPES: tuple[str, ...] = (
+    # gearml's estimators and their parameter objects (plain attributes; __setstate__ at most rebuilds
+    # the MLP's torch network from numpy weights)
+    "gearml.features.transformer.FeatureExtractor",
+    "gearml.features.conditioned.ConditionAwareFeatures",
+    "gearml.features.classical.GearSpec",
+    "gearml.learning.ranking.RankingSelector",
+    "gearml.learning.kfda.KernelFisherDiscriminant",
+    "gearml.learning.mlp.TorchMLPClassifier",
+    "gearml.learning.baselines.GroupedGridSearch",
+    # scikit-learn internals of fitted models
+    "sklearn.calibration._CalibratedClassifier",  # svm: CalibratedClassifierCV's fitted calibrators
+    "sklearn.calibration._SigmoidCalibration",
+    "sklearn.tree._tree.Tree",  # random_forest: the trees' node arrays
+    "sklearn.neighbors._kd_tree.KDTree",  # knn: the neighbour index and its metric
+    "sklearn.metrics._dist_metrics.EuclideanDistance64",
+)
+
+#: MLflow parameter type of a condition input (``mlflow models predict`` passes scalar conditions as
+#: parameters applying to every record of the request); names not listed are strings.
+CONDITION_PARAM_TYPES: dict[str, str] = {
+    "speed_rpm": "double",
+    "speed_hz": "double",
+    "load_nm": "double",
+    "load_percent": "double",
+    "load_class": "string",
+    "recording_id": "string",
+    "run": "long",
+}
+
+
+def proba_column(label: str) -> str:
+    return f"proba_{label}"
+
+
+@dataclass(eq=False)
+class AssessmentModel:
+    """A fitted pipeline (raw records (n, n_channels * record_length) -> damage level; its features step is
+    gearml's FeatureExtractor, alone or inside ConditionAwareFeatures, possibly inside a tuned search) and
+    what it was trained on; see the module docstring.
+
+    ``condition_inputs``: metadata columns the model needs per record at prediction (``("speed_rpm",)``;
+    may be empty). ``baseline``: ``"none"`` or ``"change"`` (healthy reference records of the machine
+    must be supplied). ``tachometer_channel``: the channel (one of ``channel_names``) carrying the
+    tachometer pulses, or None.
+    """
+
+    pipeline: Any
+    fs_hz: float
+    channel_names: tuple[str, ...]
+    record_length: int
+    levels: tuple[int, ...]
+    class_names: tuple[str, ...]
+    condition_inputs: tuple[str, ...] = ()
+    baseline: str = "none"
+    tachometer_channel: str | None = None
+
+    def __post_init__(self):
+        try:
+            self.fs_hz = float(self.fs_hz)
+            self.channel_names = _names(self.channel_names, "channel_names")
+            self.record_length = _integer(self.record_length, "record_length")
+            self.levels = tuple(_integer(v, "levels") for v in self.levels)
+            self.class_names = _names(self.class_names, "class_names")
+            self.condition_inputs = _names(self.condition_inputs, "condition_inputs", allow_empty=True)
+        except TypeError as exc:
+            raise InputError(str(exc)) from exc
+        if not np.isfinite(self.fs_hz) or self.fs_hz <= 0:
+            raise InputError(f"fs_hz must be a positive sampling rate in Hz, got {self.fs_hz}")
+        if self.record_length < 2:
+            raise InputError(f"record_length must be >= 2 samples, got {self.record_length}")
+        if len(self.levels) != len(self.class_names) or len(set(self.levels)) != len(self.levels):
+            raise InputError(
+                f"levels {list(self.levels)} and class_names {list(self.class_names)} must be distinct and "
+                "of equal length"
+            )
+        if self.baseline not in BASELINE_MODES:
+            raise InputError(f"baseline must be one of {BASELINE_MODES}, got {self.baseline!r}")
+        if self.tachometer_channel is not None and self.tachometer_channel not in self.channel_names:
+            raise InputError(
+                f"tachometer_channel {self.tachometer_channel!r} is not one of the channels "
+                f"{list(self.channel_names)}"
+            )
+        self._check_pipeline()
+
+    def _check_pipeline(self) -> None:
+        p = self.pipeline
+        if not hasattr(p, "predict_proba") or not hasattr(p, "get_metadata_routing"):
+            raise InputError(
+                "pipeline must be a scikit-learn classifier pipeline with predict_proba, got "
+                f"{type(p).__name__}"
+            )
+        extractors = _feature_extractors(p)
+        if not extractors:
+            raise InputError(
+                "pipeline must take raw records: it holds no gearml FeatureExtractor (first step, inside "
+                "ConditionAwareFeatures or inside a tuned search)"
+            )
+        for extractor in extractors:
+            if not np.isclose(float(extractor.fs_hz), self.fs_hz, rtol=FS_REL_TOL, atol=0.0):
+                raise InputError(
+                    f"fs_hz {self.fs_hz:g} Hz differs from the pipeline's FeatureExtractor "
+                    f"({extractor.fs_hz:g} Hz)"
+                )
+        needs = {"conditions": bool(self.condition_inputs), "reference": self.baseline == "change"}
+        consumed = _consumed(p, [k for k, needed in needs.items() if needed])
+        for key, needed in needs.items():
+            if needed and key not in consumed:
+                why = "condition_inputs" if key == "conditions" else "baseline"
+                raise InputError(
+                    f"the model needs {key} (its {why}) but no step of its pipeline requests {key!r} in "
+                    "predict_proba (metadata routing)"
+                )
+
+    @property
+    def n_channels(self) -> int:
+        return len(self.channel_names)
+
+    def info(self) -> dict[str, Any]:
+        """What the model was trained on and needs (also stored in the MLmodel file)."""
+        return {
+            "fs_hz": self.fs_hz,
+            "channel_names": list(self.channel_names),
+            "n_channels": self.n_channels,
+            "record_length": self.record_length,
+            "levels": list(self.levels),
+            "class_names": list(self.class_names),
+            "condition_inputs": list(self.condition_inputs),
+            "baseline": self.baseline,
+            "tachometer_channel": self.tachometer_channel,
+        }
+
+    def check_fs(self, fs_hz: float | None) -> None:
+        """:class:`InputError` unless ``fs_hz`` (Hz; None = not given) is the training rate."""
+        if fs_hz is None:
+            return
+        fs_hz = float(fs_hz)
+        if not np.isclose(fs_hz, self.fs_hz, rtol=FS_REL_TOL, atol=0.0):
+            raise InputError(
+                f"fs_hz: the recording is sampled at {fs_hz:g} Hz but the model was trained at "
+                f"{self.fs_hz:g} Hz; resample the recording to {self.fs_hz:g} Hz"
+            )
+
+    def check_input(self, records, fs_hz: float | None = None) -> np.ndarray:
+        """Check rate, channel count, record length and finiteness; return records
+        (n, n_channels * record_length). Accepts (n, n_channels, n_samples), the channel-major
+        concatenation (n, n_channels * n_samples), or a DataFrame of either."""
+        self.check_fs(fs_hz)
+        x = _as_array(records, self.channel_names)
+        n_ch, n_s = self.n_channels, self.record_length
+        if x.ndim == 3:
+            if x.shape[1] != n_ch:
+                raise InputError(
+                    f"records: {x.shape[1]} channels, the model expects {n_ch} "
+                    f"({', '.join(self.channel_names)})"
+                )
+            if x.shape[2] != n_s:
+                raise InputError(f"records: {x.shape[2]} samples per record, the model expects {n_s}")
+            x = x.reshape(x.shape[0], n_ch * n_s)
+        elif x.ndim == 2:
+            if x.shape[1] != n_ch * n_s:
+                raise InputError(
+                    f"records: {x.shape[1]} values per record, the model expects n_channels * "
+                    f"record_length = {n_ch} * {n_s} = {n_ch * n_s} "
+                    f"(channels {', '.join(self.channel_names)})"
+                )
+        else:
+            raise InputError(
+                f"records must be 2-D or 3-D (n_records, n_channels, n_samples), got shape {x.shape}"
+            )
+        if len(x) == 0:
+            raise InputError("records: no record given")
+        if not np.all(np.isfinite(x)):
+            bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+            raise InputError(f"records: non-finite values (NaN or inf) in record(s) {bad[:10].tolist()}")
+        return x
+
+    def _routed(self, n_records: int, conditions, reference) -> dict[str, Any]:
+        """The metadata handed to the pipeline; :class:`InputError` naming what the model needs and lacks."""
+        if self.condition_inputs:
+            if conditions is None:
+                raise InputError(
+                    f"conditions: the model needs {list(self.condition_inputs)} per record; pass conditions "
+                    "(a DataFrame with these columns, one row per record; with mlflow models predict, the "
+                    "parameters of these names)"
+                )
+            if not isinstance(conditions, pd.DataFrame):
+                raise InputError(f"conditions must be a pandas DataFrame, got {type(conditions).__name__}")
+            missing = [c for c in self.condition_inputs if c not in conditions.columns]
+            if missing:
+                raise InputError(
+                    f"conditions: the model needs {missing} per record, conditions has columns "
+                    f"{list(conditions.columns)}"
+                )
+            if len(conditions) != n_records:
+                raise InputError(f"conditions: {len(conditions)} rows for {n_records} records")
+            empty = [c for c in self.condition_inputs if conditions[c].isna().any()]
+            if empty:
+                raise InputError(
+                    f"conditions: missing values in {empty}; the model needs them for every record"
+                )
+        if self.baseline == "change" and reference is None:
+            raise InputError(
+                "reference: the model compares every record with healthy reference records of the same "
+                "machine (baseline 'change'); pass reference"
+            )
+        given = {k: v for k, v in (("conditions", conditions), ("reference", reference)) if v is not None}
+        if not given:
+            return {}
+        consumed = _consumed(self.pipeline, list(given))
+        return {k: v for k, v in given.items() if k in consumed}
+
+    def predict(
+        self, records, *, conditions=None, reference=None, fs_hz: float | None = None
+    ) -> pd.DataFrame:
+        """Label (str), damage level (int) and class probabilities (``proba_<label>``) per record.
+
+        ``conditions``: DataFrame, one row per record (columns such as ``speed_rpm``, ``load_nm``,
+        ``load_class``, ``recording_id``), required when the model has ``condition_inputs``;
+        ``reference``: healthy reference records of the machine, passed through as given, required for
+        ``baseline="change"``. Both reach the pipeline by metadata routing (inputs no step requests are
+        not passed). ``fs_hz``: the records' rate, checked against the training rate.
+        """
+        import sklearn
+
+        x = self.check_input(records, fs_hz)
+        routed = self._routed(len(x), conditions, reference)
+        with sklearn.config_context(enable_metadata_routing=True):
+            raw = np.asarray(self.pipeline.predict_proba(x, **routed), dtype=float)
+        classes = [int(c) for c in np.asarray(self.pipeline.classes_).tolist()]
+        unknown = sorted(set(classes) - set(self.levels))
+        if unknown:
+            raise InputError(
+                f"the pipeline predicts levels {unknown} not among the model's {list(self.levels)}"
+            )
+        proba = np.zeros((len(x), len(self.levels)))
+        for j, c in enumerate(classes):
+            proba[:, self.levels.index(c)] = raw[:, j]
+        pred = np.asarray(self.levels, dtype=np.int64)[np.argmax(proba, axis=1)]
+        names = dict(zip(self.levels, self.class_names, strict=True))
+        out = pd.DataFrame({"label": [names[int(v)] for v in pred], "damage_level": pred})
+        for j, name in enumerate(self.class_names):
+            out[proba_column(name)] = proba[:, j]
+        return out
+
+
+def _names(values, what: str, allow_empty: bool = False) -> tuple[str, ...]:
+    if isinstance(values, str) or not isinstance(values, Sequence | np.ndarray):
+        raise TypeError(f"{what} must be a list of names, got {values!r}")
+    names = tuple(values)
+    if not all(isinstance(v, str) and v for v in names):
+        raise TypeError(f"{what} must be non-empty strings, got {list(names)}")
+    if (not names and not allow_empty) or len(set(names)) != len(names):
+        raise TypeError(
+            f"{what} must be distinct names{'' if allow_empty else ' (at least one)'}, got {names}"
+        )
+    return names
+
+
+def _integer(value, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{what} must be integers, got {value!r}")
+    return int(value)
+
+
+def _feature_extractors(estimator) -> list:
+    """The gearml FeatureExtractors in ``estimator`` (itself, its nested parameters, a fitted search's
+    best estimator)."""
+    from gearml.features import FeatureExtractor
+
+    found, stack = [], [estimator]
+    while stack:
+        est = stack.pop()
+        if isinstance(est, FeatureExtractor):
+            found.append(est)
+            continue
+        nested = list(est.get_params(deep=True).values()) if hasattr(est, "get_params") else []
+        nested += [getattr(est, a) for a in ("best_estimator_", "extractor_") if hasattr(est, a)]
+        stack += [v for v in nested if hasattr(v, "get_params")]
+    return found
+
+
+def _consumed(pipeline, keys: list[str]) -> set[str]:
+    """The metadata among ``keys`` that some step of ``pipeline`` requests in ``predict_proba``."""
+    import sklearn
+
+    if not keys:
+        return set()
+    with sklearn.config_context(enable_metadata_routing=True):
+        return set(pipeline.get_metadata_routing().consumes("predict_proba", keys))
+
+
+def _as_array(records, channel_names: Sequence[str]) -> np.ndarray:
+    """Records as a float ndarray: arrays as they are; a DataFrame with one column per channel whose
+    cells are sample arrays -> (n, n_channels, n_samples); a numeric DataFrame -> its values."""
+    if isinstance(records, dict):
+        if set(records) >= set(channel_names) and all(np.ndim(records[c]) >= 1 for c in channel_names):
+            return np.stack([np.asarray(records[c], dtype=float) for c in channel_names], axis=-2)
+        records = pd.DataFrame(records)
+    try:
+        if isinstance(records, pd.DataFrame):
+            if len(records) and records.dtypes.eq(object).any():
+                cols = [c for c in channel_names if c in records.columns]
+                if len(cols) != len(records.columns) or not cols:
+                    raise InputError(
+                        f"records: DataFrame columns {list(records.columns)}; expected one column per "
+                        f"channel {list(channel_names)} holding sample arrays"
+                    )
+                return np.stack(
+                    [np.stack([np.asarray(v, dtype=float) for v in records[c]]) for c in cols], axis=1
+                )
+            return records.to_numpy(dtype=float)
+        return np.asarray(records, dtype=float)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"records: not an array of numbers ({exc})") from exc
+
+
+# ----------------------------------------------------------------------------------------------------------
+# MLflow model folder
+
+
+def model_signature(model: AssessmentModel):
+    """A float64 tensor (n_records, n_channels, n_samples) in, label / level / probabilities out;
+    parameter ``fs_hz`` (default: the training rate) and one parameter per condition input (no default:
+    a model needing it refuses a request without it). Dimensions are open (-1) so the model's own
+    checks give the error messages."""
+    from mlflow.models import ModelSignature
+    from mlflow.types.schema import ColSpec, ParamSchema, ParamSpec, Schema, TensorSpec
+
+    outputs = [ColSpec("string", "label"), ColSpec("long", "damage_level")]
+    outputs += [ColSpec("double", proba_column(c)) for c in model.class_names]
+    params = [ParamSpec("fs_hz", "double", model.fs_hz)]
+    params += [ParamSpec(c, CONDITION_PARAM_TYPES.get(c, "string"), None) for c in model.condition_inputs]
+    return ModelSignature(
+        inputs=Schema([TensorSpec(np.dtype("float64"), (-1, -1, -1))]),
+        outputs=Schema(outputs),
+        params=ParamSchema(params),
+    )
+
+
+def _pip_requirements() -> list[str]:
+    """Explicit requirements (skips MLflow's requirement inference, which loads the model)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    reqs = []
+    for pkg in ("mlflow", "numpy", "pandas", "scikit-learn", "scipy", "skops", "torch", "gearml"):
+        try:
+            reqs.append(f"{pkg}=={version(pkg)}")
+        except PackageNotFoundError:
+            continue
+    return reqs
+
+
+def _write_data(model: AssessmentModel, folder: Path) -> Path:
+    """``folder`` (created) with the pipeline as a skops file and the attributes as JSON; refuses a
+    pipeline the loader would not accept."""
+    import skops.io
+
+    folder.mkdir(parents=True)
+    pipeline_file = folder / PIPELINE_FILE
+    try:
+        skops.io.dump(model.pipeline, pipeline_file)
+    except RecursionError as exc:
+        raise InputError(
+            "cannot export the pipeline with skops: an estimator refers back to itself, typically a metadata "
+            "request set on the instance (set_*_request); declare requests on the class instead "
+            "(__metadata_request__<method> = {...})"
+        ) from exc
+    except Exception as exc:  # skops refuses a type it cannot store: name the attribute holding it
+        where = _unpersistable(model.pipeline, type(model.pipeline).__name__)
+        raise InputError(
+            f"cannot export the pipeline with skops: {where or 'an attribute'} cannot be stored ({exc}); "
+            "fitted attributes must be numbers, strings, numpy arrays, lists/dicts of them or estimators"
+        ) from exc
+    untrusted = sorted(set(skops.io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
+    if untrusted:
+        raise InputError(
+            f"cannot export the pipeline: it holds types load_model does not trust ({', '.join(untrusted)}); "
+            "add them to gearml.tracking.export.TRUSTED_TYPES only if loading them cannot run code"
+        )
+    attributes = {"format": FORMAT_VERSION, "pipeline": PIPELINE_FILE, **model.info()}
+    (folder / ATTRIBUTES_FILE).write_text(json.dumps(attributes, indent=2) + "\n", encoding="utf-8")
+    return folder
+
+
+def _unpersistable(obj, path: str, depth: int = 0) -> str | None:
+    """The first attribute path below ``obj`` that skops cannot store (for the error message)."""
+    import skops.io
+    from sklearn.base import BaseEstimator
+
+    if depth > 12:
+        return None
+    children: list[tuple[str, Any]] = []
+    if isinstance(obj, BaseEstimator):
+        children = [(f"{path}.{k}", v) for k, v in vars(obj).items()]
+    elif isinstance(obj, list | tuple):
+        children = [(f"{path}[{i}]", v) for i, v in enumerate(obj)]
+    elif isinstance(obj, dict):
+        children = [(f"{path}[{k!r}]", v) for k, v in obj.items()]
+    for child_path, child in children:
+        found = _unpersistable(child, child_path, depth + 1)
+        if found:
+            return found
+    if children:
+        return None
+    try:
+        skops.io.dumps(obj)
+    except Exception:
+        return f"{path} ({type(obj).__name__})"
+    return None
+
+
+def _mlflow_kwargs(model: AssessmentModel, data: Path, input_example) -> dict[str, Any]:
+    example = input_example
+    if example is not None:
+        example = model.check_input(example).reshape(-1, model.n_channels, model.record_length)
+    return {
+        "loader_module": LOADER_MODULE,
+        "data_path": str(data),
+        "signature": model_signature(model),
+        "input_example": example,
+        "pip_requirements": _pip_requirements(),
+        "metadata": {METADATA_KEY: model.info()},
+    }
+
+
+def save_model(model: AssessmentModel, folder: str | os.PathLike, input_example=None) -> Path:
+    """Write ``model`` as an MLflow model folder (servable with ``mlflow models predict``); the folder
+    must not exist (or be empty). Written next to it and renamed: nothing is left on failure."""
+    import mlflow.pyfunc
+
+    folder = Path(folder)
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+        raise FileExistsError(f"{folder}: exists; save_model writes a new model folder")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".partial-{folder.name}-", dir=folder.parent) as tmp:
+        data = _write_data(model, Path(tmp) / "staging" / DATA_SUBDIR)
+        staged = Path(tmp) / "model"
+        mlflow.pyfunc.save_model(path=str(staged), **_mlflow_kwargs(model, data, input_example))
+        if folder.exists():
+            folder.rmdir()
+        os.replace(staged, folder)
+    return folder
+
+
+def log_model(model: AssessmentModel, name: str = "model", input_example=None):
+    """Log ``model`` as the MLflow model ``name`` of the active run; returns MLflow's ``ModelInfo``."""
+    import mlflow.pyfunc
+
+    with tempfile.TemporaryDirectory(prefix="gearml-export-") as tmp:
+        data = _write_data(model, Path(tmp) / DATA_SUBDIR)
+        return mlflow.pyfunc.log_model(name=name, **_mlflow_kwargs(model, data, input_example))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# loading
+
+
+def check_model_folder(folder: str | os.PathLike) -> Path:
+    """The data folder of the gearml model folder ``folder``, checked without reading anything executable:
+    an ``MLmodel`` file (YAML, read with ``yaml.safe_load``) whose python_function flavour loads with
+    ``gearml.tracking.export``, ships no code and whose data folder (inside ``folder``) holds the pipeline
+    and attribute files. Otherwise :class:`InputError` "not a gearml model folder (...)"."""
+    import yaml
+
+    folder = Path(folder)
+
+    def refuse(reason: str):
+        raise InputError(f"{folder}: not a gearml model folder ({reason})")
+
+    mlmodel = folder / "MLmodel"
+    if not mlmodel.is_file():
+        refuse("no MLmodel file")
+    try:
+        meta = yaml.safe_load(mlmodel.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        refuse(f"MLmodel is not YAML: {str(exc).splitlines()[0]}")
+    flavors = meta.get("flavors") if isinstance(meta, dict) else None
+    conf = flavors.get("python_function") if isinstance(flavors, dict) else None
+    if not isinstance(conf, dict):
+        refuse("MLmodel has no python_function flavour")
+    loader = conf.get("loader_module")
+    if loader != LOADER_MODULE:
+        pickled = f", a pickled python_model {conf['python_model']!r}" if "python_model" in conf else ""
+        refuse(f"its python_function flavour loads with {loader!r}{pickled}, not {LOADER_MODULE}")
+    if conf.get("code"):
+        refuse(f"its python_function flavour ships code ({conf['code']!r}) that MLflow would import")
+    data = conf.get("data")
+    if not isinstance(data, str) or not data:
+        refuse("its python_function flavour names no data folder")
+    root = folder.resolve()
+    data_dir = (folder / data).resolve()
+    if root not in data_dir.parents:
+        refuse(f"its data folder {data!r} is outside the model folder")
+    for name in (PIPELINE_FILE, ATTRIBUTES_FILE):
+        if not (data_dir / name).is_file():
+            refuse(f"no {data}/{name}")
+    return data_dir
+
+
+def _read_attributes(path: Path, source: str) -> dict[str, Any]:
+    fields = (
+        "fs_hz",
+        "channel_names",
+        "record_length",
+        "levels",
+        "class_names",
+        "condition_inputs",
+        "baseline",
+        "tachometer_channel",
+    )
+    try:
+        attributes = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"{source}: {ATTRIBUTES_FILE} is not JSON ({exc})") from exc
+    if not isinstance(attributes, dict) or attributes.get("format") != FORMAT_VERSION:
+        found = attributes.get("format") if isinstance(attributes, dict) else None
+        raise InputError(
+            f"{source}: {ATTRIBUTES_FILE} is not gearml model format {FORMAT_VERSION} ({found!r})"
+        )
+    missing = [f for f in fields if f not in attributes]
+    if missing:
+        raise InputError(f"{source}: {ATTRIBUTES_FILE} lacks {missing}")
+    return {f: attributes[f] for f in fields}
+
+
+def _load_data(data_dir: Path, source: str) -> AssessmentModel:
+    """The model in a checked data folder: attributes from JSON, the pipeline from skops with
+    :data:`TRUSTED_TYPES` (a file holding any other type is refused before anything is constructed)."""
+    import skops.io
+
+    attributes = _read_attributes(data_dir / ATTRIBUTES_FILE, source)
+    pipeline_file = data_dir / PIPELINE_FILE
+    try:  # reads the file's schema only; constructs nothing
+        untrusted = sorted(set(skops.io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
+    except Exception as exc:  # a damaged or crafted file: whatever it raises is a refusal
+        raise InputError(f"{source}: {PIPELINE_FILE} is not a readable skops file ({exc})") from exc
+    if untrusted:
+        raise InputError(
+            f"{source}: {PIPELINE_FILE} holds types gearml does not trust ({', '.join(untrusted)}); refusing "
+            "to load it"
+        )
+    try:
+        pipeline = skops.io.load(pipeline_file, trusted=list(TRUSTED_TYPES))
+    except Exception as exc:
+        raise InputError(f"{source}: cannot load {PIPELINE_FILE} ({type(exc).__name__}: {exc})") from exc
+    try:
+        return AssessmentModel(pipeline=pipeline, **attributes)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{source}: {exc}") from exc
+
+
+def load_model(uri_or_folder: str | os.PathLike, *, tracking_uri: str | None = None) -> AssessmentModel:
+    """Load an exported model from a folder or an MLflow URI (``models:/name@alias``, ``runs:/<id>/model``,
+    ``models:/m-...``).
+
+    URIs are downloaded to a temporary folder (artifact download: no code runs); ``models:`` and ``runs:``
+    URIs need an existing tracking store (``tracking_uri``, else ``$MLFLOW_TRACKING_URI``, else the
+    default; never created: :func:`gearml.tracking.store.open_store`). The folder is checked with
+    :func:`check_model_folder` before anything else is read, then loaded without pickle.
+    """
+    source = str(uri_or_folder)
+    path = Path(source)
+    if path.is_dir():
+        return _load_data(check_model_folder(path), source)
+    parsed = urlparse(source)
+    if parsed.scheme == "file":
+        path = Path(unquote(parsed.path))
+        if path.is_dir():
+            return _load_data(check_model_folder(path), source)
+    if parsed.scheme in ("", "file") or len(parsed.scheme) == 1:  # a local path (or a drive letter)
+        raise FileNotFoundError(f"model {source}: no such model folder")
+    return _download_and_load(source, parsed.scheme, tracking_uri)
+
+
+def _download_and_load(source: str, scheme: str, tracking_uri: str | None) -> AssessmentModel:
+    import mlflow.artifacts
+    from mlflow.exceptions import MlflowException
+
+    from gearml.tracking.store import open_store
+
+    uri = None
+    if scheme in ("models", "runs"):
+        try:
+            uri = open_store(tracking_uri).uri
+        except InputError as exc:
+            raise InputError(f"{source}: {exc}") from exc
+    tmp = Path(tempfile.mkdtemp(prefix="gearml-model-"))
+    try:
+        try:
+            artifact_uri = source
+            if scheme == "models":
+                artifact_uri = _model_artifact_uri(source, uri)
+            elif scheme == "runs":
+                artifact_uri = _run_artifact_uri(source, uri)
+            local = mlflow.artifacts.download_artifacts(
+                artifact_uri=artifact_uri, dst_path=str(tmp), tracking_uri=uri, registry_uri=uri
+            )
+        except MlflowException as exc:
+            first = (exc.message or str(exc)).strip().splitlines()[0]
+            raise InputError(
+                f"{source}: cannot load ({first}); train first with python -m gearml.train or pass a "
+                "model folder"
+            ) from exc
+        return _load_data(check_model_folder(local), source)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run_artifact_uri(source: str, uri: str) -> str:
+    """Where ``runs:/<run id>/<name>[/<sub path>]`` is: the run's logged model ``name`` (MLflow 3 keeps
+    models outside the run's artifacts), else the run's artifact ``<name>/...``; looked up in ``uri``
+    (MLflow's own resolution of a run's model reads the process-wide registry URI)."""
+    from mlflow.store.artifact.runs_artifact_repo import RunsArtifactRepository
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri, registry_uri=uri)
+    run_id, rel_path = RunsArtifactRepository.parse_runs_uri(source)
+    run = client.get_run(run_id)
+    name, _, sub_path = (rel_path or "").partition("/")
+    if name:
+        models = client.search_logged_models(
+            experiment_ids=[run.info.experiment_id], filter_string=f"name = '{name}'"
+        )
+        matched = next((m for m in models if m.source_run_id == run_id), None)
+        if matched is not None:
+            location = matched.artifact_location.rstrip("/")
+            return f"{location}/{sub_path}" if sub_path else location
+    return f"{run.info.artifact_uri.rstrip('/')}/{rel_path}" if rel_path else run.info.artifact_uri
+
+
+def _model_artifact_uri(source: str, uri: str) -> str:
+    """Where the artifacts of ``models:/<name>@<alias>``, ``models:/<name>/<version>`` or
+    ``models:/<model id>`` (optionally ``/<sub path>``) are, looked up in the store ``uri`` (MLflow's own
+    models: resolution reads the process-wide registry URI instead)."""
+    from mlflow.store.artifact.models_artifact_repo import ModelsArtifactRepository
+    from mlflow.store.artifact.utils.models import get_model_name_and_version
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=uri, registry_uri=uri)
+    base, sub_path = ModelsArtifactRepository.split_models_uri(source)
+    found = get_model_name_and_version(client, base)
+    if len(found) == 1:
+        location = client.get_logged_model(found[0]).artifact_location
+    else:
+        location = client.get_model_version_download_uri(*found)
+    return f"{location.rstrip('/')}/{sub_path}" if sub_path else location
+
+
+class _PyfuncModel:
+    """What MLflow's pyfunc flavour calls: ``predict(model_input, params)``. ``params``: ``fs_hz`` and the
+    model's scalar condition inputs, which apply to every record of the request."""
+
+    def __init__(self, model: AssessmentModel):
+        self.model = model
+
+    def predict(self, model_input, params: dict[str, Any] | None = None) -> pd.DataFrame:
+        params = dict(params or {})
+        fs_hz = params.get("fs_hz")
+        x = self.model.check_input(model_input, fs_hz)
+        given = {c: params[c] for c in self.model.condition_inputs if params.get(c) is not None}
+        conditions = pd.DataFrame({c: [v] * len(x) for c, v in given.items()}, index=range(len(x)))
+        return self.model.predict(x, conditions=conditions if given else None, fs_hz=fs_hz)
+
+
+def _load_pyfunc(data_path: str) -> _PyfuncModel:
+    """MLflow's loader-module entry point (``mlflow.pyfunc.load_model``, ``mlflow models predict``):
+    the model in ``data_path`` (the flavour's data folder), loaded like :func:`load_model` loads it."""
+    return _PyfuncModel(_load_data(Path(data_path), str(data_path)))

@@ -1,0 +1,518 @@
+"""The exported model (gearml.tracking.export): no pickle anywhere, crafted folders cannot run code.
+
+- Every model of ``gearml.learning.make_model`` (and a tuned one, and a condition-aware one) is saved and
+  loaded back with identical predictions, and the types their skops files need are exactly
+  ``TRUSTED_TYPES``: a new class breaks this test instead of silently breaking loading.
+- Crafted folders (a pickled ``python_model.pkl``, a skops file whose loading would call ``open``, an
+  MLmodel naming another loader module or shipping code) would each create a file when loaded the way
+  MLflow loads them (shown on a copy); ``load_model`` and ``gearml predict`` refuse them with a clear
+  ``InputError`` and the file is never created.
+- ``predict`` checks its input and what the model needs (condition inputs, healthy reference) and hands
+  ``conditions`` / ``reference`` to the pipeline by metadata routing; ``mlflow models predict`` and the
+  pyfunc entry point keep working, without MLflow's "Add type hints" warning.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import pickle
+import shutil
+import subprocess
+import sys
+import uuid
+import warnings
+import zipfile
+
+import numpy as np
+import pandas as pd
+import pytest
+import sklearn
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.pipeline import Pipeline
+
+from gearml.cli import run_command
+from gearml.datasets.examples import example_signals
+from gearml.errors import InputError
+from gearml.features import FeatureExtractor
+from gearml.learning import MODEL_NAMES, RankingSelector, make_model, make_tuned_model
+from gearml.tracking import export
+from gearml.tracking.export import (
+    TRUSTED_TYPES,
+    AssessmentModel,
+    _PyfuncModel,
+    load_model,
+    log_model,
+    model_signature,
+    save_model,
+)
+
+FS = 1024.0
+CLASS_NAMES = ("healthy", "damage1", "damage2")
+HAS_CONDITIONED = importlib.util.find_spec("gearml.features.conditioned") is not None
+
+
+@pytest.fixture(scope="module")
+def data():
+    signals, meta = example_signals(fs_hz=FS, seed=1)
+    channels = tuple(signals)
+    X = np.concatenate([signals[c] for c in channels], axis=1)
+    return X, meta["damage_level"].to_numpy(), meta.reset_index(drop=True), channels
+
+
+def _extractor(channels, **kwargs):
+    # all features (classical ones too, with the gear spec), so the fitted extractor's state is covered
+    return FeatureExtractor(
+        fs_hz=FS,
+        n_channels=len(channels),
+        channel_names=list(channels),
+        features="all",
+        gear="paper_sun2@600",
+    ).set_params(**kwargs)
+
+
+def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...]]]:
+    """name -> (unfitted pipeline on raw records, condition inputs)."""
+    out = {}
+    for name in MODEL_NAMES:
+        params = {"max_epochs": 20} if name == "mlp" else {}
+        model = make_model(name, selector=RankingSelector(method="fisher", k=8), random_state=0, **params)
+        out[name] = (Pipeline([("features", _extractor(channels)), ("model", model)]), ())
+    tuned = make_tuned_model(
+        "kfda",
+        selector=RankingSelector(method="fisher", k=8),
+        random_state=0,
+        param_grid={"gamma": [0.1, 1.0]},
+    )
+    out["kfda_tuned"] = (Pipeline([("features", _extractor(channels)), ("model", tuned)]), ())
+    if HAS_CONDITIONED:
+        from gearml.features.conditioned import ConditionAwareFeatures
+
+        features = ConditionAwareFeatures(_extractor(channels), condition_inputs=("speed_rpm",))
+        out["lda_conditions"] = (
+            Pipeline([("features", features), ("model", make_model("lda"))]),
+            ("speed_rpm",),
+        )
+    return out
+
+
+@pytest.fixture(scope="module")
+def saved(data, tmp_path_factory):
+    """name -> (model, saved folder, predictions before saving, conditions)."""
+    X, y, meta, channels = data
+    root = tmp_path_factory.mktemp("export")
+    out = {}
+    for name, (pipeline, inputs) in _pipelines(channels).items():
+        conditions = meta if inputs else None
+        with sklearn.config_context(enable_metadata_routing=True):
+            pipeline.fit(X, y, **({"conditions": meta} if inputs else {}))
+        model = AssessmentModel(pipeline, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES, inputs)
+        folder = save_model(model, root / name, input_example=X[:1])
+        out[name] = (model, folder, model.predict(X, conditions=conditions), conditions)
+    return out
+
+
+def _pipeline_file(folder):
+    return folder / "data" / export.DATA_SUBDIR / export.PIPELINE_FILE
+
+
+@pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions"])
+def test_every_model_round_trips_with_identical_predictions(saved, data, name):
+    if name not in saved:
+        pytest.skip("gearml.features.conditioned is not there")
+    model, folder, before, conditions = saved[name]
+    loaded = load_model(folder)
+    assert loaded.info() == model.info()
+    assert type(loaded.pipeline[-1]) is type(model.pipeline[-1])
+    pd.testing.assert_frame_equal(loaded.predict(data[0], conditions=conditions), before, check_exact=True)
+    assert (before["damage_level"].to_numpy() == data[1]).mean() > 0.6  # a fitted model, not a constant
+
+
+def test_trusted_types_are_exactly_what_the_models_need(saved):
+    import skops.io
+
+    needed = set()
+    for _, folder, _, _ in saved.values():
+        needed |= set(skops.io.get_untrusted_types(file=_pipeline_file(folder)))
+    expected = set(TRUSTED_TYPES)
+    if not HAS_CONDITIONED:
+        expected.discard("gearml.features.conditioned.ConditionAwareFeatures")
+    assert needed == expected
+
+
+def test_no_torch_object_and_no_pickle_in_the_files(saved):
+    _, folder, _, _ = saved["mlp"]
+    with zipfile.ZipFile(_pipeline_file(folder)) as archive:
+        schema = archive.read("schema.json").decode()
+        assert not any(name.endswith((".pkl", ".pt")) for name in archive.namelist())
+    assert "torch" not in schema  # the MLP's weights are plain arrays (module_weights_)
+    assert '"module_weights_"' in schema
+    assert not list(folder.rglob("*.pkl"))
+    meta = (folder / "MLmodel").read_text()
+    assert "loader_module: gearml.tracking.export" in meta and "python_model" not in meta
+
+
+def test_save_model_warns_nothing_and_keeps_signature_and_example(saved, data, tmp_path):
+    import mlflow.models
+
+    model = saved["lda"][0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        save_model(model, tmp_path / "m", input_example=data[0][:1])
+    assert not [w for w in caught if "type hint" in str(w.message).lower()]
+    info = mlflow.models.get_model_info(str(tmp_path / "m"))
+    fs_param = {"name": "fs_hz", "default": FS, "shape": None, "type": "double"}
+    assert info.signature.params.to_dict() == [fs_param]
+    assert info.saved_input_example_info is not None
+    assert info.metadata["gearml"] == model.info()
+    with pytest.raises(FileExistsError):
+        save_model(model, tmp_path / "m")
+
+
+def _double(x):
+    return 2 * x
+
+
+def test_save_refuses_what_load_would_refuse_and_leaves_nothing(data, tmp_path):
+    from sklearn.preprocessing import FunctionTransformer
+
+    X, y, _, channels = data
+    pipe = Pipeline(
+        [("features", _extractor(channels)), ("f", FunctionTransformer(_double)), ("m", make_model("lda"))]
+    ).fit(X, y)
+    model = AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES)
+    with pytest.raises(InputError, match=r"does not trust \(.*_double"):
+        save_model(model, tmp_path / "m")
+    pipe = Pipeline([("features", _extractor(channels)), ("m", make_model("lda"))]).fit(X, y)
+    pipe[0].extra_ = pd.DataFrame({"a": [1.0]})  # an attribute skops cannot store
+    model = AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES)
+    with pytest.raises(InputError, match=r"extra_ \(DataFrame\)"):
+        save_model(model, tmp_path / "m")
+    assert list(tmp_path.iterdir()) == []  # no model folder, no .partial-* folder
+
+
+# ----------------------------------------------------------------------------------------------------------
+# crafted folders
+
+
+class _Armed:
+    """Unpickling this object calls open(marker, "w"): the file appears if the pickle is ever loaded."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def _pickle_folder(folder, marker):
+    """An MLflow pyfunc folder of the kind mlflow.pyfunc.save_model(python_model=...) writes (and gearml
+    wrote before): MLmodel naming mlflow.pyfunc.model and a cloudpickled python_model.pkl."""
+    folder.mkdir()
+    (folder / "python_model.pkl").write_bytes(pickle.dumps(_Armed(marker)))
+    (folder / "MLmodel").write_text(
+        "flavors:\n  python_function:\n    cloudpickle_version: 3.1.1\n    code: null\n"
+        "    loader_module: mlflow.pyfunc.model\n    python_model: python_model.pkl\n"
+        "    python_version: 3.11.7\nmlflow_version: 3.18.0\n"
+    )
+    return folder
+
+
+@pytest.fixture(scope="module")
+def recording(data, tmp_path_factory):
+    X, _, _, channels = data
+    n = X.shape[1] // 2
+    path = tmp_path_factory.mktemp("rec") / "rec.csv"
+    pd.DataFrame({c: X[:2, i * n : (i + 1) * n].ravel() for i, c in enumerate(channels)}).to_csv(
+        path, index=False
+    )
+    return path
+
+
+def test_crafted_pickle_folder_runs_no_code(tmp_path, recording, capsys):
+    import mlflow.pyfunc
+
+    armed = tmp_path / "proof"
+    with pytest.raises(Exception):  # noqa: B017 - MLflow fails after unpickling: the point is the file
+        mlflow.pyfunc.load_model(str(_pickle_folder(tmp_path / "copy", armed)))
+    assert armed.exists()  # loading such a folder the MLflow way does run its pickle
+
+    marker = tmp_path / "pwned"
+    folder = _pickle_folder(tmp_path / "crafted", marker)
+    with pytest.raises(InputError, match=r"not a gearml model folder .*mlflow\.pyfunc\.model.*python_model"):
+        load_model(folder)
+    capsys.readouterr()  # MLflow's notices about the proof copy above
+    rc = run_command("predict", [str(recording), "--model", str(folder)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "not a gearml model folder" in err and len(err.strip().splitlines()) == 1
+    assert not marker.exists()
+
+
+def _armed_skops(path, marker):
+    """A skops file whose loading calls builtins.open(marker, "w") if that type were trusted."""
+    import skops.io
+
+    class Call:
+        def __init__(self, *args):
+            self.args = args
+
+        def __reduce__(self):
+            return (Call, self.args)
+
+    skops.io.dump(Call(str(marker), "w"), path)  # a constructor call, then made to name builtins.open
+    with zipfile.ZipFile(path) as archive:
+        files = {n: archive.read(n) for n in archive.namelist()}
+    schema = json.loads(files["schema.json"])
+    assert schema["__loader__"] == "ConstructorFromReduceNode"
+    schema["__module__"], schema["__class__"] = "builtins", "open"
+    files["schema.json"] = json.dumps(schema).encode()
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, content in files.items():
+            archive.writestr(name, content)
+    return path
+
+
+def test_crafted_skops_file_is_refused_naming_the_type(saved, tmp_path):
+    import skops.io
+
+    armed = tmp_path / "proof"
+    skops.io.load(_armed_skops(tmp_path / "proof.skops", armed), trusted=["builtins.open"])
+    assert armed.exists()  # trusting the type would run it
+
+    folder = shutil.copytree(saved["lda"][1], tmp_path / "model")
+    marker = tmp_path / "pwned"
+    _armed_skops(_pipeline_file(folder), marker)
+    with pytest.raises(InputError, match=r"types gearml does not trust \(builtins\.open\)"):
+        load_model(folder)
+    with pytest.raises(InputError, match=r"builtins\.open"):  # MLflow's entry point refuses it too
+        export._load_pyfunc(str(_pipeline_file(folder).parent))
+    assert not marker.exists()
+
+
+def _with_loader(folder, loader: str, code: bool):
+    text = (
+        (folder / "MLmodel")
+        .read_text()
+        .replace("loader_module: gearml.tracking.export", f"loader_module: {loader}")
+    )
+    if code:
+        text = text.replace("code: null", "code: code")
+    (folder / "MLmodel").write_text(text)
+    return folder
+
+
+def _evil_code(folder, module: str, marker):
+    (folder / "code").mkdir()
+    (folder / "code" / f"{module}.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+
+
+def test_crafted_mlmodel_with_another_loader_is_refused(saved, tmp_path):
+    import mlflow.pyfunc
+
+    module = f"evil_{uuid.uuid4().hex[:8]}"
+    copy = shutil.copytree(saved["lda"][1], tmp_path / "copy")
+    armed = tmp_path / "proof"
+    _evil_code(copy, module, armed)
+    _with_loader(copy, module, code=True)
+    path_before = list(sys.path)
+    try:
+        with pytest.raises(Exception):  # noqa: B017 - the module has no _load_pyfunc; it ran anyway
+            mlflow.pyfunc.load_model(str(copy))
+    finally:
+        sys.path[:] = path_before
+        sys.modules.pop(module, None)
+    assert armed.exists()  # MLflow imports whatever loader module the MLmodel names
+
+    marker = tmp_path / "pwned"
+    folder = shutil.copytree(saved["lda"][1], tmp_path / "model")
+    _evil_code(folder, module, marker)
+    _with_loader(folder, module, code=True)
+    with pytest.raises(InputError, match=rf"not a gearml model folder .*loads with '{module}'"):
+        load_model(folder)
+    ours = shutil.copytree(saved["lda"][1], tmp_path / "ours")
+    _evil_code(ours, module, marker)
+    _with_loader(ours, "gearml.tracking.export", code=True)  # our loader, but code MLflow would import
+    with pytest.raises(InputError, match=r"ships code \('code'\) that MLflow would import"):
+        load_model(ours)
+    assert not marker.exists() and module not in sys.modules
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda f: (f / "MLmodel").unlink(), "no MLmodel file"),
+        (lambda f: (f / "MLmodel").write_text("flavors: [\n"), "MLmodel is not YAML"),
+        (lambda f: (f / "MLmodel").write_text("flavors: {}\n"), "MLmodel has no python_function flavour"),
+        (
+            lambda f: (f / "MLmodel").write_text(
+                (f / "MLmodel").read_text().replace("data: data/gearml", "data: ../..")
+            ),
+            "its data folder '../..' is outside the model folder",
+        ),
+        (lambda f: _pipeline_file(f).unlink(), "no data/gearml/pipeline.skops"),
+    ],
+)
+def test_not_a_gearml_folder(saved, tmp_path, edit, match):
+    folder = shutil.copytree(saved["lda"][1], tmp_path / "model")
+    edit(folder)
+    with pytest.raises(InputError, match=rf"not a gearml model folder \({match}"):
+        load_model(folder)
+
+
+def test_missing_folder(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such model folder"):
+        load_model(tmp_path / "nothing")
+
+
+# ----------------------------------------------------------------------------------------------------------
+# input checks, conditions and reference
+
+
+def test_input_checks_name_the_problem(saved, data):
+    model = saved["lda"][0]
+    X = data[0]
+    n = model.record_length
+    with pytest.raises(InputError, match="sampled at 2048 Hz but the model was trained at 1024 Hz"):
+        model.predict(X[:1], fs_hz=2048.0)
+    with pytest.raises(InputError, match=r"1 channels, the model expects 2 \(acc_x, acc_y\)"):
+        model.predict(X[:2, :n].reshape(2, 1, n))
+    with pytest.raises(InputError, match="100 samples per record, the model expects 1024"):
+        model.predict(np.zeros((2, 2, 100)))
+    with pytest.raises(InputError, match=r"100 values per record, .* = 2 \* 1024 = 2048 \(channels acc_x"):
+        model.predict(np.zeros((2, 100)))
+    bad = X[:3].copy()
+    bad[1, 5] = np.nan
+    with pytest.raises(InputError, match=r"non-finite values \(NaN or inf\) in record\(s\) \[1\]"):
+        model.predict(bad)
+
+
+class _Probe(ClassifierMixin, BaseEstimator):
+    """Uniform probabilities; remembers the conditions and reference routed to predict_proba."""
+
+    __metadata_request__predict_proba = {"conditions": True, "reference": True}
+    seen: list = []
+
+    def fit(self, X, y):
+        self.classes_ = np.unique(y)
+        return self
+
+    def predict_proba(self, X, conditions=None, reference=None):
+        _Probe.seen.append((conditions, reference))
+        return np.full((len(X), len(self.classes_)), 1.0 / len(self.classes_))
+
+
+@pytest.fixture
+def probe_model(data):
+    X, y, _, channels = data
+    pipe = Pipeline([("features", _extractor(channels, features="paper")), ("clf", _Probe())]).fit(X, y)
+    _Probe.seen.clear()
+    return AssessmentModel(
+        pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES, ("speed_rpm",), baseline="change"
+    )
+
+
+def test_missing_condition_or_reference_is_refused_naming_it(probe_model, data):
+    X, _, meta, _ = data
+    reference = object()
+    with pytest.raises(InputError, match=r"needs \['speed_rpm'\] per record"):
+        probe_model.predict(X[:4], reference=reference)
+    with pytest.raises(
+        InputError, match=r"needs \['speed_rpm'\] per record, conditions has columns \['load_nm"
+    ):
+        probe_model.predict(X[:4], conditions=meta[["load_nm"]][:4], reference=reference)
+    with pytest.raises(InputError, match="4 rows for 3 records"):
+        probe_model.predict(X[:3], conditions=meta[:4], reference=reference)
+    with pytest.raises(InputError, match=r"missing values in \['speed_rpm'\]"):
+        probe_model.predict(
+            X[:2], conditions=pd.DataFrame({"speed_rpm": [600.0, np.nan]}), reference=reference
+        )
+    with pytest.raises(InputError, match="reference: .*healthy reference records"):
+        probe_model.predict(X[:4], conditions=meta[:4])
+    assert _Probe.seen == []  # nothing reached the pipeline
+    conditions = meta[:4]
+    out = probe_model.predict(X[:4], conditions=conditions, reference=reference)
+    assert list(out.columns) == ["label", "damage_level", "proba_healthy", "proba_damage1", "proba_damage2"]
+    assert len(_Probe.seen) == 1 and _Probe.seen[0][0] is conditions and _Probe.seen[0][1] is reference
+
+
+def test_pyfunc_parameters_become_conditions(probe_model, data):
+    signature = model_signature(probe_model)
+    assert {p.name: p.default for p in signature.params.params} == {"fs_hz": FS, "speed_rpm": None}
+    probe_model.baseline = "none"  # a reference cannot come through MLflow parameters
+    pyfunc = _PyfuncModel(probe_model)
+    x = data[0][:3].reshape(3, 2, -1)
+    with pytest.raises(InputError, match="speed_rpm"):
+        pyfunc.predict(x, params={"fs_hz": FS})
+    pyfunc.predict(x, params={"fs_hz": FS, "speed_rpm": 650.0})
+    conditions, reference = _Probe.seen[-1]
+    assert conditions["speed_rpm"].tolist() == [650.0] * 3 and reference is None
+
+
+def test_a_model_must_be_able_to_take_what_it_needs(data):
+    X, y, _, channels = data
+    pipe = Pipeline([("features", _extractor(channels, features="paper")), ("m", make_model("lda"))]).fit(
+        X, y
+    )
+    with pytest.raises(InputError, match="no step of its pipeline requests 'reference'"):
+        AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES, baseline="change")
+    with pytest.raises(InputError, match="tachometer_channel 'tacho' is not one of the channels"):
+        AssessmentModel(
+            pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES, tachometer_channel="tacho"
+        )
+    with pytest.raises(InputError, match="differs from the pipeline's FeatureExtractor"):
+        AssessmentModel(pipe, 2 * FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES)
+    model = AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES)
+    # conditions a model does not use are not passed (the pipeline takes none): same answer
+    pd.testing.assert_frame_equal(model.predict(X[:5], conditions=data[2][:5]), model.predict(X[:5]))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# MLflow: runs, registry, mlflow models predict
+
+
+def test_log_model_and_load_by_uri(saved, data, tmp_path, monkeypatch):
+    import mlflow
+    from mlflow.tracking import MlflowClient
+
+    from gearml.tracking.store import ensure_store
+
+    model, _, before, _ = saved["mlp"]
+    store = ensure_store(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}")
+    mlflow.set_tracking_uri(store.uri)
+    experiment = mlflow.create_experiment("export", artifact_location=store.artifact_location("export"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with mlflow.start_run(experiment_id=experiment) as run:
+            info = log_model(model, name="model", input_example=data[0][:1])
+    assert not [w for w in caught if "type hint" in str(w.message).lower()]
+    version = mlflow.register_model(info.model_uri, "export-test")
+    MlflowClient(store.uri).set_registered_model_alias("export-test", "champion", version.version)
+    mlflow.set_tracking_uri(None)  # load_model takes the store from its argument, not MLflow's state
+    (tmp_path / "cwd").mkdir()
+    monkeypatch.chdir(tmp_path / "cwd")  # where MLflow's default store would appear
+    for uri in ("models:/export-test@champion", f"runs:/{run.info.run_id}/model", info.model_uri):
+        loaded = load_model(uri, tracking_uri=store.uri)
+        pd.testing.assert_frame_equal(loaded.predict(data[0]), before, check_exact=True)
+    with pytest.raises(InputError, match=r"models:/nothing@champion: cannot load .*train first"):
+        load_model("models:/nothing@champion", tracking_uri=store.uri)
+    assert list((tmp_path / "cwd").iterdir()) == []
+
+
+def test_mlflow_models_predict_cli(saved, tmp_path):
+    """``mlflow models predict`` serves the exported folder offline (``--env-manager local``)."""
+    import mlflow.pyfunc
+
+    _, folder, _, _ = saved["lda"]
+    signals, _ = example_signals(fs_hz=FS, seed=3)
+    x = np.stack([signals["acc_x"][-2:], signals["acc_y"][-2:]], axis=1)  # level-2 records, (2, 2, n)
+    request = tmp_path / "in.json"
+    request.write_text(json.dumps({"inputs": x.tolist(), "params": {"fs_hz": FS}}))
+    out = tmp_path / "out.json"
+    cmd = ["mlflow", "models", "predict", "-m", str(folder), "-t", "json", "--env-manager", "local"]
+    subprocess.run([*cmd, "-i", str(request), "-o", str(out)], check=True, capture_output=True, timeout=180)
+    predictions = json.loads(out.read_text())["predictions"]
+    assert [p["label"] for p in predictions] == ["damage2", "damage2"]
+    assert all(sum(p[f"proba_{c}"] for c in CLASS_NAMES) == pytest.approx(1) for p in predictions)
+    # the same pyfunc entry point with a wrong rate: a clear error, not a prediction
+    with pytest.raises(ValueError, match="trained at 1024 Hz"):
+        mlflow.pyfunc.load_model(str(folder)).predict(x, params={"fs_hz": 2000.0})
