@@ -71,44 +71,53 @@ def _extractor(channels, **kwargs):
     ).set_params(**kwargs)
 
 
-def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...]]]:
-    """name -> (unfitted pipeline on raw records, condition inputs)."""
+def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
+    """name -> (unfitted pipeline on raw records, condition inputs, baseline)."""
     out = {}
     for name in MODEL_NAMES:
         params = {"max_epochs": 20} if name == "mlp" else {}
         model = make_model(name, selector=RankingSelector(method="fisher", k=8), random_state=0, **params)
-        out[name] = (Pipeline([("features", _extractor(channels)), ("model", model)]), ())
+        out[name] = (Pipeline([("features", _extractor(channels)), ("model", model)]), (), "none")
     tuned = make_tuned_model(
         "kfda",
         selector=RankingSelector(method="fisher", k=8),
         random_state=0,
         param_grid={"gamma": [0.1, 1.0]},
     )
-    out["kfda_tuned"] = (Pipeline([("features", _extractor(channels)), ("model", tuned)]), ())
+    out["kfda_tuned"] = (Pipeline([("features", _extractor(channels)), ("model", tuned)]), (), "none")
     if HAS_CONDITIONED:
         from gearml.features.conditioned import ConditionAwareFeatures
 
         features = ConditionAwareFeatures(_extractor(channels), condition_inputs=("speed_rpm",))
-        out["lda_conditions"] = (
-            Pipeline([("features", features), ("model", make_model("lda"))]),
-            ("speed_rpm",),
-        )
+        pipeline = Pipeline([("features", features), ("model", make_model("lda"))])
+        out["lda_conditions"] = (pipeline, ("speed_rpm",), "none")
+        features = ConditionAwareFeatures(_extractor(channels), baseline="change")
+        out["lda_change"] = (Pipeline([("features", features), ("model", make_model("lda"))]), (), "change")
     return out
 
 
 @pytest.fixture(scope="module")
 def saved(data, tmp_path_factory):
-    """name -> (model, saved folder, predictions before saving, conditions)."""
+    """name -> (model, saved folder, predictions before saving, predict keywords)."""
     X, y, meta, channels = data
     root = tmp_path_factory.mktemp("export")
     out = {}
-    for name, (pipeline, inputs) in _pipelines(channels).items():
-        conditions = meta if inputs else None
+    for name, (pipeline, inputs, baseline) in _pipelines(channels).items():
+        routed = {}
+        if inputs or baseline == "change":
+            from gearml.features.conditioned import ReferenceRecords
+
+            routed["conditions"] = meta
+            if baseline == "change":
+                healthy = (y == 0) & (meta["run"] == 0).to_numpy()
+                routed["reference"] = ReferenceRecords(X[healthy], meta[healthy].reset_index(drop=True))
         with sklearn.config_context(enable_metadata_routing=True):
-            pipeline.fit(X, y, **({"conditions": meta} if inputs else {}))
-        model = AssessmentModel(pipeline, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES, inputs)
+            pipeline.fit(X, y, **routed)
+        model = AssessmentModel(
+            pipeline, FS, channels, X.shape[1] // 2, [0, 1, 2], CLASS_NAMES, inputs, baseline=baseline
+        )
         folder = save_model(model, root / name, input_example=X[:1])
-        out[name] = (model, folder, model.predict(X, conditions=conditions), conditions)
+        out[name] = (model, folder, model.predict(X, **routed), routed)
     return out
 
 
@@ -116,15 +125,15 @@ def _pipeline_file(folder):
     return folder / "data" / export.DATA_SUBDIR / export.PIPELINE_FILE
 
 
-@pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions"])
+@pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change"])
 def test_every_model_round_trips_with_identical_predictions(saved, data, name):
     if name not in saved:
         pytest.skip("gearml.features.conditioned is not there")
-    model, folder, before, conditions = saved[name]
+    model, folder, before, routed = saved[name]
     loaded = load_model(folder)
     assert loaded.info() == model.info()
     assert type(loaded.pipeline[-1]) is type(model.pipeline[-1])
-    pd.testing.assert_frame_equal(loaded.predict(data[0], conditions=conditions), before, check_exact=True)
+    pd.testing.assert_frame_equal(loaded.predict(data[0], **routed), before, check_exact=True)
     assert (before["damage_level"].to_numpy() == data[1]).mean() > 0.6  # a fitted model, not a constant
 
 

@@ -154,7 +154,8 @@ def test_legacy_file_store_detected_and_migration_command_works(tmp_path, record
 def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, monkeypatch):
     """KFDA trained on nine SpectraQuest recordings (leave-one-load-out >= 0.98 there) predicts most
     records of the held-out broken recording at 40 % load as broken."""
-    from gearml.train import config_from_dict, train
+    from gearml.learning.experiment import config_from_dict
+    from gearml.tracking.runs import train
 
     held_out = "b30hz40.csv.gz"
     raw = example_config(models=("kfda",), name="sq-holdout")
@@ -171,7 +172,7 @@ def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, mon
     }
     raw["evaluation"] = {"schemes": ["leave_one_load_out"]}
     uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"
-    result = train(
+    _, result = train(
         config_from_dict(raw), tracking_uri=uri, datasets_dir=tmp_path / "datasets", progress=False
     )
     assert result.champion.metrics["leave_one_load_out_accuracy"] >= 0.98

@@ -113,7 +113,7 @@ class AssessmentModel:
             self.levels = tuple(_integer(v, "levels") for v in self.levels)
             self.class_names = _names(self.class_names, "class_names")
             self.condition_inputs = _names(self.condition_inputs, "condition_inputs", allow_empty=True)
-        except TypeError as exc:
+        except (TypeError, ValueError) as exc:
             raise InputError(str(exc)) from exc
         if not np.isfinite(self.fs_hz) or self.fs_hz <= 0:
             raise InputError(f"fs_hz must be a positive sampling rate in Hz, got {self.fs_hz}")
@@ -621,6 +621,8 @@ def load_model(uri_or_folder: str | os.PathLike, *, tracking_uri: str | None = N
         if path.is_dir():
             return _load_data(check_model_folder(path), source)
     if parsed.scheme in ("", "file") or len(parsed.scheme) == 1:  # a local path (or a drive letter)
+        if path.exists():
+            raise InputError(f"model {source}: a file, not a model folder (pass the folder holding MLmodel)")
         raise FileNotFoundError(f"model {source}: no such model folder")
     return _download_and_load(source, parsed.scheme, tracking_uri)
 
