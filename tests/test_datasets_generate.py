@@ -161,7 +161,8 @@ def test_process_pool_and_dask_give_the_same_bits(reference, tmp_path):
 
 
 def test_killed_generation_resumes_to_the_same_result(reference, tmp_path):
-    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000]}}  # 8 recordings
+    # 32 recordings: 4 batches of 8 (DEFAULT_BATCH_SIZE) in one process, so the kill lands between batches
+    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000], "repeats": 4}}
     config_path = write_toml(tmp_path / "kill.toml", cfg_dict)
     root = tmp_path / "datasets"
     cmd = [
@@ -190,7 +191,7 @@ def test_killed_generation_resumes_to_the_same_result(reference, tmp_path):
     proc.wait(timeout=30)
     assert units_dir is not None, f"generation ended before it could be killed: {proc.stderr.read().decode()}"
     finished = sorted(p.name for p in units_dir.glob("[0-9]*.npz"))
-    assert 2 <= len(finished) < 8
+    assert 2 <= len(finished) < 32
     assert not (root / "small").exists()  # nothing half-written under the dataset's name
 
     # a damaged unit file (e.g. a full disk) is recomputed, not trusted
@@ -198,11 +199,11 @@ def test_killed_generation_resumes_to_the_same_result(reference, tmp_path):
     damaged.write_bytes(damaged.read_bytes()[:100])
 
     resumed = run_generation(config_path, datasets_dir=root, workers=1, progress=False)
-    assert resumed.n_resumed == len(finished) - 1 and resumed.n_computed == 8 - resumed.n_resumed
+    assert resumed.n_resumed == len(finished) - 1 and resumed.n_computed == 32 - resumed.n_resumed
     uninterrupted = run_generation(config_path, datasets_dir=tmp_path / "straight", workers=1, progress=False)
     assert_same_data(uninterrupted.dataset, resumed.dataset)
     assert not list(root.glob(".small.partial-*"))  # the work folder is gone once the dataset is complete
-    assert resumed.dataset.n_records == 16
+    assert resumed.dataset.n_records == 64
 
 
 def test_bad_overrides_and_failing_units_name_the_key(tmp_path):
@@ -231,3 +232,64 @@ def test_ensure_reuses_an_up_to_date_dataset(reference, tmp_path, monkeypatch):
     assert ds.manifest["checksums"] == before and ds.n_records == 8
     with pytest.raises(FileNotFoundError, match="'absent' not found"):
         ensure("absent", datasets_dir=root)
+
+
+# --- issue 12: bad input is refused before any work, Ctrl-C is one line ----------------------------------
+
+
+def test_crack_level_the_physics_refuses_fails_the_config_check_before_any_work(tmp_path, capsys):
+    from gearml.cli import main
+
+    deep = small_config(grid={"crack_levels": [0.0, 0.9]})
+    with pytest.raises(
+        ValueError, match=r"crack level 0\.9 is refused by the physics: crack depth_m=0\.008478 m"
+    ):
+        run_generation(deep, datasets_dir=tmp_path, workers=1, progress=False)
+    assert not list(tmp_path.iterdir())  # no .partial folder, nothing simulated
+    config_path = write_toml(
+        tmp_path / "deep.toml", {**SMALL, "grid": {**SMALL["grid"], "crack_levels": [0.0, 0.9]}}
+    )
+    code = main(
+        ["dataset", "generate", str(config_path), "--datasets-dir", str(tmp_path / "d"), "--no-progress"]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and len(err) == 1 and "leaves no material in a tooth section" in err[0]
+    assert not (tmp_path / "d").exists() or not list((tmp_path / "d").iterdir())
+
+
+def test_zero_workers_and_an_unreachable_scheduler_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match=r"workers must be a whole number >= 1 .*got 0"):
+        run_generation(small_config(), datasets_dir=tmp_path, workers=0, progress=False)
+    start = time.monotonic()
+    with pytest.raises(
+        ValueError, match=r"cannot reach the Dask scheduler 'tcp://127\.0\.0\.1:9' within 5 s"
+    ):
+        run_generation(small_config(), datasets_dir=tmp_path, scheduler="tcp://127.0.0.1:9", progress=False)
+    assert time.monotonic() - start < 15
+    assert not list(tmp_path.glob(".small.partial-*"))  # refused before the work folder exists
+
+
+def test_ctrl_c_prints_one_line_and_keeps_the_resumable_work_folder(tmp_path):
+    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000], "repeats": 4}}
+    config_path = write_toml(tmp_path / "intr.toml", cfg_dict)
+    root = tmp_path / "datasets"
+    cmd = [sys.executable, "-m", "gearml", "dataset", "generate", str(config_path)]
+    cmd += ["--datasets-dir", str(root), "--workers", "2", "--no-progress"]
+    # a terminal's Ctrl-C: SIGINT to the whole process group (the command and its workers)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list(root.glob(".small.partial-*/units/[0-9]*.npz")):
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+        time.sleep(0.01)
+    _, stderr = proc.communicate(timeout=60)
+    lines = [line for line in stderr.decode().splitlines() if line.strip()]
+    assert proc.returncode == 130, stderr.decode()
+    assert lines == ["gearml dataset: interrupted"], lines  # no worker tracebacks
+    partial = list(root.glob(".small.partial-*"))
+    assert len(partial) == 1 and not (root / "small").exists()
+    resumed = run_generation(config_path, datasets_dir=root, workers=1, progress=False)
+    assert resumed.n_resumed >= 1
+    straight = run_generation(config_path, datasets_dir=tmp_path / "straight", workers=1, progress=False)
+    assert_same_data(straight.dataset, resumed.dataset)

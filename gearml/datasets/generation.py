@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
+from gearml.errors import InputError
 from gearml.signals.noise import add_noise
 
 from .config import GenerationConfig, load_config
@@ -37,6 +38,8 @@ from .store import MANIFEST_FILE, Dataset, dataset_dir, datasets_root, load, wri
 
 UNIT_SUFFIX = ".npz"
 SIGNAL_UNIT = "m/s^2"
+DEFAULT_BATCH_SIZE = 8
+"""Units simulated together in one compiled loop (one task of a worker); does not change the data."""
 
 
 @dataclass(frozen=True)
@@ -124,13 +127,11 @@ def _perturb_gearset(gearset, rng: np.random.Generator, tolerance: float):
     return dataclasses.replace(gearset, bodies=bodies, supports=supports, meshes=meshes)
 
 
-def simulate_unit(config: GenerationConfig, unit: WorkUnit) -> dict[str, Any]:
-    """Simulate one recording, cut it into records, add noise per record and channel at the unit's SNR
-    (:func:`add_noise`: ``SNR_dB = 10·log10(mean(x²) of the record / noise variance)``, so every record
-    carries its labelled ``snr_db``; with ``overlap`` > 0 overlapping records get independent noise
-    draws). Runs in a worker process."""
+def _unit_run(config: GenerationConfig, unit: WorkUnit):
+    """The simulation of one unit (gear set, condition, options) with the scatter drawn from the unit's
+    own seed, the unit's generator (for the noise after the simulation) and its actual speed."""
     from gearml.physics.presets import paper_gearset
-    from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate
+    from gearml.physics.simulate import OperatingCondition, SimulationOptions
 
     rec, sc = config.recording, config.scatter
     rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(unit.index,)))
@@ -148,21 +149,26 @@ def simulate_unit(config: GenerationConfig, unit: WorkUnit) -> dict[str, Any]:
         speed_fluctuation_hz=sc.speed_fluctuation_hz if sc.speed_fluctuation_fraction > 0 else 0.0,
         speed_fluctuation_phase_rad=fluctuation_phase if sc.speed_fluctuation_fraction > 0 else 0.0,
     )
-    n_total = int(round(rec.duration_s * rec.fs_hz))
     options_kwargs: dict[str, Any] = {
         "fs_hz": rec.fs_hz,
         "duration_s": rec.duration_s,
         "seed": phase_seed,
         "random_mesh_phase": sc.random_phase,
         "warn_contact_loss": False,
+        "store_dofs": False,
         **config.simulation,
     }
     if rec.transient_s is not None:
         options_kwargs["transient_s"] = rec.transient_s
-    t0, cpu0 = time.perf_counter(), time.process_time()
-    with threadpool_limits(1):  # one BLAS thread everywhere: the same rounding in-process, in pools, on Dask
-        result = simulate(gearset, condition, SimulationOptions(**options_kwargs))
-    wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
+    return (gearset, condition, SimulationOptions(**options_kwargs)), rng, speed
+
+
+def _unit_records(config: GenerationConfig, unit: WorkUnit, result, rng, speed: float) -> dict[str, Any]:
+    """Cut a unit's simulated recording into records and add noise per record and channel at the unit's
+    SNR (:func:`add_noise`: ``SNR_dB = 10·log10(mean(x²) of the record / noise variance)``, so every
+    record carries its labelled ``snr_db``; overlapping records get independent noise draws)."""
+    rec = config.recording
+    n_total = int(round(rec.duration_s * rec.fs_hz))
     signals = {}
     for channel in rec.channels:
         if channel not in result.sensors:
@@ -180,17 +186,57 @@ def simulate_unit(config: GenerationConfig, unit: WorkUnit) -> dict[str, Any]:
     records, starts = segment_channels(signals, config.record_samples, rec.overlap, name=unit.recording_id)
     for channel in rec.channels:  # noise per record and channel at the record's own power (add_noise)
         records[channel] = add_noise(records[channel], unit.snr_db, unit.noise_color, rng)
-    stats = getattr(result, "stats", {}) or {}
+    stats = result.stats
     return {
         "index": unit.index,
         "records": records,
         "start_s": starts / rec.fs_hz,
         "speed_actual_rpm": speed,
-        "contact_loss_fraction": max(dict(getattr(result, "contact_loss_fraction", {}) or {0: 0.0}).values()),
-        "sim_wall_s": wall_s,
-        "sim_cpu_s": cpu_s,
-        "stats": {k: float(v) for k, v in dict(stats).items() if isinstance(v, (int, float, np.number))},
+        "contact_loss_fraction": max(dict(result.contact_loss_fraction or {0: 0.0}).values()),
+        "sim_wall_s": float(stats.get("total_s", stats.get("wall_time_s", 0.0))),
+        "sim_cpu_s": float(stats.get("cpu_time_s", math.nan)),
+        "stats": {k: float(v) for k, v in stats.items() if isinstance(v, (int, float, np.number))},
     }
+
+
+def simulate_units(config: GenerationConfig, units: list[WorkUnit]) -> list[dict[str, Any] | Exception]:
+    """Simulate a batch of units in one compiled loop (:func:`gearml.physics.simulate.simulate_batch`) and
+    cut each into noisy records. Each unit's data depend on its seed alone (bit-identical in any batch,
+    process or cluster); a failing unit gives its exception in its place. Runs in a worker process."""
+    from gearml.physics.simulate import simulate_batch
+
+    prepared: list[tuple | Exception] = []
+    for unit in units:
+        try:
+            prepared.append(_unit_run(config, unit))
+        except Exception as exc:
+            prepared.append(exc)
+    ok = [i for i, p in enumerate(prepared) if not isinstance(p, Exception)]
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    with threadpool_limits(1):  # one BLAS thread everywhere: the same rounding in-process, in pools, on Dask
+        results = simulate_batch([prepared[i][0] for i in ok], return_exceptions=True)
+    wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
+    out: list[dict[str, Any] | Exception] = list(prepared)
+    for i, result in zip(ok, results, strict=True):
+        if isinstance(result, Exception):
+            out[i] = result
+            continue
+        result.stats["total_s"] = wall_s / len(ok)
+        result.stats["cpu_time_s"] = cpu_s / len(ok)
+        _, rng, speed = prepared[i]
+        try:
+            out[i] = _unit_records(config, units[i], result, rng, speed)
+        except Exception as exc:
+            out[i] = exc
+    return out
+
+
+def simulate_unit(config: GenerationConfig, unit: WorkUnit) -> dict[str, Any]:
+    """One unit alone (:func:`simulate_units` of a batch of one); raises the unit's error."""
+    (outcome,) = simulate_units(config, [unit])
+    if isinstance(outcome, Exception):
+        raise outcome
+    return outcome
 
 
 # --- persistence of finished units ---------------------------------------------------------------------
@@ -238,59 +284,95 @@ class WorkUnitError(RuntimeError):
     """A work unit failed; the units finished before it stay stored and a rerun resumes after them."""
 
 
-def _outcome(unit: WorkUnit, compute: Callable[[], dict]) -> dict:
-    try:
-        return compute()
-    except Exception as exc:
-        raise WorkUnitError(
-            f"work unit {unit.index} ({unit.recording_id}) failed: {type(exc).__name__}: {exc}; "
-            "finished units are kept, a rerun resumes"
-        ) from exc
+def _unit_error(unit: WorkUnit, exc: BaseException) -> WorkUnitError:
+    error = WorkUnitError(
+        f"work unit {unit.index} ({unit.recording_id}) failed: {type(exc).__name__}: {exc}; "
+        "finished units are kept, a rerun resumes"
+    )
+    error.__cause__ = exc
+    return error
 
 
-def _run_local(config, units, workers: int) -> Iterable[tuple[WorkUnit, dict]]:
-    if workers == 1 or len(units) <= 1:
-        for unit in units:
-            yield unit, _outcome(unit, lambda u=unit: simulate_unit(config, u))
+def batches(units: list[WorkUnit], batch_size: int, workers: int = 1) -> list[list[WorkUnit]]:
+    """Units in index order cut into batches of at most ``batch_size``, at least one batch per worker
+    (when there are enough units) so that every worker has work."""
+    if not units:
+        return []
+    size = max(1, min(batch_size, math.ceil(len(units) / max(workers, 1))))
+    return [units[i : i + size] for i in range(0, len(units), size)]
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle (one line on the command line), not every
+    worker's (each would print its own KeyboardInterrupt traceback)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_local(config, work: list[list[WorkUnit]], workers: int) -> Iterable[tuple[WorkUnit, Any]]:
+    if workers == 1 or len(work) <= 1:
+        for batch in work:
+            yield from zip(batch, simulate_units(config, batch), strict=True)
         return
     import multiprocessing
 
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["gearml.physics.simulate", "gearml.datasets.generation"])  # import once
-    with ProcessPoolExecutor(max_workers=min(workers, len(units)), mp_context=context) as pool:
-        pending = {pool.submit(simulate_unit, config, u): u for u in units}
-        try:
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    unit = pending.pop(future)
-                    yield unit, _outcome(unit, future.result)
-        finally:
-            for future in pending:
-                future.cancel()
-
-
-def _run_dask(config, units, scheduler) -> Iterable[tuple[WorkUnit, dict]]:
-    from distributed import Client, as_completed
-
-    client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(work)), mp_context=context, initializer=_ignore_sigint
+    )
+    pending = {pool.submit(simulate_units, config, batch): batch for batch in work}
     try:
-        futures = {client.submit(simulate_unit, config, u, pure=False): u for u in units}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                batch = pending.pop(future)
+                yield from zip(batch, future.result(), strict=True)
+    finally:  # on an error or Ctrl-C: drop what has not started, do not wait for the running batches
+        pool.shutdown(wait=not pending, cancel_futures=True)
+
+
+DASK_CONNECT_TIMEOUT_S = 5.0
+
+
+def _dask_client(scheduler):
+    """A ``distributed.Client`` for ``scheduler`` (an address or a Client); an unreachable address is an
+    ``InputError`` after ``DASK_CONNECT_TIMEOUT_S`` (one line, before any work folder is made)."""
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler
+    try:
+        return Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError) as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(
+            f"cannot reach the Dask scheduler {scheduler!r} within {DASK_CONNECT_TIMEOUT_S:g} s ({reason}); "
+            "check the address (tcp://host:port) and that the scheduler runs"
+        ) from None
+
+
+def _run_dask(config, work: list[list[WorkUnit]], client) -> Iterable[tuple[WorkUnit, Any]]:
+    from distributed import as_completed
+
+    futures = {client.submit(simulate_units, config, batch, pure=False): batch for batch in work}
+    try:
         for future in as_completed(futures):
-            unit = futures[future]
-            yield unit, _outcome(unit, future.result)
+            yield from zip(futures[future], future.result(), strict=True)
     finally:
-        if client is not scheduler:
-            client.close()
+        for future in futures:
+            future.cancel()
 
 
 # --- the generation ------------------------------------------------------------------------------------
 
 
 def check_overrides(config: GenerationConfig) -> None:
-    """Build the gear set and the solver options once, so bad ``[gearset]``/``[simulation]`` keys fail
-    before any work starts (``ValueError`` naming the section and key)."""
-    from gearml.physics.presets import paper_gearset
+    """Build the gear set and the solver options once and check every crack level with the physics, so
+    bad ``[gearset]``/``[simulation]`` keys and crack levels the physics refuses fail before any work
+    starts (``ValueError`` naming the section and key, with the physics' own message)."""
+    from gearml.physics.presets import check_crack_level, paper_gearset
     from gearml.physics.simulate import SimulationOptions
 
     for section, build in (
@@ -301,7 +383,14 @@ def check_overrides(config: GenerationConfig) -> None:
         try:
             build(overrides)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"config [{section}] {sorted(overrides)}: {exc}") from exc
+            raise InputError(f"config [{section}] {sorted(overrides)}: {exc}") from exc
+    for level in config.grid.crack_levels:
+        try:
+            check_crack_level(level, **config.gearset)
+        except ValueError as exc:
+            raise InputError(
+                f"config grid.crack_levels: crack level {level:g} is refused by the physics: {exc}"
+            ) from None
 
 
 @dataclass
@@ -364,15 +453,18 @@ def run_generation(
     overwrite: bool = False,
     progress: bool = True,
     on_unit_done: Callable[[WorkUnit], None] | None = None,
+    batch_size: int = DEFAULT_BATCH_SIZE,
 ) -> GenerationReport:
     """Generate (or find cached) the dataset of ``config``; see the module docstring.
 
     ``workers``: local processes (default all cores; 1 runs in this process); ``scheduler``: a Dask
-    scheduler address (or ``distributed.Client``) to run the units there instead. An existing dataset of
-    the same name but another config raises ``FileExistsError`` unless ``overwrite``.
+    scheduler address (or ``distributed.Client``) to run the units there instead (an unreachable one is
+    an ``InputError`` within ``DASK_CONNECT_TIMEOUT_S``, before any work folder is made).
+    ``batch_size``: units simulated together in one compiled loop per task (does not change the data).
+    An existing dataset of the same name but another config raises ``FileExistsError`` unless
+    ``overwrite``. Ctrl-C (KeyboardInterrupt) stops the workers quietly and keeps the resumable
+    ``.partial-*`` folder.
     """
-    from tqdm.auto import tqdm
-
     if not isinstance(config, GenerationConfig):
         config = load_config(config)
     t0 = time.perf_counter()
@@ -380,13 +472,15 @@ def run_generation(
     target = dataset_dir(config.name, datasets_dir)
     config_hash = config.config_hash()
     units = work_units(config)
+    if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
+        raise InputError(f"workers must be a whole number >= 1 (local processes), got {workers!r}")
+    if int(batch_size) != batch_size or batch_size < 1:
+        raise InputError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
     n_workers: int | str = (
         scheduler
         if isinstance(scheduler, str)
         else ("dask" if scheduler else int(workers or os.cpu_count() or 1))
     )
-    if isinstance(n_workers, int) and n_workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
     if (target / MANIFEST_FILE).is_file():
         existing = json.loads((target / MANIFEST_FILE).read_text())
         if existing.get("config_hash") == config_hash:
@@ -401,6 +495,31 @@ def run_generation(
                 "pass overwrite=True (--overwrite) to replace it"
             )
     check_overrides(config)
+    client = _dask_client(scheduler) if scheduler is not None else None
+    try:
+        return _generate(
+            config,
+            units,
+            root,
+            target,
+            config_hash,
+            n_workers,
+            client,
+            progress,
+            on_unit_done,
+            batch_size,
+            t0,
+        )
+    finally:
+        if client is not None and client is not scheduler:
+            client.close()
+
+
+def _generate(
+    config, units, root, target, config_hash, n_workers, client, progress, on_unit_done, batch_size, t0
+):
+    from tqdm.auto import tqdm
+
     work = root / f".{config.name}.partial-{config_hash[:16]}"
     unit_dir = work / "units"
     unit_dir.mkdir(parents=True, exist_ok=True)
@@ -417,9 +536,11 @@ def run_generation(
                 path.unlink()
     n_resumed = len(results)
     todo = [u for u in units if u.index not in results]
-    runner = (
-        _run_dask(config, todo, scheduler) if scheduler is not None else _run_local(config, todo, n_workers)
-    )
+    if client is not None:
+        workers = max(len(client.scheduler_info().get("workers", {})), 1)
+        runner = _run_dask(config, batches(todo, batch_size, workers), client)
+    else:
+        runner = _run_local(config, batches(todo, batch_size, n_workers), n_workers)
     with tqdm(
         total=len(units),
         initial=n_resumed,
@@ -428,6 +549,9 @@ def run_generation(
         disable=not progress,
     ) as bar:
         for unit, result in runner:
+            if isinstance(result, BaseException):
+                runner.close()  # stop the other workers' batches; the finished units stay stored
+                raise _unit_error(unit, result)
             _save_unit(unit_dir, unit, result)
             results[unit.index] = result
             bar.update(1)

@@ -1,13 +1,14 @@
 """The paper's Section 3 on the simulator: the documented crack sweep and its conclusions.
 
-``paper_section3_sweep()`` simulates the paper preset over the crack levels and analyses the paper's
-11 indicators with :func:`gearml.features.sensitivity.sensitivity_analysis`;
-``section3_conclusions(change)`` checks the paper's Section 3 conclusions on a change table.
+``paper_section3_sweep()`` generates the sweep of ``experiments/datasets/section3.toml`` through the one
+generation loop (``gearml.datasets.generation``: cached, parallel, resumable; metadata from the one
+metadata builder) and analyses the paper's 11 indicators with
+:func:`gearml.features.sensitivity.sensitivity_analysis`; ``section3_conclusions(change)`` checks the
+paper's Section 3 conclusions on a change table.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,7 @@ from .sensitivity import SensitivityResult, sensitivity_analysis
 __all__ = [
     "CrackSweep",
     "paper_section3_sweep",
+    "section3_config",
     "section3_conclusions",
     "SECTION3_CHANNEL",
     "SECTION3_LOAD_NM",
@@ -47,18 +49,20 @@ EARLY_LEVELS = (0.1, 0.2, 0.3)  # "impulse most sensitive for 0-30 %": largest |
 class CrackSweep:
     """A simulated crack sweep: feature frame, its sensitivity analysis and how it was made.
 
-    frame: ``<channel>__<feature>`` columns + dataset-contract metadata (one row per simulation and
-    noise realisation); result: ``sensitivity_analysis(frame)``; change: mean change fraction per
-    crack level (rows) and bare feature name (columns) of the first channel.
+    frame: ``<channel>__<feature>`` columns + the dataset's metadata (one row per record, from the one
+    metadata builder ``gearml.datasets.metadata``); result: ``sensitivity_analysis(frame)``; change:
+    mean change fraction per crack level (rows) and bare feature name (columns) of the first channel;
+    dataset: the generated (cached) dataset the frame was computed from.
     """
 
     frame: pd.DataFrame
     result: SensitivityResult
     channels: tuple[str, ...]
-    load_torque_nm: float
-    input_speed_rpm: float
+    load_nm: float
+    speed_rpm: float
     snr_db: float | None
-    seeds: tuple[int, ...]
+    runs: int
+    dataset: object
     simulation_stats: dict
 
     @property
@@ -86,94 +90,108 @@ class CrackSweep:
         return self.result.plot(features=features, ax=ax)
 
 
-def paper_section3_sweep(
+SECTION3_CONFIG = "section3"
+"""``experiments/datasets/section3.toml``: the sweep as a dataset config (generated and cached like any)."""
+
+
+def section3_config(
     levels=SECTION3_LEVELS,
-    seeds=(1, 2),
+    runs: int = 2,
     *,
     channels=(SECTION3_CHANNEL,),
-    load_torque_nm: float = SECTION3_LOAD_NM,
-    input_speed_rpm: float = SECTION3_SPEED_RPM,
+    load_nm: float = SECTION3_LOAD_NM,
+    speed_rpm: float = SECTION3_SPEED_RPM,
     snr_db: float | None = None,
     noise_color: str = "white",
-    noise_seed: int = 0,
     duration_s: float = 2.0,
-    progress: bool = False,
-) -> CrackSweep:
-    """Simulate the paper preset at each crack level and analyse the paper's 11 indicators (Section 3).
+):
+    """The generation config of a Section 3 sweep: ``experiments/datasets/section3.toml`` with the given
+    changes (a changed sweep gets its own dataset name, ``section3-<hash>``, so each is cached apart)."""
+    import dataclasses
 
-    One ``simulate(paper_gearset(level), OperatingCondition(input_speed_rpm, load_torque_nm),
-    SimulationOptions(seed=s, duration_s=duration_s))`` per level and seed (the seed draws the mesh
-    phase, i.e. where the cracked tooth starts), channels as in ``SimulationResult.sensors``, 5120 Hz.
-    ``snr_db``: None for the noise-free responses of the paper's Section 3, else white (or
-    ``noise_color``) noise at that SNR added per record by ``gearml.signals.noise.add_noise``.
-    Defaults: the lead's correspondence to the paper (``SECTION3_*``: sun-2 rotational acceleration,
-    600 N·m, 700 rpm, noise-free). About 1.5 s per simulation.
-    """
-    from tqdm.auto import tqdm
-
-    from gearml.datasets.generation import crack_label
-    from gearml.physics.presets import paper_gearset
-    from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate
-    from gearml.signals.noise import add_noise
-
-    from .transformer import FeatureExtractor
+    from gearml.datasets.config import load_config
+    from gearml.datasets.generation import default_config_path
 
     levels = tuple(float(v) for v in levels)
-    seeds = tuple(int(s) for s in seeds)
     channels = (channels,) if isinstance(channels, str) else tuple(channels)
     if len(levels) < 2 or min(levels) != 0.0:
         raise ValueError(f"levels must include the healthy level 0.0 and one crack level, got {levels}")
-    if not seeds:
-        raise ValueError("seeds must name at least one simulation seed")
+    if int(runs) != runs or runs < 1:
+        raise ValueError(f"runs must be a whole number >= 1 (simulations per level), got {runs!r}")
     if snr_db is not None and not np.isfinite(snr_db):
         raise ValueError(f"snr_db must be a finite SNR in dB or None (noise-free), got {snr_db!r}")
-    condition = OperatingCondition(speed_rpm=input_speed_rpm, load_nm=load_torque_nm)
-    rng = np.random.default_rng(noise_seed)
-    rows, meta, wall = [], [], 0.0
-    fs_hz = None
-    for i, level in enumerate(tqdm(levels, desc="crack sweep", disable=not progress)):
-        for seed in seeds:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # tooth-separation notices at low load
-                sim = simulate(
-                    paper_gearset(crack_level=level),
-                    condition,
-                    SimulationOptions(seed=seed, duration_s=duration_s),
-                )
-            missing = [c for c in channels if c not in sim.sensors]
-            if missing:
-                raise KeyError(f"channels {missing} not simulated; sensors: {list(sim.sensors)}")
-            fs_hz, wall = sim.fs_hz, wall + sim.stats.get("total_s", 0.0)
-            x = [sim.sensors[c] for c in channels]
-            if snr_db is not None:
-                x = [add_noise(xc, snr_db, noise_color, rng) for xc in x]
-            rows.append(np.concatenate(x))
-            meta.append(
-                {
-                    "record_id": len(meta),
-                    "recording_id": f"section3-c{level:.2f}-s{seed}",
-                    "label": crack_label(level),
-                    "damage_level": i,
-                    "crack_level": level,
-                    "load_nm": float(load_torque_nm),
-                    "speed_rpm": float(input_speed_rpm),
-                    "snr_db": np.nan if snr_db is None else float(snr_db),
-                    "run": seed,
-                    "source": "simulated",
-                }
-            )
-    ext = FeatureExtractor(fs_hz=fs_hz, n_channels=len(channels), channel_names=channels)
-    feats = pd.DataFrame(ext.fit_transform(np.vstack(rows)), columns=ext.get_feature_names_out())
-    frame = pd.concat([feats, pd.DataFrame(meta)], axis=1)
+    base = load_config(default_config_path(SECTION3_CONFIG))
+    config = dataclasses.replace(
+        base,
+        grid=dataclasses.replace(
+            base.grid,
+            crack_levels=levels,
+            loads_nm=(float(load_nm),),
+            speeds_rpm=(float(speed_rpm),),
+            snr_db=(np.inf if snr_db is None else float(snr_db),),
+            noise_colors=(noise_color,),
+            repeats=int(runs),
+        ),
+        recording=dataclasses.replace(
+            base.recording,
+            duration_s=float(duration_s),
+            record_duration_s=float(duration_s),
+            channels=channels,
+        ),
+    )
+    if config != base:
+        config = dataclasses.replace(config, name=f"{base.name}-{config.config_hash()[:10]}")
+    return config
+
+
+def paper_section3_sweep(
+    levels=SECTION3_LEVELS,
+    runs: int = 2,
+    *,
+    channels=(SECTION3_CHANNEL,),
+    load_nm: float = SECTION3_LOAD_NM,
+    speed_rpm: float = SECTION3_SPEED_RPM,
+    snr_db: float | None = None,
+    noise_color: str = "white",
+    duration_s: float = 2.0,
+    datasets_dir=None,
+    workers: int | None = None,
+    progress: bool = False,
+) -> CrackSweep:
+    """The paper's Section 3 sweep: the dataset of :func:`section3_config` (``gearml.datasets.generate``:
+    cached in ``datasets/``, generated on first use) and the paper's 11 indicators per record, analysed
+    with :func:`gearml.features.sensitivity.sensitivity_analysis`.
+
+    Defaults: the lead's correspondence to the paper (``SECTION3_*``: sun-2 rotational acceleration,
+    600 N·m, 700 rpm, noise-free, 2 runs of 2 s per level differing in where the cracked tooth starts).
+    ``snr_db``: None for the noise-free responses of the paper's Section 3, else ``noise_color`` noise at
+    that SNR added per record by the generator.
+    """
+    from gearml.datasets.generation import run_generation
+
+    from .transformer import feature_frame
+
+    config = section3_config(
+        levels, runs, channels=channels, load_nm=load_nm, speed_rpm=speed_rpm, snr_db=snr_db,
+        noise_color=noise_color, duration_s=duration_s,
+    )  # fmt: skip
+    report = run_generation(config, datasets_dir=datasets_dir, workers=workers, progress=progress)
+    frame = feature_frame(report.dataset, config.recording.channels, features="paper")
     return CrackSweep(
         frame,
         sensitivity_analysis(frame),
-        channels,
-        float(load_torque_nm),
-        float(input_speed_rpm),
+        config.recording.channels,
+        float(load_nm),
+        float(speed_rpm),
         snr_db,
-        seeds,
-        {"simulations": len(rows), "wall_time_s": wall},
+        int(runs),
+        report.dataset,
+        {
+            "simulations": report.n_units,
+            "cache_hit": report.cache_hit,
+            "wall_time_s": report.wall_time_s,
+            "simulation_wall_time_s_total": report.dataset.manifest.get("simulation_wall_time_s_total"),
+        },
     )
 
 

@@ -165,6 +165,21 @@ def paper_gearset(crack_level: float = 0.0, cracked_body: str = "sun2", **overri
     return _paper_gearset(design, tables, dyn, crack_level)
 
 
+def check_crack_level(crack_level: float, **overrides) -> None:
+    """Raise the physics' own ``ValueError`` when ``paper_gearset(crack_level, **overrides)`` cannot be
+    built because of the crack (outside [0, 1], or so deep it leaves no material in a tooth section:
+    above about 0.8 for the paper design). Cheap (one stiffness evaluation of the cracked tooth), so
+    configs can check every level before any simulation starts."""
+    from gearml.physics.paper_design import paper_design
+    from gearml.physics.stiffness import cracked_tooth_mean_stiffness
+
+    design_fields = set(_design_fields())
+    design = paper_design(**{k: v for k, v in overrides.items() if k in design_fields})
+    crack = design.crack(crack_level)
+    if crack is not None:
+        cracked_tooth_mean_stiffness(design.pairs["sun2_planet"], crack, 1, design.stiffness_options, n=4)
+
+
 def _design_fields() -> tuple[str, ...]:
     from gearml.physics.paper_design import PaperDesign
 
