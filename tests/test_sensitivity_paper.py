@@ -1,12 +1,13 @@
 """The paper's Section 3 conclusions, checked from computed numbers on a simulated crack sweep.
 
-Sweep: ``gearml.features.section3.paper_section3_sweep()``: ``paper_gearset(crack_level)`` for
-crack levels 0-70 % in steps of 10 %, 700 rpm and 600 N·m (middle of the paper's load range), 2 s at
-5120 Hz, two seeded simulations per level (the seed draws where the cracked tooth starts), channel
-``sun2_torsional_accel`` (the sun-2 rotational acceleration: in our model the in-phase planets cancel
-the fixed-frame sun translations of a healthy set, and only the rotational channel shows the paper's
-healthy mesh impulses every 1/182 s), no added noise (the paper's simulated responses are noise-free).
-Change fractions (Eq. 7) of the feature means per level against the healthy level.
+Sweep: ``gearml.features.section3.paper_section3_sweep()``, the dataset of
+``experiments/datasets/section3.toml`` (generated and cached by ``gearml.datasets.generation``):
+``paper_gearset(crack_level)`` for crack levels 0-70 % in steps of 10 %, 700 rpm and 600 N·m (middle of
+the paper's load range), 2 s at 5120 Hz, two runs per level (differing in where the cracked tooth
+starts), channel ``sun2_torsional_accel`` (the sun-2 rotational acceleration: in our model the in-phase
+planets cancel the fixed-frame sun translations of a healthy set, and only the rotational channel shows
+the paper's healthy mesh impulses every 1/182 s), no added noise (the paper's simulated responses are
+noise-free). Change fractions (Eq. 7) of the feature means per level against the healthy level.
 
 Operationalisation of each conclusion (fixed before looking at the numbers; the constants live in
 ``gearml.features.sensitivity`` so that ``section3_conclusions`` applies the same rules elsewhere):
@@ -22,7 +23,7 @@ Operationalisation of each conclusion (fixed before looking at the numbers; the 
   largest |mean change| over 10, 20 and 30 %.
 
 A conclusion the simulator does not reproduce is ``xfail(strict=True)`` with the measured numbers.
-``pytest -s tests/test_sensitivity_paper.py`` prints the tables (~30 s: 16 simulations).
+``pytest -s tests/test_sensitivity_paper.py`` prints the tables (16 simulations on first use, then cached).
 """
 
 from __future__ import annotations
@@ -61,25 +62,34 @@ def change(sweep):
     return c.set_axis(np.round(c.index.to_numpy(dtype=float), 6))
 
 
-# Measured on the simulator of 13:30 UTC (see docs/features.md).
+# Measured on the sweep of experiments/datasets/section3.toml (seed 0; docs/features.md).
 XFAIL_SKEWNESS = (
-    "simulator: skewness change -5.9 % at 50 %, -20.3 % at 60 %, -132.8 % at 70 %: the skewness itself "
-    "rises sharply from 50 % (-0.286 healthy, -0.269 at 50 %, +0.094 at 70 %), but the healthy value is "
+    "simulator: skewness change -5.4 % at 50 %, -19.7 % at 60 %, -134.8 % at 70 %: the skewness itself "
+    "rises sharply from 50 % (-0.284 healthy, -0.269 at 50 %, +0.099 at 70 %), but the healthy value is "
     "negative, so Eq. 7 turns the rise into a falling change percentage"
 )
 XFAIL_IMPULSE_EARLY = (
-    "simulator: at 10-30 % crack every indicator changes < 3.5 %; |mean change| impulse 0.08 % "
-    "(rank 10/11), largest mean_frequency 1.89 % (the spectral centroid responds first)"
+    "simulator: at 10-30 % crack every indicator changes < 3.6 %; |mean change| impulse 1.61 % "
+    "(rank 5/11), largest mean_frequency 1.88 % (the spectral centroid responds first)"
+)
+XFAIL_STEADY = (
+    "simulator: crest/clearance/impulse change +0.0, +1.4, -0.1, +3.6, +7.6, +6.4, +14.7, +132 % (impulse "
+    "+0.0, +1.4, -0.1, +3.5, +7.5, +6.2, +15.1, +154 %): they rise overall but step down by 1.4-1.7 pp at 20 "
+    "and 50 %; below 50 % the two runs' mesh phases move them by about as much as the crack does (with the "
+    "phases of seeds 1 and 2 the same solver gives steps >= -0.2 pp)"
 )
 
 
 def test_sweep_is_the_documented_one(sweep):
-    """The sweep is the paper condition: 8 levels x 2 seeds, 600 N·m, 700 rpm, noise-free, 11 indicators."""
+    """The sweep is the paper condition: 8 levels x 2 runs, 600 N·m, 700 rpm, noise-free, 11 indicators,
+    with the generator's metadata."""
     frame = sweep.frame
     assert sorted(frame["crack_level"].unique()) == pytest.approx(np.arange(8) / 10)
     assert frame.groupby("crack_level").size().eq(2).all()
     assert (frame["load_nm"] == 600.0).all() and (frame["speed_rpm"] == 700.0).all()
-    assert frame["snr_db"].isna().all()
+    assert np.isinf(frame["snr_db"]).all() and (frame["source"] == "simulation").all()
+    assert frame.groupby("crack_level")["run"].apply(lambda r: sorted(r) == [0, 1]).all()
+    assert sweep.dataset.manifest["config"]["scatter"]["tolerance_fraction"] == 0.0
     assert sweep.change.shape == (8, 11)
     assert np.isfinite(sweep.change.to_numpy()).all()
 
@@ -96,7 +106,13 @@ def test_rms_and_std_change_less_than_30_percent_at_70(change):
         )
 
 
-@pytest.mark.parametrize("feature", ["crest", "clearance", "impulse"])
+@pytest.mark.parametrize(
+    "feature",
+    [
+        pytest.param(f, marks=pytest.mark.xfail(strict=True, reason=XFAIL_STEADY))
+        for f in ("crest", "clearance", "impulse")
+    ],
+)
 def test_crest_clearance_impulse_rise_steadily(change, feature):
     y = change[feature].to_numpy()
     assert (np.diff(y) >= -STEADY_TOLERANCE).all(), f"{feature} steps down: {np.round(100 * y, 2)} %"
@@ -132,9 +148,9 @@ def test_section3_conclusions_gives_the_verdicts_of_these_tests(change):
     expected = {
         "shape": True,
         "rms_std": True,
-        "crest": True,
-        "clearance": True,
-        "impulse": True,
+        "crest": False,
+        "clearance": False,
+        "impulse": False,
         "kurtosis": True,
         "skewness": False,
         "impulse_early": False,
@@ -180,7 +196,7 @@ def test_section3_conclusions_on_constructed_tables():
 def test_paper_section3_sweep_rejects_bad_input():
     with pytest.raises(ValueError, match="healthy level 0.0"):
         paper_section3_sweep(levels=(0.1, 0.2))
-    with pytest.raises(ValueError, match="seeds"):
-        paper_section3_sweep(seeds=())
+    with pytest.raises(ValueError, match="runs"):
+        paper_section3_sweep(runs=0)
     with pytest.raises(ValueError, match="snr_db"):
         paper_section3_sweep(snr_db=float("inf"))

@@ -175,7 +175,8 @@ def paper_section3_sweep(
         levels, runs, channels=channels, load_nm=load_nm, speed_rpm=speed_rpm, snr_db=snr_db,
         noise_color=noise_color, duration_s=duration_s,
     )  # fmt: skip
-    report = run_generation(config, datasets_dir=datasets_dir, workers=workers, progress=progress)
+    # a derived cache like ``datasets.ensure``: regenerated when the config or the generator changed
+    report = run_generation(config, datasets_dir=datasets_dir, workers=workers, progress=progress, overwrite=True)
     frame = feature_frame(report.dataset, config.recording.channels, features="paper")
     return CrackSweep(
         frame,
