@@ -488,6 +488,7 @@ def test_log_model_and_load_by_uri(saved, data, tmp_path, monkeypatch):
     model, _, before, _ = saved["mlp"]
     store = ensure_store(f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}")
     mlflow.set_tracking_uri(store.uri)
+    mlflow.set_registry_uri(store.uri)
     experiment = mlflow.create_experiment("export", artifact_location=store.artifact_location("export"))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -497,6 +498,7 @@ def test_log_model_and_load_by_uri(saved, data, tmp_path, monkeypatch):
     version = mlflow.register_model(info.model_uri, "export-test")
     MlflowClient(store.uri).set_registered_model_alias("export-test", "champion", version.version)
     mlflow.set_tracking_uri(None)  # load_model takes the store from its argument, not MLflow's state
+    mlflow.set_registry_uri(None)
     (tmp_path / "cwd").mkdir()
     monkeypatch.chdir(tmp_path / "cwd")  # where MLflow's default store would appear
     for uri in ("models:/export-test@champion", f"runs:/{run.info.run_id}/model", info.model_uri):
