@@ -1,43 +1,60 @@
-"""Benchmark: one 2 s simulation of the paper preset, gearml's compiled RK4 solver against scipy
-``solve_ivp`` (LSODA) on a plain-Python (numpy) right-hand side of the same model, side by side
-in one run; also the one-off numba compile time (fresh cache in a subprocess).
+"""Benchmark: one 2 s record of the paper preset, side by side in one run:
 
-    python benchmarks/bench_simulate.py                 # full 2 s record (baseline takes minutes)
-    python benchmarks/bench_simulate.py --baseline-rtol 1e-8
+- gearml's compiled RK4 (batched kernel, stiffness lookup) on one record, and per record in a batch;
+- the previous kernel (``gearml/physics/solver.py`` of commit a4e74bf, loaded from git): same RK4, same
+  step, degree-8 polynomial stiffness evaluated at every stage;
+- scipy ``solve_ivp`` LSODA on the plain-Python right-hand side (``benchmarks/reference_rhs.py``), the
+  baseline of issue 10;
+- the profile: time per right-hand-side evaluation and its parts, for both kernels;
+- accuracy: relative RMS error of every sensor against LSODA (compiled RHS, rtol 1e-8) for the four
+  corner cases (healthy / 70 % crack, 0 / 1000 N·m), full records;
+- the one-off compile time (empty numba cache, in a subprocess).
 
-Prints a table and writes benchmarks/results/simulate.json (gearml_s, baseline_s, speedup, ...).
+    python benchmarks/bench_simulate.py               # everything (about 15 min: the baseline takes 8)
+    python benchmarks/bench_simulate.py --no-baseline # skip the plain-Python LSODA run
+
+Prints tables and writes benchmarks/results/simulate.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parent / "results" / "simulate.json"
+import numba
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results" / "simulate.json"
+OLD_COMMIT = "a4e74bf"
+sys.path.insert(0, str(HERE))
 
 _COMPILE_PROBE = """
 import time
 t0 = time.perf_counter()
 from gearml.physics.presets import paper_gearset
-from gearml.physics.simulate import simulate, OperatingCondition, SimulationOptions
+from gearml.physics.simulate import simulate, simulate_batch, OperatingCondition, SimulationOptions
 gs = paper_gearset(0.0)
+c, o = OperatingCondition(speed_rpm=700.0, load_nm=500.0), SimulationOptions(duration_s=0.01, transient_s=0.0)
 t1 = time.perf_counter()
-simulate(gs, OperatingCondition(700.0, 500.0), SimulationOptions(duration_s=0.01, transient_s=0.0))
+simulate(gs, c, o); simulate_batch([(gs, c, o)] * 8)
 t2 = time.perf_counter()
-simulate(gs, OperatingCondition(700.0, 500.0), SimulationOptions(duration_s=0.01, transient_s=0.0))
+simulate(gs, c, o); simulate_batch([(gs, c, o)] * 8)
 t3 = time.perf_counter()
 print((t2 - t1) - (t3 - t2))
 """
 
 
 def compile_time_s() -> float:
-    """First-call minus second-call time of a tiny simulation with an empty numba cache."""
+    """First-call minus second-call time of tiny simulations (batch widths 1 and 8), empty numba cache."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         out = subprocess.run(
@@ -46,78 +63,326 @@ def compile_time_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def old_solver():
+    """The previous solver module (commit a4e74bf), loaded from git into a temporary file."""
+    source = subprocess.run(
+        ["git", "show", f"{OLD_COMMIT}:gearml/physics/solver.py"],
+        cwd=HERE.parent, capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    path = Path(tempfile.mkdtemp()) / "old_solver.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("old_solver", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["old_solver"] = module  # dataclasses look the module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def _cpu(fn, *fargs, repeats=3):
+    """Smallest CPU time of ``fn(*fargs)`` over ``repeats`` calls."""
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn(*fargs)
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def profile_new(setup, n_calls=100_000):
+    """CPU time per call of the new kernel's parts (one record; and per record in a batch of 8)."""
+    from gearml.physics import kernels
+    from gearml.physics.model import pack_batch
+
+    @numba.njit
+    def loop_acc(n_iter, q, v, acc, k, te, dte, contact, model, lanes):
+        for _ in range(n_iter):
+            kernels.accelerations(q, v, acc, k, te, dte, contact, model, lanes)
+            q[0] += 1e-30
+        return acc[0]
+
+    @numba.njit
+    def loop_mesh(n_iter, k, te, dte, model, lanes):
+        for i in range(n_iter):
+            kernels.mesh_state(i * 1e-5, model, k, te, dte, lanes)
+        return k[0]
+
+    @numba.njit
+    def loop_sensor(n_iter, q, v, acc, model, out, lanes):
+        for i in range(n_iter):
+            kernels.sensor_values(i * 1e-5, q, v, acc, model, out, 0, lanes)
+        return out[0, 0, 0]
+
+    rows = {}
+    for lanes_n in (1, 8):
+        packed = pack_batch([setup.model] * lanes_n, [setup.kin] * lanes_n)
+        lanes = tuple(range(lanes_n))
+        q = np.repeat(setup.q0[:, None], lanes_n, 1).ravel().copy()
+        v = np.full_like(q, 1e-4)
+        acc = np.zeros_like(q)
+        m = setup.model.n_mesh * lanes_n
+        k, te, dte, contact = np.full(m, 1e9), np.zeros(m), np.zeros(m), np.zeros(m, np.int64)
+        out = np.zeros((lanes_n, 3, 1))
+        loop_acc(10, q, v, acc, k, te, dte, contact, packed, lanes)
+        loop_mesh(10, k, te, dte, packed, lanes)
+        loop_sensor(10, q, v, acc, packed, out, lanes)
+        t_acc = _cpu(loop_acc, n_calls, q, v, acc, k, te, dte, contact, packed, lanes) / n_calls
+        t_mesh = _cpu(loop_mesh, n_calls, k, te, dte, packed, lanes) / n_calls
+        t_sensor = _cpu(loop_sensor, n_calls, q, v, acc, packed, out, lanes) / n_calls
+        rows[f"batch_{lanes_n}"] = {
+            "accelerations_ns_per_record": 1e9 * t_acc / lanes_n,
+            "stiffness_15_meshes_ns_per_record": 1e9 * t_mesh / lanes_n,
+            "sensors_ns_per_record": 1e9 * t_sensor / lanes_n,
+            "per_step_ns_per_record": 1e9 * (4 * t_acc + 2 * t_mesh + t_sensor) / lanes_n,
+        }
+    return rows
+
+
+def profile_old(old, gs, load_nm, n_calls=100_000):
+    """CPU time per call of the previous kernel's parts: the whole RHS, its 15 stiffness evaluations,
+    its linear (support) part and the sensors."""
+    from gearml.physics.simulate import OperatingCondition, SimulationOptions, _sensors, kinematic_parameters
+
+    model = old.compile_model(gs, load_nm, _sensors(gs, SimulationOptions()))
+    kin = kinematic_parameters(gs, OperatingCondition(speed_rpm=700.0, load_nm=load_nm))
+    args = model.kernel_args(kin)
+    q0, v0 = old.initial_state(model, kin)
+    rhs, stiff = old._rhs, old._stiffness
+
+    @numba.njit
+    def loop_rhs(n_iter, q, v, acc, contact, model_):
+        for i in range(n_iter):
+            rhs(i * 1e-6, q, v, acc, contact, model_)
+        return acc[0]
+
+    @numba.njit
+    def loop_stiff(n_iter, model_):
+        s = 0.0
+        coef, start, split, period, nseg, ramp, rate, off = (
+            model_[9],
+            model_[10],
+            model_[11],
+            model_[12],
+            model_[13],
+            model_[14],
+            model_[15],
+            model_[16],
+        )
+        for i in range(n_iter):
+            for j in range(rate.shape[0]):
+                s += stiff(j, rate[j] * i * 1e-6 + off[j], coef, start, split, period, nseg, ramp)
+        return s
+
+    @numba.njit
+    def loop_linear(n_iter, q, v, acc, model_):
+        indptr, indices, data, cindptr, cindices, cdata = (
+            model_[1],
+            model_[2],
+            model_[3],
+            model_[4],
+            model_[5],
+            model_[6],
+        )
+        force, inv_mass = model_[21], model_[0]
+        for _ in range(n_iter):
+            for i in range(q.shape[0]):
+                s = force[i]
+                for p in range(indptr[i], indptr[i + 1]):
+                    s -= data[p] * q[indices[p]]
+                for p in range(cindptr[i], cindptr[i + 1]):
+                    s -= cdata[p] * v[cindices[p]]
+                acc[i] = s * inv_mass[i]
+            q[0] += 1e-30
+        return acc[0]
+
+    q, v, acc = q0.copy(), np.full_like(q0, 1e-4), np.zeros_like(q0)
+    contact = np.zeros(model.n_mesh, np.int64)
+    loop_rhs(10, q, v, acc, contact, args), loop_stiff(10, args), loop_linear(10, q, v, acc, args)
+    t_rhs = _cpu(loop_rhs, n_calls, q, v, acc, contact, args) / n_calls
+    t_stiff = _cpu(loop_stiff, n_calls, args) / n_calls
+    t_lin = _cpu(loop_linear, n_calls, q, v, acc, args) / n_calls
+    return {
+        "rhs_ns": 1e9 * t_rhs,
+        "stiffness_15_meshes_ns": 1e9 * t_stiff,
+        "linear_part_ns": 1e9 * t_lin,
+        "mesh_deflections_and_forces_ns": 1e9 * (t_rhs - t_stiff - t_lin),
+        "per_step_ns": 1e9 * 4 * t_rhs,
+    }, (model, kin, q0, v0)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-s", type=float, default=2.0)
     parser.add_argument("--transient-s", type=float, default=0.2)
     parser.add_argument("--load-nm", type=float, default=500.0)
-    parser.add_argument("--crack-level", type=float, default=0.0)
+    parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--baseline-rtol", type=float, default=1e-6)
+    parser.add_argument("--no-baseline", action="store_true")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
+
+    from reference_rhs import python_rhs
 
     from gearml.physics.presets import paper_gearset
     from gearml.physics.simulate import (
         OperatingCondition,
         SimulationOptions,
+        _prepare,
         relative_rms_error,
         simulate,
+        simulate_batch,
         simulate_reference,
     )
 
+    warnings.simplefilter("ignore", RuntimeWarning)  # tooth separation notices at 0 N·m
     compile_s = compile_time_s()
-    gs = paper_gearset(args.crack_level)
-    condition = OperatingCondition(700.0, args.load_nm)
+    gs = paper_gearset(0.0)
+    condition = OperatingCondition(speed_rpm=700.0, load_nm=args.load_nm)
     options = SimulationOptions(duration_s=args.duration_s, transient_s=args.transient_s)
-    simulate(gs, condition, SimulationOptions(duration_s=0.01, transient_s=0.0))  # warm (cache load)
-    times = []
-    for _ in range(args.repeats):
-        start = time.perf_counter()
-        fast = simulate(gs, condition, options)
-        times.append(time.perf_counter() - start)
-    gearml_s = min(times)
-    start = time.perf_counter()
-    baseline = simulate_reference(
-        gs, condition, options, method="LSODA", rtol=args.baseline_rtol, rhs="python"
-    )
-    baseline_s = time.perf_counter() - start
     simulated_s = args.duration_s + args.transient_s
-    err = relative_rms_error(fast.sensors["sun2_accel"], baseline.sensors["sun2_accel"])
+
+    # one record, and per record in a batch (different crack levels and seeds, as in a dataset)
+    simulate(gs, condition, SimulationOptions(duration_s=0.01, transient_s=0.0))
+    single_runs, single_cpu = [], []
+    for _ in range(args.repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fast = simulate(gs, condition, options)
+        single_runs.append(time.perf_counter() - t0)
+        single_cpu.append(time.process_time() - c0)
+    batch_options = [
+        SimulationOptions(duration_s=args.duration_s, transient_s=args.transient_s, seed=i, store_dofs=False)
+        for i in range(args.batch)
+    ]
+    batch_runs = [(paper_gearset(0.1 * (i % 8)), condition, o) for i, o in enumerate(batch_options)]
+    simulate_batch(batch_runs[:1])
+    simulate_batch([(gs, condition, SimulationOptions(duration_s=0.01, transient_s=0.0))] * args.batch)
+    batch_times, batch_cpu = [], []
+    for _ in range(args.repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        simulate_batch(batch_runs)
+        batch_times.append((time.perf_counter() - t0) / args.batch)
+        batch_cpu.append((time.process_time() - c0) / args.batch)
+    single_s, batch_s = min(single_runs), min(batch_times)
+
+    # the previous kernel, same model representation it had, same step
+    old = old_solver()
+    old_profile, (old_model, old_kin, q0, v0) = profile_old(old, gs, args.load_nm)
+    setup = _prepare(gs, condition, options)
+    old_runs, old_cpu = [], []
+    for _ in range(args.repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        raw = old.integrate_fixed_step(old_model, old_kin, q0, v0, options.fs_hz, setup.n_out, setup.substeps)
+        old_runs.append(time.perf_counter() - t0)
+        old_cpu.append(time.process_time() - c0)
+    old_s = min(old_runs)
+    new_profile = profile_new(setup)
+
+    # accuracy: the four corner cases against LSODA (compiled RHS, analytic Jacobian, rtol 1e-8)
+    corners = []
+    for crack in (0.0, 0.7):
+        for load in (0.0, 1000.0):
+            g = paper_gearset(crack)
+            c = OperatingCondition(speed_rpm=700.0, load_nm=load)
+            f = simulate(g, c, options)
+            r = simulate_reference(g, c, options, method="LSODA", rtol=1e-8)
+            corners.append(
+                {
+                    "crack_level": crack,
+                    "load_nm": load,
+                    "errors": {s: relative_rms_error(f.sensors[s], r.sensors[s]) for s in f.sensors},
+                    "reference_wall_s": r.stats["wall_time_s"],
+                    "reference_rhs_evaluations": r.stats["rhs_evaluations"],
+                }
+            )
+
+    baseline = None
+    if not args.no_baseline:
+        t0 = time.perf_counter()
+        base = simulate_reference(
+            gs, condition, options, method="LSODA", rtol=args.baseline_rtol, rhs=python_rhs
+        )
+        baseline = {
+            "wall_s": time.perf_counter() - t0,
+            "rhs_evaluations": base.stats["rhs_evaluations"],
+            "jacobian_evaluations": base.stats["jacobian_evaluations"],
+            "time_per_rhs_evaluation_s": base.stats["time_per_rhs_evaluation_s"],
+            "relative_rms_error_sun2_accel": relative_rms_error(
+                fast.sensors["sun2_accel"], base.sensors["sun2_accel"]
+            ),
+            "what": "scipy solve_ivp LSODA, plain numpy RHS (benchmarks/reference_rhs.py), finite-difference "
+            f"Jacobian, rtol={args.baseline_rtol:g}",
+        }
+
+    st = fast.stats
     result = {
-        "gearml_s": gearml_s,
-        "baseline_s": baseline_s,
-        "speedup": baseline_s / gearml_s,
-        "compile_s": compile_s,
-        "simulated_s": simulated_s,
         "record_s": args.duration_s,
-        "realtime_factor": simulated_s / gearml_s,
-        "gearml_runs_s": times,
-        "gearml_steps": fast.stats["steps"],
-        "gearml_rhs_evaluations": fast.stats["rhs_evaluations"],
-        "baseline": "scipy solve_ivp LSODA, plain numpy RHS, finite-difference Jacobian, "
-        f"rtol={args.baseline_rtol:g}",
-        "baseline_rhs_evaluations": baseline.stats["rhs_evaluations"],
-        "baseline_jacobian_evaluations": baseline.stats["jacobian_evaluations"],
-        "relative_rms_error_sun2_accel": err,
+        "simulated_s": simulated_s,
+        "steps": st["steps"],
+        "dt_s": st["dt_s"],
+        "substeps": st["substeps"],
+        "rhs_evaluations": st["rhs_evaluations"],
+        "stiffness_evaluations": st["stiffness_evaluations"],
+        "single_record_s": single_s,
+        "single_record_solver_s": st["wall_time_s"],
+        "single_time_per_rhs_evaluation_s": st["time_per_rhs_evaluation_s"],
+        "batch_size": args.batch,
+        "batch_per_record_s": batch_s,
+        "previous_kernel_s": old_s,
+        "previous_time_per_rhs_evaluation_s": old_s / (4 * raw.stats["steps"]),
+        "speedup_vs_previous_single": old_s / single_s,
+        "speedup_vs_previous_batch": old_s / batch_s,
+        "baseline": baseline,
+        "speedup_vs_baseline_single": baseline["wall_s"] / single_s if baseline else None,
+        "speedup_vs_baseline_batch": baseline["wall_s"] / batch_s if baseline else None,
+        "cpu_s": {
+            "single_record": min(single_cpu),
+            "batch_per_record": min(batch_cpu),
+            "previous_kernel": min(old_cpu),
+            "baseline": baseline["cpu_s"] if baseline else None,
+        },
+        "cpu_speedup_vs_baseline_single": baseline["cpu_s"] / min(single_cpu) if baseline else None,
+        "cpu_speedup_vs_baseline_batch": baseline["cpu_s"] / min(batch_cpu) if baseline else None,
+        "profile_previous_kernel": old_profile,
+        "profile_new_kernel": new_profile,
+        "accuracy_corner_cases": corners,
+        "compile_s": compile_s,
+        "runs_s": {"single": single_runs, "batch_per_record": batch_times, "previous": old_runs},
         "cpu_count": os.cpu_count(),
-        "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        "load_average": os.getloadavg()[0],
     }
-    print(f"{'':28s}{'wall time (s)':>14s}")
-    print(
-        f"{'gearml RK4 (numba)':28s}{gearml_s:14.3f}   "
-        f"({fast.stats['steps']} steps, {simulated_s:g} s simulated)"
-    )
-    print(
-        f"{'solve_ivp LSODA, python RHS':28s}{baseline_s:14.3f}   "
-        f"({baseline.stats['rhs_evaluations']} RHS calls)"
-    )
-    print(
-        f"speedup {result['speedup']:.0f}x, real-time factor {result['realtime_factor']:.2f}, "
-        f"one-off compile {compile_s:.1f} s, sun2_accel relative RMS difference {err:.2e}"
-    )
+
+    print(f"one {args.duration_s:g} s record (+{args.transient_s:g} s transient): {st['steps']} RK4 steps of "
+          f"{st['dt_s'] * 1e6:.2f} µs, {st['rhs_evaluations']} RHS evaluations")  # fmt: skip
+    print(f"{'':34s}{'s/record':>10s}{'CPU s':>8s}{'ns/RHS eval':>13s}{'vs previous':>13s}{'vs LSODA':>10s}")
+    rows = [
+        ("previous kernel (polynomial k)", old_s, min(old_cpu), result["previous_time_per_rhs_evaluation_s"]),
+        ("gearml, one record", single_s, min(single_cpu), single_s / st["rhs_evaluations"]),
+        (f"gearml, batch of {args.batch}", batch_s, min(batch_cpu), batch_s / st["rhs_evaluations"]),
+    ]
+    for name, secs, cpu, per_eval in rows:
+        ratio = f"{baseline['wall_s'] / secs:10.0f}" if baseline else f"{'-':>10s}"
+        print(f"{name:34s}{secs:10.3f}{cpu:8.3f}{per_eval * 1e9:13.0f}{old_s / secs:12.1f}x{ratio}")
+    if baseline:
+        per_eval = baseline["time_per_rhs_evaluation_s"] * 1e9
+        name, wall, cpu = "solve_ivp LSODA, python RHS", baseline["wall_s"], baseline["cpu_s"]
+        print(f"{name:34s}{wall:10.1f}{cpu:8.1f}{per_eval:13.0f}"
+              f"   ({baseline['rhs_evaluations']} RHS calls)")  # fmt: skip
+    print("profile, ns per record (CPU):")
+    op = old_profile
+    print(f"  previous: RHS {op['rhs_ns']:.0f} = stiffness {op['stiffness_15_meshes_ns']:.0f} "
+          f"+ linear {op['linear_part_ns']:.0f} + mesh forces {op['mesh_deflections_and_forces_ns']:.0f}; "
+          f"per step {op['per_step_ns']:.0f}")  # fmt: skip
+    for key, p in new_profile.items():
+        print(f"  new {key}: RHS {p['accelerations_ns_per_record']:.0f}, stiffness (15 meshes, 2 per step) "
+              f"{p['stiffness_15_meshes_ns_per_record']:.0f}, sensors {p['sensors_ns_per_record']:.0f}; "
+              f"per step {p['per_step_ns_per_record']:.0f}")  # fmt: skip
+    print("accuracy vs LSODA rtol 1e-8 (relative RMS, %):")
+    for c in corners:
+        errs = ", ".join(f"{k} {100 * v:.3f}" for k, v in c["errors"].items())
+        print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
+    print(f"one-off compile {compile_s:.1f} s")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2))
+    args.out.write_text(json.dumps(result, indent=2, default=float))
     print(f"wrote {args.out}")
     return 0
 
