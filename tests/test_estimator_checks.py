@@ -63,9 +63,8 @@ def four_class_table():
     )
 
 
-def test_registry_names():
-    assert set(MODEL_NAMES) == {"lda", "svm", "random_forest", "knn", "kpca_lda", "kfda", "mlp"}
-    assert set(describe_models()) == set(MODEL_NAMES)
+def test_unknown_model_names_are_refused():
+    assert set(describe_models()) == set(MODEL_NAMES)  # every model is described
     with pytest.raises(ValueError, match="model name"):
         make_model("xgboost")
 

@@ -7,13 +7,27 @@ every gearml pipeline. Besides the records it takes, by scikit-learn metadata ro
   ``load_class``, ...). ``condition_inputs`` names the numeric columns appended to the features as
   model inputs (e.g. ``("speed_rpm", "load_nm")``).
 - ``reference``: :class:`ReferenceRecords`, healthy records of the same machine with their conditions.
-  With ``baseline="change"`` every feature is expressed as the paper's change percentage (Eq. 7, as a
-  fraction, :func:`gearml.features.sensitivity.change_percentage`) against the mean of the reference
-  records at the record's condition: the same condition, else interpolated linearly between the two
-  nearest references along one numeric condition (the others equal), else refused. References from the
-  record's own recording are left out when the condition has others (a record is never compared with
-  itself). Without a reference in baseline mode, or without a reference for a record's condition, the
-  transform raises :class:`gearml.errors.InputError`: no silent fallback.
+  With ``baseline="change"`` every feature is expressed against the mean of the reference records at the
+  record's condition: the same condition, else interpolated linearly (in the representation's space)
+  between the two nearest references along one numeric condition (the others equal), else the nearest
+  reference if it lies within ``reference_tolerance`` (relative) along that condition, else refused.
+  References from the record's own recording are left out when the condition has others (a record is
+  never compared with itself). Without a reference in baseline mode, or without one for a record's
+  condition, the transform raises :class:`gearml.errors.InputError`: no silent fallback.
+
+``representation`` (F a feature, F_h its healthy reference, T = max(load, 1) the numeric load of the
+record, ``load_nm`` or ``load_percent``):
+
+| representation | baseline "none" | baseline "change" |
+| --- | --- | --- |
+| ``"linear"`` | F | (F − F_h) / F_h: the paper's change percentage (Eq. 7, a fraction) |
+| ``"log"`` | log F | log(F / F_h): the log change (Eq. 7 on a log scale; F > 0) |
+| ``"per_torque2"`` | log(F / T²), and log T as an input | slog((F − F_h) / T²): excess per load² |
+
+``slog(x) = sign(x)·log(1 + |x|/s)`` with ``s`` per feature the median |x| of the healthy training
+records (fitted). ``per_torque2`` suits powers (e.g. order-band powers): a crack adds power that grows
+with the mesh force squared, while the healthy part holds a load-independent floor that the reference
+removes.
 
 Enable routing to pass them: ``with sklearn.config_context(enable_metadata_routing=True):
 pipeline.fit(X, y, conditions=..., reference=...)``; gearml's evaluation and exported model do.
@@ -36,6 +50,7 @@ from .sensitivity import change_percentage
 from .transformer import FeatureExtractor
 
 BASELINE_MODES = ("none", "change")
+REPRESENTATIONS = ("linear", "log", "per_torque2")
 #: Relative tolerance under which two numeric condition values are the same condition.
 SAME_CONDITION_RTOL = 1e-6
 
@@ -64,15 +79,19 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
     Parameters
     ----------
     extractor : FeatureExtractor (None: ``FeatureExtractor()``).
-    baseline : ``"none"`` (the features as they are) or ``"change"`` (Eq. 7 against the reference).
+    baseline : ``"none"`` or ``"change"`` (against the healthy reference), see the module docstring.
+    representation : ``"linear"``, ``"log"`` or ``"per_torque2"``, see the module docstring.
     condition_inputs : numeric ``conditions`` columns appended as features (names ``condition__<col>``).
     match_on : condition columns a reference must match (numeric ones may be interpolated; only those
-        present in both tables are used; ``"load"`` stands for the load column present).
+        known in either table are used).
+    reference_tolerance : how far (relative) the nearest reference may lie along one numeric condition
+        when none brackets the record's condition.
 
     Attributes
     ----------
-    extractor_ : the fitted extractor; feature_names_out_; n_reference_records_ : reference records
-        seen in ``fit`` (references are never stored: every prediction gets its own).
+    extractor_ : the fitted extractor; feature_names_out_; slog_scale_ (``per_torque2`` in baseline
+        mode); n_reference_records_ : reference records seen in ``fit`` (references are never stored:
+        every prediction gets its own).
     """
 
     __metadata_request__fit = {"conditions": True, "reference": True}
@@ -82,13 +101,17 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         self,
         extractor=None,
         baseline: str = "none",
+        representation: str = "linear",
         condition_inputs=(),
         match_on=("speed_rpm", "load_nm", "load_percent", "load_class"),
+        reference_tolerance: float = 0.05,
     ):
         self.extractor = extractor
         self.baseline = baseline
+        self.representation = representation
         self.condition_inputs = condition_inputs
         self.match_on = match_on
+        self.reference_tolerance = reference_tolerance
 
     # -- sklearn API --------------------------------------------------------------------------------
     def fit(self, X, y=None, conditions=None, reference=None):
@@ -102,11 +125,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
     def transform(self, X, conditions=None, reference=None):
         check_is_fitted(self, "extractor_")
         X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
-        features = self.extractor_.transform(X, conditions=conditions)
-        if self.baseline == "change":
-            features = self._against_reference(features, conditions, reference)
-        inputs = self._inputs(conditions, len(X))
-        return np.hstack([features, inputs]) if inputs.size else features
+        return self._represent(self.extractor_.transform(X, conditions=conditions), conditions, reference)
 
     def get_feature_names_out(self, input_features=None):
         check_is_fitted(self, "feature_names_out_")
@@ -122,16 +141,71 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
     def _fit(self, X, y, conditions, reference):
         if self.baseline not in BASELINE_MODES:
             raise ValueError(f"baseline must be one of {BASELINE_MODES}, got {self.baseline!r}")
+        if self.representation not in REPRESENTATIONS:
+            raise ValueError(f"representation must be one of {REPRESENTATIONS}, got {self.representation!r}")
+        if not (np.isfinite(self.reference_tolerance) and self.reference_tolerance >= 0):
+            raise ValueError(f"reference_tolerance must be >= 0, got {self.reference_tolerance!r}")
         X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=1)
         self.extractor_ = clone(self.extractor if self.extractor is not None else FeatureExtractor())
         self.extractor_.fit(X, y, conditions=conditions)
         names = [str(n) for n in self.extractor_.get_feature_names_out()]
         inputs = tuple(self.condition_inputs)
         self._inputs(conditions, len(X))  # the inputs must exist at fit already
+        if self.representation == "per_torque2" and self.baseline == "none":
+            inputs = ("log_load", *inputs)
         self.feature_names_out_ = np.asarray(names + [f"condition__{c}" for c in inputs], dtype=object)
         self.n_reference_records_ = 0
+        self.slog_scale_ = None
         if self.baseline == "change":
             self.n_reference_records_ = len(self._check_reference(reference).records)
+            if self.representation == "per_torque2":
+                excess = self._excess(
+                    self.extractor_.transform(X, conditions=conditions), conditions, reference
+                )
+                healthy = np.ones(len(X), dtype=bool) if y is None else np.asarray(y) == np.min(y)
+                scale = np.median(np.abs(excess[healthy]), axis=0)
+                self.slog_scale_ = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+
+    def _represent(self, features, conditions, reference) -> np.ndarray:
+        """The features in the representation (module docstring) plus the condition inputs."""
+        inputs = self._inputs(conditions, len(features))
+        if self.baseline == "none":
+            if self.representation == "log":
+                features = _log(features)
+            elif self.representation == "per_torque2":
+                torque = self._torque(conditions, len(features))
+                features = np.hstack(
+                    [_log(features) - 2.0 * np.log(torque)[:, None], np.log(torque)[:, None]]
+                )
+        elif self.representation == "per_torque2":
+            x = self._excess(features, conditions, reference) / self.slog_scale_
+            features = np.sign(x) * np.log1p(np.abs(x))
+        else:
+            healthy = self._healthy(features, conditions, reference)
+            if self.representation == "log":
+                features = _log(features) - healthy
+            else:
+                features = change_percentage(features, healthy)
+        return np.hstack([features, inputs]) if inputs.size else features
+
+    def _torque(self, conditions, n: int) -> np.ndarray:
+        if conditions is None:
+            raise InputError("representation 'per_torque2' needs the records' load (conditions)")
+        for column in ("load_nm", "load_percent"):
+            if column in conditions and known(conditions[column]).all():
+                torque = conditions[column].to_numpy(dtype=float)
+                if len(torque) != n:
+                    raise InputError(f"conditions have {len(torque)} rows for {n} records")
+                if (torque < 0).any():
+                    raise InputError(f"{column} must be >= 0 for representation 'per_torque2'")
+                return np.maximum(torque, 1.0)
+        raise InputError(
+            "representation 'per_torque2' needs a numeric load (load_nm or load_percent) per record"
+        )
+
+    def _excess(self, features, conditions, reference) -> np.ndarray:
+        healthy = self._healthy(features, conditions, reference)
+        return (features - healthy) / self._torque(conditions, len(features))[:, None] ** 2
 
     def _inputs(self, conditions, n: int) -> np.ndarray:
         inputs = tuple(self.condition_inputs)
@@ -174,7 +248,8 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                     cols.append(c)
         return cols
 
-    def _against_reference(self, features, conditions, reference) -> np.ndarray:
+    def _healthy(self, features, conditions, reference) -> np.ndarray:
+        """The healthy reference of every record, in the representation's space (log for ``"log"``)."""
         ref = self._check_reference(reference)
         if conditions is None:
             raise InputError("baseline mode needs the records' conditions to match their references")
@@ -182,10 +257,21 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
             raise InputError(f"conditions have {len(conditions)} rows for {len(features)} records")
         ref_features = self.extractor_.transform(ref.records, conditions=ref.conditions)
         columns = self._match_columns(conditions, ref.conditions)
-        healthy = _reference_means(
-            ref_features, ref.conditions.reset_index(drop=True), conditions.reset_index(drop=True), columns
+        return _reference_means(
+            ref_features,
+            ref.conditions.reset_index(drop=True),
+            conditions.reset_index(drop=True),
+            columns,
+            space=_log if self.representation == "log" else (lambda v: v),
+            tolerance=float(self.reference_tolerance),
         )
-        return change_percentage(features, healthy)
+
+
+def _log(values: np.ndarray) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    if not (values > 0).all():
+        raise InputError("representation 'log' needs positive features (e.g. band powers), got values <= 0")
+    return np.log(values)
 
 
 def _numeric(values: pd.Series) -> bool:
@@ -204,9 +290,15 @@ def _describe(row: pd.Series, columns: list[str]) -> str:
 
 
 def _reference_means(
-    ref_features: np.ndarray, ref_cond: pd.DataFrame, cond: pd.DataFrame, columns: list[str]
+    ref_features: np.ndarray,
+    ref_cond: pd.DataFrame,
+    cond: pd.DataFrame,
+    columns: list[str],
+    space=lambda v: v,
+    tolerance: float = 0.0,
 ) -> np.ndarray:
-    """Healthy reference feature vector for every record (rows of ``cond``): see the module docstring."""
+    """Healthy reference feature vector for every record (rows of ``cond``), in ``space``: the mean of
+    the reference records (linear) mapped by ``space``, interpolated there (see the module docstring)."""
     out = np.empty((len(cond), ref_features.shape[1]))
     numeric = [c for c in columns if _numeric(ref_cond[c]) and _numeric(cond[c])]
     ref_rec = ref_cond["recording_id"].astype(str).to_numpy() if "recording_id" in ref_cond else None
@@ -222,7 +314,7 @@ def _reference_means(
             others = idx[ref_rec[idx] != own]
             if others.size:
                 idx = others
-        return ref_features[idx].mean(axis=0)
+        return space(ref_features[idx].mean(axis=0))
 
     def same(a, b) -> bool:
         a, b = _key(a), _key(b)
@@ -237,13 +329,13 @@ def _reference_means(
         if exact:
             out[i] = mean_at(np.concatenate([groups[k] for k in exact]), own)
             continue
-        out[i] = _interpolated(row, groups, columns, numeric, same, mean_at, own)
+        out[i] = _interpolated(row, groups, columns, numeric, same, mean_at, own, tolerance)
     return out
 
 
-def _interpolated(row, groups, columns, numeric, same, mean_at, own) -> np.ndarray:
+def _interpolated(row, groups, columns, numeric, same, mean_at, own, tolerance) -> np.ndarray:
     """Linear interpolation along the one numeric condition that differs, between the nearest references
-    below and above; ``InputError`` when no such pair exists."""
+    below and above, else the nearest one within ``tolerance`` (relative); ``InputError`` otherwise."""
     for axis in numeric:
         fixed = [c for c in columns if c != axis]
         line = [k for k in groups if all(same(row[c], k[columns.index(c)]) for c in fixed)]
@@ -256,9 +348,14 @@ def _interpolated(row, groups, columns, numeric, same, mean_at, own) -> np.ndarr
             x0, x1 = float(lo[columns.index(axis)]), float(hi[columns.index(axis)])
             w = (x - x0) / (x1 - x0)
             return (1.0 - w) * mean_at(groups[lo], own) + w * mean_at(groups[hi], own)
+        if line:
+            nearest = min(line, key=lambda k: abs(float(k[columns.index(axis)]) - x))
+            value = float(nearest[columns.index(axis)])
+            if abs(value - x) <= tolerance * max(abs(value), abs(x)):
+                return mean_at(groups[nearest], own)
     known = sorted({tuple(k) for k in groups}, key=str)
     raise InputError(
         f"no healthy reference for condition {_describe(row, columns)}: references at "
         f"{[dict(zip(columns, k, strict=True)) for k in known][:6]}; give reference records at this "
-        "condition, or at conditions on both sides of it along one numeric condition"
+        f"condition, on both sides of it along one numeric condition, or within {tolerance:.0%} of it"
     )

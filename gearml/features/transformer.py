@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from collections import OrderedDict
 
 import numpy as np
@@ -10,6 +9,13 @@ import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from gearml.datasets.metadata import known
+from gearml.physics.gearbox import gearbox_from_dict
+from gearml.signals.bands import band_names, order_band_powers, third_octave_order_bands
+from gearml.signals.speed import speed_from_spectrum
+from gearml.signals.tachometer import pulse_times
+
+from .angle import angle_feature_names, angle_features, choose_band
 from .classical import (
     STATELESS_CLASSICAL_FEATURES,
     GearSpec,
@@ -22,15 +28,23 @@ from .indicators import PAPER_FEATURES, IndicatorConventions, paper_indicators
 
 __all__ = ["FeatureExtractor", "feature_frame", "resolve_features"]
 
+#: Feature families whose columns depend on the fitted state (band plan, gearbox): tokens in ``features``.
+ORDER_BANDS = "order_bands"
+ANGLE = "angle"
+FAMILIES = (ORDER_BANDS, ANGLE)
+
 FEATURE_SETS = {
     "paper": PAPER_FEATURES,
     "classical": STATELESS_CLASSICAL_FEATURES,
     "all": PAPER_FEATURES + STATELESS_CLASSICAL_FEATURES,
+    ORDER_BANDS: (ORDER_BANDS,),
+    ANGLE: (ANGLE,),
 }
 
 
 def resolve_features(features) -> tuple[str, ...]:
-    """Feature names of a set name (``"paper"``, ``"classical"``, ``"all"``) or a list of names."""
+    """Feature names (and family tokens) of a set name (``"paper"``, ``"classical"``, ``"all"``,
+    ``"order_bands"``, ``"angle"``) or a list of names and tokens."""
     if isinstance(features, str):
         if features not in FEATURE_SETS:
             raise ValueError(
@@ -38,7 +52,7 @@ def resolve_features(features) -> tuple[str, ...]:
             )
         return FEATURE_SETS[features]
     names = tuple(features)
-    allowed = FEATURE_SETS["all"]
+    allowed = FEATURE_SETS["all"] + FAMILIES
     unknown = [f for f in names if f not in allowed]
     if unknown or not names or len(set(names)) != len(names):
         raise ValueError(
@@ -50,22 +64,36 @@ def resolve_features(features) -> tuple[str, ...]:
 class FeatureExtractor(TransformerMixin, BaseEstimator):
     """Indicator bank over raw records X (n_records, n_channels * n_samples), channel-major.
 
-    Output: (n_records, n_channels * n_features), named ``<channel>__<feature>`` by
-    ``get_feature_names_out()``. ``features``: ``"paper"`` (the 11 of Table 1, default),
-    ``"classical"`` (FM0, FM4, M6A, M8A, NA4*, NB4*, energy ratio, sideband level, sideband level
-    factor; needs ``gear``), ``"all"`` or a list of names. ``fs_hz``: sampling rate (Hz).
-    Conventions (defaults = the paper's): see ``IndicatorConventions``. ``gear``: a ``GearSpec``
-    (rotation frequency and mesh/sideband orders), a dict of its fields or ``"paper_sun2[@rpm]"``
-    for the TSA-based indicators. NA4*/NB4* are
-    normalised by the mean residual/envelope variance of the records seen by ``fit`` (fit on
-    healthy records for Decker's NA4*). ``on_invalid``: ``"raise"`` (NaN/inf records raise
-    ``ValueError`` naming them) or ``"nan"`` (NaN rows with a ``FeatureWarning``).
+    Output: (n_records, n_vibration_channels * n_features), named ``<channel>__<feature>`` by
+    ``get_feature_names_out()`` (a ``tachometer_channel`` is read, not described). ``features``:
 
-    Metadata routing: ``fit`` and ``transform`` accept ``conditions`` (a DataFrame, one row per record:
-    the operating condition, e.g. ``speed_rpm``) for gear-synchronous features; the paper's indicators
-    do not use it. ``fit(X, y)`` takes the NA4*/NB4* baseline from the healthy records (``y == min(y)``;
-    all records without ``y``). ``cache``: remember each record's stateless features (keyed by the
-    record's bytes and the parameters), so cross-validation computes every record once.
+    - ``"paper"``: the 11 indicators of Table 1 (default); conventions (defaults = the paper's):
+      ``IndicatorConventions``;
+    - ``"classical"``: FM0, FM4, M6A, M8A, NA4*, NB4*, energy ratio, sideband level, sideband level
+      factor of one gear on its time-synchronous average; ``gear``: a ``GearSpec``, a dict of its
+      fields or ``"paper_sun2[@rpm]"``; NA4*/NB4* are normalised by the mean residual/envelope
+      variance of the healthy records seen by ``fit``;
+    - ``"order_bands"``: the power in 1/3-octave bands whose edges are in orders of the input shaft
+      (:mod:`gearml.signals.bands`), ``<channel>__band_o<centre>``; the band plan is fixed by ``fit``:
+      from order 1 up to the Nyquist order at the gearbox's ``speed_max_rpm`` (without a gearbox: the
+      fastest training record), bands of at least two spectral lines at the slowest training record;
+    - ``"angle"``: the angle-domain features of every gear and bearing of ``gearbox``
+      (:func:`gearml.features.angle.angle_features`), the envelope band chosen by the kurtogram of the
+      healthy training records (``fit``);
+    - ``"all"`` (paper + classical) or a list of names and family tokens.
+
+    Shaft speed (order bands, angle features), per record: from the ``tachometer_channel`` (pulses per
+    revolution from the ``gearbox`` file's ``[tachometer]``), else the routed ``conditions["speed_rpm"]``
+    (nominal), else estimated from the strongest line at the gearbox's first mesh order within its
+    speed range; a speed outside the gearbox's range is an error. ``gearbox``: a gearbox TOML path or
+    the dict of one (``gearml.physics.gearbox``); the fitted extractor keeps the dict, not the path.
+    ``fs_hz``: sampling rate (Hz). ``on_invalid``: ``"raise"`` (NaN/inf records raise ``ValueError``
+    naming them) or ``"nan"`` (NaN rows with a ``FeatureWarning``).
+
+    Metadata routing: ``fit`` and ``transform`` accept ``conditions`` (a DataFrame, one row per record).
+    ``fit(X, y)`` takes the NA4*/NB4* baselines and the kurtogram band from the healthy records
+    (``y == min(y)``; all records without ``y``). ``cache``: remember each record's features (keyed by
+    the record's bytes, its speed and the fitted state), so cross-validation computes every record once.
     """
 
     __metadata_request__fit = {"conditions": True}
@@ -84,6 +112,8 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         std_frequency: str = "weighted",
         remove_mean: bool = True,
         gear: GearSpec | dict | str | None = None,
+        gearbox: str | dict | None = None,
+        tachometer_channel: str | None = None,
         on_invalid: str = "raise",
         chunk_size: int = 256,
         cache: bool = True,
@@ -99,6 +129,8 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         self.std_frequency = std_frequency
         self.remove_mean = remove_mean
         self.gear = gear
+        self.gearbox = gearbox
+        self.tachometer_channel = tachometer_channel
         self.on_invalid = on_invalid
         self.chunk_size = chunk_size
         self.cache = cache
@@ -120,33 +152,43 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         )
         if len(names) != self.n_channels or len(set(names)) != len(names):
             raise ValueError(f"channel_names must be {self.n_channels} distinct names, got {names}")
+        if self.tachometer_channel is not None and self.tachometer_channel not in names:
+            raise ValueError(
+                f"tachometer_channel {self.tachometer_channel!r} is not one of the channels {names}"
+            )
         return names
 
-    def _split(self, X):
+    def _vibration_channels(self) -> tuple[str, ...]:
+        return tuple(c for c in self._channels() if c != self.tachometer_channel)
+
+    def _split(self, X) -> dict[str, np.ndarray]:
         if self.on_invalid not in ("raise", "nan"):
             raise ValueError(f"on_invalid must be 'raise' or 'nan', got {self.on_invalid!r}")
-        n_ch = len(self._channels())
-        if X.shape[1] % n_ch:
-            raise ValueError(f"X has {X.shape[1]} columns, not a multiple of n_channels={n_ch}")
-        n = X.shape[1] // n_ch
+        channels = self._channels()
+        if X.shape[1] % len(channels):
+            raise ValueError(f"X has {X.shape[1]} columns, not a multiple of n_channels={len(channels)}")
+        n = X.shape[1] // len(channels)
         if n < 2:
             raise ValueError(f"X has {X.shape[1]} feature(s): {n} sample(s) per channel, at least 2 needed")
         if self.on_invalid == "raise":
             bad = ~np.isfinite(X).all(axis=1)
             if bad.any():
                 raise ValueError(f"X contains NaN or inf in record(s) {np.flatnonzero(bad)[:10].tolist()}")
-        return [X[:, i * n : (i + 1) * n] for i in range(n_ch)]
+        return {c: X[:, i * n : (i + 1) * n] for i, c in enumerate(channels)}
 
     def _split_features(self):
         names = resolve_features(self.features)
         paper = tuple(f for f in names if f in PAPER_FEATURES)
-        classical = tuple(f for f in names if f not in PAPER_FEATURES)
+        families = tuple(f for f in names if f in FAMILIES)
+        classical = tuple(f for f in names if f not in PAPER_FEATURES and f not in FAMILIES)
         if classical and self.gear is None:
             raise ValueError(
                 f"features {list(classical)} need gear=GearSpec(...) (rotation frequency, mesh order), "
                 "a dict of GearSpec fields or 'paper_sun2'; got gear=None"
             )
-        return names, paper, classical
+        if ANGLE in families and self.gearbox is None:
+            raise ValueError("features 'angle' need a gearbox (a gearbox TOML file or its dict)")
+        return names, paper, classical, families
 
     def _gear(self) -> GearSpec | None:
         """``gear`` as a GearSpec: a GearSpec, a dict of its fields (TOML configs) or ``"paper_sun2"``
@@ -160,26 +202,113 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             return GearSpec.paper_sun2(float(g.split("@")[1]) if "@" in g else 700.0)
         raise ValueError(f"gear must be a GearSpec, a dict of its fields or 'paper_sun2[@rpm]', got {g!r}")
 
+    def _gearbox_table(self) -> dict | None:
+        """The gearbox as the plain dict of its TOML file (what the fitted extractor keeps)."""
+        g = self.gearbox
+        if g is None:
+            return None
+        if isinstance(g, dict):
+            table = dict(g)
+        else:
+            import tomllib
+            from pathlib import Path
+
+            path = Path(g)
+            if not path.is_file():
+                raise FileNotFoundError(f"gearbox file {str(path)!r} does not exist")
+            table = tomllib.loads(path.read_text())
+        gearbox_from_dict(table, str(g) if not isinstance(g, dict) else "gearbox")  # checked now
+        return table
+
+    def _gearbox_object(self):
+        table = getattr(self, "gearbox_table_", None)
+        return None if table is None else gearbox_from_dict(table, "gearbox")
+
+    def _needs_speed(self, families) -> bool:
+        return bool(families)
+
+    def _speeds_hz(self, blocks: dict[str, np.ndarray], conditions, gearbox, fingerprints=None) -> np.ndarray:
+        """Input-shaft speed (Hz) of every record: tachometer, else conditions, else the spectrum."""
+        n = len(next(iter(blocks.values())))
+        if self.tachometer_channel is not None:
+            if gearbox is None or gearbox.tachometer is None:
+                raise ValueError(
+                    f"tachometer_channel {self.tachometer_channel!r} needs a gearbox with a [tachometer] "
+                    "table (its pulses per revolution and shaft)"
+                )
+            ppr = gearbox.tachometer.pulses_per_rev * abs(gearbox.shaft_orders[gearbox.tachometer.shaft])
+            speeds = np.empty(n)
+            for i, record in enumerate(blocks[self.tachometer_channel]):
+                key = None if fingerprints is None else ("tach", self.fs_hz, ppr, fingerprints[i])
+                if key is not None and key in _MEMO:
+                    speeds[i] = _MEMO.get(key)
+                    continue
+                times = pulse_times(record, self.fs_hz)
+                if len(times) < 2 or times[-1] <= times[0]:
+                    raise ValueError(f"record {i}: the tachometer shows fewer than 2 pulses")
+                speeds[i] = (len(times) - 1) / ppr / (times[-1] - times[0])
+                if key is not None:
+                    _MEMO.put(key, speeds[i])
+        elif conditions is not None and "speed_rpm" in conditions and known(conditions["speed_rpm"]).all():
+            speeds = conditions["speed_rpm"].to_numpy(dtype=float) / 60.0
+            if len(speeds) != n:
+                raise ValueError(f"conditions have {len(speeds)} rows for {n} records")
+        elif gearbox is not None and gearbox.mesh_orders:
+            order = next(iter(gearbox.mesh_orders.values()))
+            first = blocks[self._vibration_channels()[0]]
+            estimate = speed_from_spectrum(
+                first, self.fs_hz, order, gearbox.speed_min_rpm, gearbox.speed_max_rpm
+            )
+            speeds = np.asarray(estimate.speed_rpm, dtype=float) / 60.0
+        else:
+            raise ValueError(
+                "these features need the shaft speed of every record: a tachometer_channel, speed_rpm in the "
+                "conditions (metadata routing), or a gearbox to estimate it from the spectrum"
+            )
+        if gearbox is not None:
+            gearbox.check_speed(speeds * 60.0)
+        return speeds
+
     # -- sklearn API -----------------------------------------------------------------------------
     def fit(self, X, y=None, conditions=None):
-        """Check the parameters, learn the layout (and the NA4*/NB4* baseline of the healthy records,
-        ``y == min(y)``); returns self."""
+        """Check the parameters, learn the layout, the band plan, the NA4*/NB4* baselines and the
+        envelope band (the last two from the healthy records, ``y == min(y)``); returns self."""
         X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=1)
+        if not np.isfinite(self.fs_hz) or self.fs_hz <= 0:
+            raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {self.fs_hz!r}")
+        self._conventions()
+        names, _, classical, families = self._split_features()
+        healthy = np.ones(len(X), dtype=bool)
         if y is not None:
             y = np.asarray(y)
             if len(y) != len(X):
                 raise ValueError(f"X has {len(X)} records but y has {len(y)}")
-            X = X[y == np.min(y)]
-        if not np.isfinite(self.fs_hz) or self.fs_hz <= 0:
-            raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {self.fs_hz!r}")
-        self._conventions()
-        names, _, classical = self._split_features()
+            healthy = y == np.min(y)
         blocks = self._split(X)
-        self.n_samples_per_channel_ = blocks[0].shape[1]
-        self.feature_names_out_ = np.asarray(
-            [f"{c}__{f}" for c in self._channels() for f in names], dtype=object
-        )
+        vibration = self._vibration_channels()
+        self.n_samples_per_channel_ = blocks[vibration[0]].shape[1]
+        self.gearbox_table_ = self._gearbox_table()
+        gearbox = self._gearbox_object()
         self.gear_ = self._gear() if classical else None
+        self.band_edges_orders_ = None
+        self.angle_bands_hz_ = None
+        speeds = self._speeds_hz(blocks, conditions, gearbox, _fingerprints(X)) if families else None
+        if ORDER_BANDS in families:
+            fastest = None if gearbox is None else gearbox.speed_max_rpm / 60.0
+            self.band_edges_orders_ = _band_plan(self.fs_hz, self.n_samples_per_channel_, speeds, fastest)
+        if ANGLE in families:
+            self.angle_bands_hz_ = {c: choose_band(blocks[c][healthy], self.fs_hz) for c in vibration}
+        per_channel = []
+        for f in names:
+            if f == ORDER_BANDS:
+                per_channel += band_names(self.band_edges_orders_)
+            elif f == ANGLE:
+                per_channel += angle_feature_names(gearbox)
+            else:
+                per_channel.append(f)
+        self.feature_names_out_ = np.asarray(
+            [f"{c}__{f}" for c in vibration for f in per_channel], dtype=object
+        )
         self.baseline_variances_ = None
         if {"na4_star", "nb4_star"} & set(classical):
             self.baseline_variances_ = [
@@ -191,7 +320,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
                         self.gear_,
                     )
                 )
-                for b in blocks
+                for b in (blocks[c][healthy] for c in vibration)
             ]
         return self
 
@@ -199,13 +328,22 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         return self.fit(X, y, conditions=conditions).transform(X, conditions=conditions)
 
     def transform(self, X, conditions=None):
-        """Indicators of every record: (n_records, n_channels * n_features) float64."""
+        """Indicators of every record: (n_records, n_vibration_channels * n_features) float64."""
         check_is_fitted(self, "feature_names_out_")
         X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
-        if not self.cache or len(X) == 0:
-            return self._compute(X)
+        if len(X) == 0:
+            return np.empty((0, len(self.feature_names_out_)))
+        _, _, _, families = self._split_features()
+        fingerprints = _fingerprints(X)
+        speeds = None
+        if families:
+            speeds = self._speeds_hz(self._split(X), conditions, self._gearbox_object(), fingerprints)
+        if not self.cache:
+            return self._compute(X, speeds)
         key = self._cache_key()
-        digests = [(key, hashlib.blake2b(row.tobytes(), digest_size=16).digest()) for row in X]
+        digests = [
+            (key, fp, None if speeds is None else float(speeds[i])) for i, fp in enumerate(fingerprints)
+        ]
         out = np.empty((len(X), len(self.feature_names_out_)))
         missing = []
         for i, d in enumerate(digests):
@@ -214,7 +352,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             else:
                 missing.append(i)
         if missing:
-            out[missing] = self._compute(X[missing])
+            out[missing] = self._compute(X[missing], None if speeds is None else speeds[missing])
             for i in missing:
                 _MEMO.put(digests[i], out[i].copy())
         return out
@@ -222,14 +360,19 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     def _cache_key(self) -> tuple:
         base = self.baseline_variances_
         base = None if base is None else tuple(tuple(float(v) for v in b) for b in base)
+        plan = None if self.band_edges_orders_ is None else self.band_edges_orders_.tobytes()
+        bands = None if self.angle_bands_hz_ is None else tuple(sorted(self.angle_bands_hz_.items()))
         params = {k: v for k, v in self.get_params().items() if k not in ("cache", "chunk_size")}
-        return (repr(sorted(params.items(), key=lambda kv: kv[0])), self.n_features_in_, base)
+        return (repr(sorted(params.items(), key=lambda kv: kv[0])), self.n_features_in_, base, plan, bands)
 
-    def _compute(self, X) -> np.ndarray:
-        names, paper, classical = self._split_features()
+    def _compute(self, X, speeds) -> np.ndarray:
+        names, paper, classical, families = self._split_features()
+        blocks = self._split(X)
+        gearbox = self._gearbox_object() if ANGLE in families else None
         out = []
-        for i, block in enumerate(self._split(X)):
-            cols = {}
+        for i, channel in enumerate(self._vibration_channels()):
+            block = blocks[channel]
+            cols: dict[str, np.ndarray] = {}
             if paper:
                 vals = paper_indicators(
                     block,
@@ -249,7 +392,22 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
                         block[finite], self.fs_hz, self.gear_, features=classical, baseline=base
                     )
                 cols.update(zip(classical, vals.T, strict=True))
-            out.append(np.column_stack([cols[f] for f in names]))
+            parts = []
+            for f in names:
+                if f == ORDER_BANDS:
+                    parts.append(order_band_powers(block, self.fs_hz, speeds, self.band_edges_orders_))
+                elif f == ANGLE:
+                    frame = angle_features(
+                        block,
+                        self.fs_hz,
+                        gearbox,
+                        speed_rpm=speeds * 60.0,
+                        band_hz=self.angle_bands_hz_[channel],
+                    )
+                    parts.append(frame.to_numpy(dtype=float))
+                else:
+                    parts.append(cols[f][:, None])
+            out.append(np.hstack(parts))
         return np.hstack(out)
 
     def get_feature_names_out(self, input_features=None):
@@ -263,46 +421,79 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         return tags
 
 
+def _band_plan(
+    fs_hz: float, n_samples: int, speeds_hz: np.ndarray, fastest_hz: float | None = None
+) -> np.ndarray:
+    """1/3-octave order bands from order 1 to the Nyquist order of the fastest speed (the gearbox's
+    ``speed_max_rpm`` when given, else the fastest training record), keeping the bands at least two
+    spectral lines wide at the slowest training record."""
+    edges = third_octave_order_bands((fs_hz / 2.0) / float(fastest_hz or np.max(speeds_hz)))
+    line_hz = fs_hz / n_samples
+    wide = (edges[:, 1] - edges[:, 0]) * float(np.min(speeds_hz)) >= 2.0 * line_hz
+    if not wide.any():
+        raise ValueError(f"records of {n_samples} samples are too short for any order band at this speed")
+    return edges[wide]
+
+
 def feature_frame(dataset, channels=None, features="paper", *, gear=None, **conventions) -> pd.DataFrame:
     """Features of every record of a ``gearml.datasets.Dataset`` plus its metadata columns.
 
-    channels: channel names (default: all of the dataset's); features, gear and conventions as
-    in ``FeatureExtractor``; ``gear`` may also be a callable ``speed_rpm -> GearSpec`` (records are
-    then grouped by ``speed_rpm``). Columns: ``<channel>__<feature>`` then the metadata columns.
+    channels: channel names (default: all of the dataset's but its tachometer); features, gear and
+    further keywords as in ``FeatureExtractor`` (its ``conditions`` are the dataset's metadata, so
+    speed-dependent features take each record's ``speed_rpm``, or the tachometer channel when the
+    dataset has one); ``gear`` may also be a callable ``speed_rpm -> GearSpec`` (records are then
+    grouped by ``speed_rpm``). Columns: ``<channel>__<feature>`` then the metadata columns.
     """
+    tach = getattr(dataset, "tachometer_channel", None)
     channels = tuple(
-        dataset.channels if channels is None else ([channels] if isinstance(channels, str) else channels)
+        [c for c in dataset.channels if c != tach]
+        if channels is None
+        else ([channels] if isinstance(channels, str) else channels)
     )
+    if tach is not None and tach not in channels:
+        channels = (*channels, tach)
+        conventions.setdefault("tachometer_channel", tach)
     meta = dataset.metadata.reset_index(drop=True)
     X = dataset.records(channels)
-    if callable(gear) and not isinstance(gear, GearSpec):
-        if "speed_rpm" not in meta:
-            raise ValueError("gear given as a function of speed needs a speed_rpm metadata column")
-        parts = []
-        for speed, idx in meta.groupby("speed_rpm", sort=False).indices.items():
-            ext = FeatureExtractor(
-                fs_hz=dataset.fs_hz,
-                n_channels=len(channels),
-                channel_names=channels,
-                features=features,
-                gear=gear(speed),
-                **conventions,
-            )
-            parts.append(
-                pd.DataFrame(ext.fit_transform(X[idx]), index=idx, columns=ext.get_feature_names_out())
-            )
-        feats = pd.concat(parts).sort_index()
-    else:
+
+    def extract(rows, gear_spec):
         ext = FeatureExtractor(
             fs_hz=dataset.fs_hz,
             n_channels=len(channels),
             channel_names=channels,
             features=features,
-            gear=gear,
+            gear=gear_spec,
             **conventions,
         )
-        feats = pd.DataFrame(ext.fit_transform(X), columns=ext.get_feature_names_out())
+        part = meta.iloc[rows]
+        values = ext.fit(X[rows], conditions=part).transform(X[rows], conditions=part)
+        return pd.DataFrame(values, index=rows, columns=ext.get_feature_names_out())
+
+    if callable(gear) and not isinstance(gear, GearSpec):
+        if meta["speed_rpm"].isna().any():
+            raise ValueError("gear given as a function of speed needs a speed_rpm on every record")
+        parts = [
+            extract(idx, gear(speed)) for speed, idx in meta.groupby("speed_rpm", sort=False).indices.items()
+        ]
+        feats = pd.concat(parts).sort_index()
+    else:
+        feats = extract(np.arange(len(meta)), gear)
     return pd.concat([feats, meta], axis=1)
+
+
+_PROJECTIONS: dict[int, np.ndarray] = {}
+
+
+def _fingerprints(X: np.ndarray) -> list[bytes]:
+    """A cache key per record, one pass over the data: four fixed random projections of the whole record
+    and its length (any change of a sample larger than the projections' rounding moves them)."""
+    n = X.shape[1]
+    if n not in _PROJECTIONS:
+        if len(_PROJECTIONS) > 64:
+            _PROJECTIONS.clear()
+        _PROJECTIONS[n] = np.random.default_rng(n).standard_normal((n, 4))
+    projected = np.ascontiguousarray(X @ _PROJECTIONS[n])
+    return [n.to_bytes(8, "little") + row.tobytes() for row in projected]
 
 
 class _FeatureMemo:

@@ -29,6 +29,7 @@ from sklearn.calibration import CalibratedClassifierCV
 from sklearn.decomposition import KernelPCA
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.ensemble import RandomForestClassifier
+from sklearn.linear_model import LogisticRegression
 from sklearn.model_selection import LeaveOneGroupOut, ParameterGrid, StratifiedGroupKFold
 from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import Pipeline
@@ -45,6 +46,14 @@ from .kfda import KernelFisherDiscriminant
 
 def _lda(random_state):
     return [("scale", StandardScaler()), ("clf", LinearDiscriminantAnalysis())]
+
+
+def _slda(random_state):
+    return [("scale", StandardScaler()), ("clf", LinearDiscriminantAnalysis(solver="lsqr", shrinkage="auto"))]
+
+
+def _logreg(random_state):
+    return [("scale", StandardScaler()), ("clf", LogisticRegression(C=1.0, max_iter=3000))]
 
 
 def _svm(random_state):
@@ -85,6 +94,8 @@ def _mlp(random_state):
 # name -> (step factory, prefix that plain keyword parameters of make_model are routed to, description)
 _REGISTRY: dict[str, tuple[Callable, str, str]] = {
     "lda": (_lda, "clf", "StandardScaler + linear discriminant analysis"),
+    "slda": (_slda, "clf", "StandardScaler + LDA with Ledoit-Wolf shrinkage"),
+    "logreg": (_logreg, "clf", "StandardScaler + logistic regression (C=1)"),
     "svm": (_svm, "clf__estimator", "StandardScaler + RBF SVC (C=10), Platt-calibrated probabilities"),
     "random_forest": (_random_forest, "clf", "random forest, 200 trees"),
     "knn": (_knn, "clf", "StandardScaler + 5-nearest neighbours"),
@@ -94,6 +105,13 @@ _REGISTRY: dict[str, tuple[Callable, str, str]] = {
 }
 
 MODEL_NAMES: tuple[str, ...] = tuple(_REGISTRY)
+
+
+def classifier(name: str, random_state=None):
+    """The classifier step (``"clf"``) of the named model, e.g. for a grid over classifiers."""
+    if name not in _REGISTRY:
+        raise ValueError(f"model name must be one of {MODEL_NAMES}, got {name!r}")
+    return dict(_REGISTRY[name][0](random_state))["clf"]
 
 
 def describe_models() -> dict[str, str]:
@@ -185,6 +203,8 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
     - any other ``inner`` (``"load"``, ``"speed"``, ``"run"`` or a metadata column): leave one value of
       that condition out at a time, which mirrors an outer leave-one-condition-out evaluation; a
       recording never spans two values (checked). Needs ``conditions`` with at least 2 values.
+    - a tuple of conditions: leave one value out of the first of them with at least 3 values in ``X``
+      (so every inner fold trains on 2 or more), else grouped by recording.
 
     ``conditions`` rows and the ``reference`` (healthy records for the baseline mode) are passed on to
     the candidates' ``fit`` and ``predict`` (the reference whole: it holds every condition's references).
@@ -199,8 +219,10 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
 
     Attributes
     ----------
-    best_params_, best_score_ (mean inner accuracy), best_estimator_, cv_results_ (``params``,
-    ``mean_test_score``, ``std_test_score``, ``split_test_scores``), classes_, n_splits_, grouped_.
+    best_params_, best_score_ (mean inner accuracy; ties go to the lower mean absolute error in levels
+    when the classes are integers, then to grid order), best_estimator_, cv_results_ (``params``,
+    ``mean_test_score``, ``std_test_score``, ``mean_test_mae``, ``split_test_scores``), classes_,
+    n_splits_, grouped_, inner_ (the inner scheme used: "recording" or a condition column).
     """
 
     __metadata_request__fit = {"conditions": True, "reference": True}
@@ -215,20 +237,36 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
         self.inner = inner
 
     def _splits(self, X, y, conditions) -> tuple[list, bool]:
-        if not isinstance(self.inner, str) or not self.inner:
+        inner = self.inner
+        if isinstance(inner, list | tuple):
+            chosen = "recording"
+            for candidate in inner:
+                if conditions is None or candidate == "recording":
+                    continue
+                try:
+                    column = condition_column(conditions, candidate)
+                except ValueError:
+                    continue
+                if conditions[column].astype(str).nunique() >= 3:
+                    chosen = candidate
+                    break
+            inner = chosen
+        if not isinstance(inner, str) or not inner:
             raise ValueError(f"inner must be {INNER_SCHEMES_HELP}, got {self.inner!r}")
-        if self.inner != "recording":
+        self.inner_ = inner
+        if inner != "recording":
             if conditions is None:
-                raise ValueError(f"inner={self.inner!r} needs conditions (metadata routing) to leave one out")
-            column = condition_column(conditions, self.inner)
+                raise ValueError(f"inner={inner!r} needs conditions (metadata routing) to leave one out")
+            column = condition_column(conditions, inner)
+            self.inner_ = column
             values = conditions[column].astype(str).to_numpy()
             if "recording_id" in conditions:
                 per_recording = pd.Series(values).groupby(conditions["recording_id"].to_numpy()).nunique()
                 spanning = per_recording.index[per_recording > 1].tolist()
                 if spanning:
-                    raise ValueError(f"inner={self.inner!r}: recordings {spanning[:5]} span several {column}")
+                    raise ValueError(f"inner={inner!r}: recordings {spanning[:5]} span several {column}")
             if len(np.unique(values)) < 2:
-                raise ValueError(f"inner={self.inner!r} needs at least 2 values of {column}, got 1")
+                raise ValueError(f"inner={inner!r} needs at least 2 values of {column}, got 1")
             return list(LeaveOneGroupOut().split(X, y, values)), True
         grouped = conditions is not None and "recording_id" in conditions
         groups = conditions["recording_id"].astype(str).to_numpy() if grouped else np.arange(len(y))
@@ -242,8 +280,11 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
     def fit(self, X, y, conditions=None, reference=None):
         if not isinstance(self.n_splits, int | np.integer) or self.n_splits < 2:
             raise ValueError(f"n_splits must be an int >= 2, got {self.n_splits!r}")
-        if not isinstance(self.param_grid, Mapping) or not self.param_grid:
-            raise TypeError(f"param_grid must be a non-empty dict of candidate lists, got {self.param_grid}")
+        grids = self.param_grid if isinstance(self.param_grid, list | tuple) else [self.param_grid]
+        if not grids or not all(isinstance(g, Mapping) and g for g in grids):
+            raise TypeError(
+                f"param_grid must be a non-empty dict (or list of dicts) of candidates, got {self.param_grid}"
+            )
         # validation only (sparse refused, y raveled, lengths equal); finiteness and dtypes are left to
         # the estimator, which may take raw records
         X, y = check_X_y(X, y, accept_sparse=False, dtype=None, ensure_all_finite=False)
@@ -255,25 +296,32 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
         splits, grouped = self._splits(X, y, conditions)
         candidates = list(ParameterGrid(self.param_grid))
         scores = np.zeros((len(candidates), len(splits)))
+        errors = np.zeros((len(candidates), len(splits)))
+        ordinal = np.issubdtype(np.asarray(y).dtype, np.integer)
         with config_context(enable_metadata_routing=True):
-            for c, params in enumerate(candidates):
-                for s, (train, test) in enumerate(splits):
-                    model = clone(self.estimator).set_params(**params)
+            for s, (train, test) in enumerate(splits):  # each split's rows copied once, for every candidate
+                X_train, X_test, y_train, y_test = X[train], X[test], y[train], y[test]
+                for c, params in enumerate(candidates):
+                    model = clone(self.estimator).set_params(**clone(params, safe=False))
                     model.fit(
-                        X[train], y[train], **routed_kwargs(conditions, reference, train, estimator=model)
+                        X_train, y_train, **routed_kwargs(conditions, reference, train, estimator=model)
                     )
                     kwargs = routed_kwargs(conditions, reference, test, estimator=model, method="predict")
-                    pred = model.predict(X[test], **kwargs)
-                    scores[c, s] = float(np.mean(pred == y[test]))
-            best = int(np.argmax(scores.mean(axis=1)))
+                    pred = model.predict(X_test, **kwargs)
+                    scores[c, s] = float(np.mean(pred == y_test))
+                    if ordinal:
+                        errors[c, s] = float(np.mean(np.abs(np.asarray(pred, dtype=float) - y_test)))
+            mean_score, mean_error = scores.mean(axis=1), errors.mean(axis=1)
+            best = min(range(len(candidates)), key=lambda c: (-mean_score[c], mean_error[c], c))
             self.best_params_ = candidates[best]
-            self.best_estimator_ = clone(self.estimator).set_params(**self.best_params_)
+            self.best_estimator_ = clone(self.estimator).set_params(**clone(self.best_params_, safe=False))
             self.best_estimator_.fit(X, y, **routed_kwargs(conditions, reference, estimator=self.estimator))
         self.best_score_ = float(scores[best].mean())
         self.cv_results_ = {
             "params": candidates,
             "mean_test_score": scores.mean(axis=1),
             "std_test_score": scores.std(axis=1),
+            "mean_test_mae": mean_error,
             "split_test_scores": scores,
         }
         self.classes_ = np.asarray(self.best_estimator_.classes_)
@@ -305,7 +353,7 @@ def make_tuned_model(
     random_state=None,
     param_grid: Mapping[str, Any] | None = None,
     n_splits: int = 3,
-    inner: str = "recording",
+    inner: str | tuple[str, ...] = "recording",
     **params,
 ) -> Pipeline:
     """``make_model(name, features=..., selector=..., random_state=..., **params)`` inside a
@@ -320,10 +368,17 @@ def make_tuned_model(
         param_grid = TUNING_GRIDS[name]
     model = make_model(name, features=features, selector=selector, random_state=random_state, **params)
     prefix = _REGISTRY[name][1]
-    grid = {(key if "__" in key else f"{prefix}__{key}"): list(values) for key, values in param_grid.items()}
+    steps = dict(model.steps)
+    grid = {}
+    for key, values in param_grid.items():
+        if key in steps:  # a whole step: classifiers by registry name, e.g. clf = ["lda", "random_forest"]
+            grid[key] = [classifier(v, random_state) if isinstance(v, str) else v for v in values]
+        else:
+            grid[key if "__" in key else f"{prefix}__{key}"] = list(values)
     valid = model.get_params(deep=True)
     unknown = sorted(key for key in grid if key not in valid)
     if unknown:
         raise ValueError(f"param_grid: unknown parameter(s) {unknown} for model {name!r}")
+    inner = tuple(inner) if isinstance(inner, list | tuple) else inner
     search = GroupedGridSearch(model, grid, n_splits=n_splits, random_state=random_state, inner=inner)
     return Pipeline([("tune", search)])

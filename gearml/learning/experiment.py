@@ -61,7 +61,9 @@ DEFAULT_CONFIG = REPO_ROOT / "experiments" / "default.toml"
 DEFAULT_SCHEMES = (GROUPED_CV, "leave_one_load_out")
 BASELINE_MODES = ("none", "change")
 #: [features] keys that are not FeatureExtractor keywords.
-FEATURE_KEYS = ("set", "baseline", "condition_inputs")
+FEATURE_KEYS = ("set", "baseline", "representation", "condition_inputs")
+#: Conditions an ``inner = "auto"`` search may leave out, after the outer scheme's own.
+AUTO_INNER_CONDITIONS = ("load", "speed")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -73,7 +75,9 @@ class ModelSpec:
     """One model of an experiment: ``name`` for ``make_model``, its ``params``, the run name, an optional
     ``ranking`` replacing the experiment's (``{}`` = no ranking step), ``features`` overriding [features]
     keys, and ``tune``: None (fixed parameters), True (``TUNING_GRIDS[name]``) or a grid, searched by an
-    inner cross-validation ``inner`` ("recording" or a condition such as "load") inside every fit."""
+    inner cross-validation ``inner`` inside every fit: "recording", a condition such as "load", a list of
+    conditions (the first with 3 or more values left out), or "auto" (the outer scheme's condition first,
+    then load and speed)."""
 
     name: str
     run_name: str | None = None
@@ -81,7 +85,7 @@ class ModelSpec:
     ranking: dict | None = None
     features: dict = field(default_factory=dict)
     tune: bool | dict | None = None
-    inner: str = "recording"
+    inner: str | tuple[str, ...] = "recording"
 
     def __post_init__(self) -> None:
         from .baselines import MODEL_NAMES, TUNING_GRIDS
@@ -126,17 +130,23 @@ class DatasetSpec:
 
 @dataclass(frozen=True)
 class FeatureSpec:
-    """Features of every model: ``set`` (paper / classical / all / names), the baseline mode, the
-    condition inputs and further ``FeatureExtractor`` keywords (``extractor``)."""
+    """Features of every model: ``set`` (paper / classical / all / order_bands / angle / names), the
+    baseline mode and representation (``gearml.features.conditioned``), the condition inputs and further
+    ``FeatureExtractor`` keywords (``extractor``)."""
 
     set: str | tuple[str, ...] = "paper"
     baseline: str = "none"
+    representation: str = "linear"
     condition_inputs: tuple[str, ...] = ()
     extractor: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from gearml.features.conditioned import REPRESENTATIONS
+
         if self.baseline not in BASELINE_MODES:
             raise ValueError(f"baseline must be one of {BASELINE_MODES}, got {self.baseline!r}")
+        if self.representation not in REPRESENTATIONS:
+            raise ValueError(f"representation must be one of {REPRESENTATIONS}, got {self.representation!r}")
         from gearml.features.transformer import FeatureExtractor, resolve_features
 
         resolve_features(self.set)
@@ -160,6 +170,7 @@ class FeatureSpec:
         return {
             "set": self.set,
             "baseline": self.baseline,
+            "representation": self.representation,
             "condition_inputs": self.condition_inputs,
             **self.extractor,
         }
@@ -445,6 +456,14 @@ def _check_imported(dataset, options: dict) -> None:
 # pipelines
 
 
+def extractor_keywords(config: ExperimentConfig, fspec: FeatureSpec) -> dict[str, Any]:
+    """The ``FeatureExtractor`` keywords of a feature spec, a gearbox path resolved like every config path."""
+    extra = dict(fspec.extractor)
+    if isinstance(extra.get("gearbox"), str):
+        extra["gearbox"] = str(config.resolve(extra["gearbox"]))
+    return extra
+
+
 def build_pipeline(
     config: ExperimentConfig,
     spec: ModelSpec,
@@ -461,17 +480,17 @@ def build_pipeline(
     from .ranking import RankingSelector
 
     fspec = config.model_features(spec)
-    extra = dict(fspec.extractor)
-    if (
-        tachometer_channel is not None
-        and "tachometer_channel" in inspect.signature(FeatureExtractor).parameters
-    ):
+    extra = extractor_keywords(config, fspec)
+    if tachometer_channel is not None:
         extra.setdefault("tachometer_channel", tachometer_channel)
     extractor = FeatureExtractor(
         fs_hz=fs_hz, n_channels=len(channels), channel_names=list(channels), features=fspec.set, **extra
     )
     features = ConditionAwareFeatures(
-        extractor, baseline=fspec.baseline, condition_inputs=fspec.condition_inputs
+        extractor,
+        baseline=fspec.baseline,
+        representation=fspec.representation,
+        condition_inputs=fspec.condition_inputs,
     )
     ranking = config.ranking_of(spec)
     selector = None
@@ -488,9 +507,18 @@ def build_pipeline(
         selector=selector,
         random_state=config.seed,
         param_grid=None if spec.tune is True else spec.tune,
-        inner=spec.inner,
+        inner=inner_scheme(spec, config.primary),
         **spec.params,
     )
+
+
+def inner_scheme(spec: ModelSpec, scheme: str) -> str | tuple[str, ...]:
+    """The inner scheme of a tuned model evaluated by ``scheme``: ``inner = "auto"`` puts the scheme's
+    own condition first, then :data:`AUTO_INNER_CONDITIONS`."""
+    if spec.inner != "auto":
+        return spec.inner
+    own = scheme_condition(scheme)
+    return tuple(dict.fromkeys([c for c in (own, *AUTO_INNER_CONDITIONS) if c is not None]))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -551,6 +579,7 @@ class ExperimentResult:
     models: list[ModelResult]
     sensitivity: Any = None
     feature_table: pd.DataFrame | None = None
+    input_example: np.ndarray | None = None
     seconds: float = 0.0
 
     @property
@@ -672,10 +701,12 @@ def run_experiment(
         n_recordings=int(metadata["recording_id"].nunique()),
         tachometer_channel=tachometer,
         models=[],
+        input_example=X[:1].copy(),
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # Eq. 7 is undefined where a healthy mean is 0
-        frame = feature_frame(dataset, channels, config.features.set, **config.features.extractor)
+        extra = extractor_keywords(config, config.features)
+        frame = feature_frame(dataset, channels, config.features.set, **extra)
         result.sensitivity = sensitivity_analysis(frame, level_column="damage_level")
     result.feature_table = frame
     snr = metadata["snr_db"].to_numpy(dtype=float)
@@ -689,6 +720,8 @@ def run_experiment(
         with tqdm(total=total, desc=spec.label, unit="fit", disable=not progress, leave=True) as bar:
             evaluations, curves = {}, {}
             for scheme, scheme_splits_ in splits.items():
+                if spec.tune is not None and spec.inner == "auto":
+                    pipeline.set_params(tune__inner=inner_scheme(spec, scheme))
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", UserWarning)  # ranking k > features, small folds
                     evaluations[scheme] = evaluate(
@@ -717,6 +750,8 @@ def run_experiment(
                     seed=config.seed,
                 )
             fit_start = time.perf_counter()
+            if spec.tune is not None and spec.inner == "auto":
+                pipeline.set_params(tune__inner=inner_scheme(spec, config.primary))
             exported = _fit_final(pipeline, X, y, metadata, mask)
             bar.update(1)
         model = ModelResult(

@@ -193,7 +193,7 @@ class ExperimentTracker:
         exported = exported_model(result, model)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            info = log_model(exported, name="model", input_example=None)
+            info = log_model(exported, name="model", input_example=result.input_example)
         return info.model_uri
 
     # -- champion --------------------------------------------------------------------------------
