@@ -63,7 +63,7 @@ def _svm(random_state):
 
 
 def _random_forest(random_state):
-    return [("clf", RandomForestClassifier(n_estimators=200, n_jobs=1, random_state=random_state))]
+    return [("clf", RandomForestClassifier(n_estimators=300, n_jobs=1, random_state=random_state))]
 
 
 def _knn(random_state):
@@ -97,7 +97,7 @@ _REGISTRY: dict[str, tuple[Callable, str, str]] = {
     "slda": (_slda, "clf", "StandardScaler + LDA with Ledoit-Wolf shrinkage"),
     "logreg": (_logreg, "clf", "StandardScaler + logistic regression (C=1)"),
     "svm": (_svm, "clf__estimator", "StandardScaler + RBF SVC (C=10), Platt-calibrated probabilities"),
-    "random_forest": (_random_forest, "clf", "random forest, 200 trees"),
+    "random_forest": (_random_forest, "clf", "random forest, 300 trees"),
     "knn": (_knn, "clf", "StandardScaler + 5-nearest neighbours"),
     "kpca_lda": (_kpca_lda, "kpca", "StandardScaler + RBF KernelPCA (30 components) + LDA"),
     "kfda": (_kfda, "clf", "StandardScaler + RBF kernel Fisher discriminant (Nyström above 1500 records)"),

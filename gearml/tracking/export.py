@@ -43,8 +43,7 @@ FORMAT_VERSION = 1
 BASELINE_MODES = ("none", "change")
 FS_REL_TOL = 1e-6
 
-#: Types a gearml pipeline file may hold beyond skops' defaults (builtins, numpy arrays and dtypes,
-#: scikit-learn's public estimators). Every entry is used by some model of
+#: Types a gearml pipeline file may hold beyond skops' defaults (builtins, numpy arrays and dtypes). Every entry is used by some model of
 #: ``gearml.learning.make_model`` / ``make_tuned_model`` and tests/test_export.py asserts that the union of
 #: the types the saved models need is exactly this list, so a new class fails that test instead of
 #: silently failing to load. Add a type only if constructing it from stored attributes cannot run code.
@@ -58,6 +57,19 @@ TRUSTED_TYPES: tuple[str, ...] = (
     "gearml.learning.kfda.KernelFisherDiscriminant",
     "gearml.learning.mlp.TorchMLPClassifier",
     "gearml.learning.baselines.GroupedGridSearch",
+    # the scikit-learn estimators of gearml's pipelines (skops is imported without its list of every
+    # scikit-learn estimator, see _skops_io, so each one a pipeline holds is listed here)
+    "sklearn.pipeline.Pipeline",
+    "sklearn.preprocessing._data.StandardScaler",
+    "sklearn.discriminant_analysis.LinearDiscriminantAnalysis",
+    "sklearn.linear_model._logistic.LogisticRegression",
+    "sklearn.ensemble._forest.RandomForestClassifier",
+    "sklearn.tree._classes.DecisionTreeClassifier",
+    "sklearn.neighbors._classification.KNeighborsClassifier",
+    "sklearn.svm._classes.SVC",
+    "sklearn.calibration.CalibratedClassifierCV",
+    "sklearn.decomposition._kernel_pca.KernelPCA",
+    "sklearn.preprocessing._data.KernelCenterer",  # kpca_lda: KernelPCA's fitted centerer
     # scikit-learn internals of fitted models
     "sklearn.calibration._CalibratedClassifier",  # svm: CalibratedClassifierCV's fitted calibrators
     "sklearn.calibration._SigmoidCalibration",
@@ -406,12 +418,12 @@ def _pip_requirements() -> list[str]:
 def _write_data(model: AssessmentModel, folder: Path) -> Path:
     """``folder`` (created) with the pipeline as a skops file and the attributes as JSON; refuses a
     pipeline the loader would not accept."""
-    import skops.io
+    skops_io = _skops_io()
 
     folder.mkdir(parents=True)
     pipeline_file = folder / PIPELINE_FILE
     try:
-        skops.io.dump(model.pipeline, pipeline_file)
+        skops_io.dump(model.pipeline, pipeline_file)
     except RecursionError as exc:
         raise InputError(
             "cannot export the pipeline with skops: an estimator refers back to itself, typically a metadata "
@@ -424,7 +436,7 @@ def _write_data(model: AssessmentModel, folder: Path) -> Path:
             f"cannot export the pipeline with skops: {where or 'an attribute'} cannot be stored ({exc}); "
             "fitted attributes must be numbers, strings, numpy arrays, lists/dicts of them or estimators"
         ) from exc
-    untrusted = sorted(set(skops.io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
+    untrusted = sorted(set(skops_io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
     if untrusted:
         raise InputError(
             f"cannot export the pipeline: it holds types load_model does not trust ({', '.join(untrusted)}); "
@@ -437,8 +449,9 @@ def _write_data(model: AssessmentModel, folder: Path) -> Path:
 
 def _unpersistable(obj, path: str, depth: int = 0) -> str | None:
     """The first attribute path below ``obj`` that skops cannot store (for the error message)."""
-    import skops.io
     from sklearn.base import BaseEstimator
+
+    skops_io = _skops_io()
 
     if depth > 12:
         return None
@@ -456,7 +469,7 @@ def _unpersistable(obj, path: str, depth: int = 0) -> str | None:
     if children:
         return None
     try:
-        skops.io.dumps(obj)
+        skops_io.dumps(obj)
     except Exception:
         return f"{path} ({type(obj).__name__})"
     return None
@@ -576,15 +589,33 @@ def _read_attributes(path: Path, source: str) -> dict[str, Any]:
     return {f: attributes[f] for f in fields}
 
 
+def _skops_io():
+    """``skops.io``, imported without building its default list of every scikit-learn estimator (that
+    walk imports all of scikit-learn, torch included: about 3.5 s of every prediction's start-up).
+    The estimators gearml's pipelines hold are in :data:`TRUSTED_TYPES` instead."""
+    import sys
+
+    if "skops.io" in sys.modules:
+        return sys.modules["skops.io"]
+    import sklearn.utils
+
+    walk = sklearn.utils.all_estimators
+    sklearn.utils.all_estimators = lambda *args, **kwargs: []
+    try:
+        import skops.io
+    finally:
+        sklearn.utils.all_estimators = walk
+    return skops.io
+
+
 def _load_data(data_dir: Path, source: str) -> AssessmentModel:
     """The model in a checked data folder: attributes from JSON, the pipeline from skops with
     :data:`TRUSTED_TYPES` (a file holding any other type is refused before anything is constructed)."""
-    import skops.io
-
+    skops_io = _skops_io()
     attributes = _read_attributes(data_dir / ATTRIBUTES_FILE, source)
     pipeline_file = data_dir / PIPELINE_FILE
     try:  # reads the file's schema only; constructs nothing
-        untrusted = sorted(set(skops.io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
+        untrusted = sorted(set(skops_io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
     except Exception as exc:  # a damaged or crafted file: whatever it raises is a refusal
         raise InputError(f"{source}: {PIPELINE_FILE} is not a readable skops file ({exc})") from exc
     if untrusted:
@@ -593,7 +624,7 @@ def _load_data(data_dir: Path, source: str) -> AssessmentModel:
             "to load it"
         )
     try:
-        pipeline = skops.io.load(pipeline_file, trusted=list(TRUSTED_TYPES))
+        pipeline = skops_io.load(pipeline_file, trusted=list(TRUSTED_TYPES))
     except Exception as exc:
         raise InputError(f"{source}: cannot load {PIPELINE_FILE} ({type(exc).__name__}: {exc})") from exc
     try:
