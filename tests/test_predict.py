@@ -36,7 +36,7 @@ def model_dir(tmp_path_factory):
     channels = tuple(signals)
     X = np.concatenate([signals[c] for c in channels], axis=1)
     y = meta["damage_level"].to_numpy()
-    fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels)).set_output(transform="pandas")
+    fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
     pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, y)
     names = meta.drop_duplicates("damage_level").sort_values("damage_level")["label"].tolist()
     wrapper = AssessmentModel(pipe, FS, channels, signals[channels[0]].shape[1], [0, 1, 2], names)
@@ -70,30 +70,64 @@ def _run(capsys, *argv):
     return rc, captured.out, captured.err
 
 
-def test_json_output(model_dir, recordings, capsys):
-    rc, out, _ = _run(capsys, recordings[2], "--fs", FS, "--model", model_dir, "--json")
+def _lines(out):
+    return [json.loads(line) for line in out.splitlines()]
+
+
+def test_json_lines_one_object_per_record(model_dir, recordings, capsys):
+    rc, out, _ = _run(capsys, recordings[2], "--fs-hz", FS, "--model", model_dir, "--json")
     assert rc == 0
-    items = json.loads(out)  # stdout holds only the JSON list
+    items = _lines(out)  # stdout holds only the JSON lines
     assert [i["record"] for i in items] == [0, 1, 2, 3]  # 4 s recording, 1 s records
+    assert [i["start_s"] for i in items] == [0.0, 1.0, 2.0, 3.0]
     for item in items:
-        assert set(item) == {"record", "label", "probabilities"}
+        assert set(item) == {"file", "record", "start_s", "label", "damage_level", "probabilities"}
+        assert item["file"] == str(recordings[2])
         assert set(item["probabilities"]) == {"healthy", "damage1", "damage2"}
         assert sum(item["probabilities"].values()) == pytest.approx(1.0)
         assert item["label"] == max(item["probabilities"], key=item["probabilities"].get)
     assert sum(i["label"] == "damage2" for i in items) >= 3
-    rc, out, _ = _run(capsys, recordings[0], "--model", model_dir, "--json")  # --fs defaults to the model's
-    assert rc == 0 and sum(i["label"] == "healthy" for i in json.loads(out)) >= 3
+    rc, out, _ = _run(
+        capsys, recordings[0], "--model", model_dir, "--json"
+    )  # --fs-hz defaults to the model's
+    assert rc == 0 and sum(i["label"] == "healthy" for i in _lines(out)) >= 3
 
 
-def test_table_output_has_summary(model_dir, recordings, capsys):
-    rc, out, _ = _run(capsys, recordings[2], "--model", model_dir)
-    assert rc == 0
-    assert "summary:" in out and "majority label: damage2" in out
-    assert "p_damage2" in out
+def test_many_recordings_folders_and_globs(model_dir, recordings, capsys):
+    folder = recordings[0].parent
+    rc, out, _ = _run(capsys, folder / "level?.csv", "--model", model_dir, "--json")  # a glob: level0, level2
+    assert rc == 0 and sorted({i["file"] for i in _lines(out)}) == [str(recordings[0]), str(recordings[2])]
+    rc, out, err = _run(capsys, folder, "--model", model_dir, "--json")  # a folder: the 3-column files too
+    assert rc == 1 and out == "" and "level0_3ch.csv" in err  # one bad file stops the run before printing
+    rc, out, _ = _run(capsys, recordings[0], recordings[2], "--model", model_dir, "--json")
+    files = [i["file"] for i in _lines(out)]
+    assert rc == 0 and files == [str(recordings[0])] * 4 + [str(recordings[2])] * 4
+    rc, out, _ = _run(capsys, recordings[0], recordings[2], "--model", model_dir)
+    assert rc == 0 and "summary:" in out and out.count("channels matched by name") == 2
+    assert "majority_label" in out and "damage2" in out and "p_damage2" in out
+
+
+def test_channels_by_name_not_by_position(model_dir, recordings, tmp_path, capsys):
+    """Issue 12: three columns p, q, r of white noise used to give a confident crack label (channels were
+    taken by position); now a recording without the model's channel names is an error."""
+    noise = pd.DataFrame(np.random.default_rng(0).standard_normal((4096, 3)), columns=["p", "q", "r"])
+    noise.to_csv(tmp_path / "noise.csv", index=False)
+    rc, out, err = _run(capsys, tmp_path / "noise.csv", "--model", model_dir, "--json")
+    assert rc == 1 and out == ""
+    assert (
+        "channels ['p', 'q', 'r']" in err
+        and "expects ['acc_x', 'acc_y'] by name" in err
+        and "--channel-map" in err
+    )
+    three = recordings[2].with_name("level2_3ch.csv")  # the level-2 recording with renamed columns c1, c2, c3
+    rc, out, _ = _run(capsys, three, "--model", model_dir, "--channel-map", "acc_x=c1,acc_y=1")
+    assert rc == 0 and "channels mapped by --channel-map (acc_x<-c1, acc_y<-1)" in out
+    rc, _, err = _run(capsys, three, "--model", model_dir, "--channel-map", "acc_x=c1")
+    assert rc == 1 and "missing ['acc_y']" in err
 
 
 def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys):
-    rc, out, err = _run(capsys, recordings[2], "--fs", 2 * FS, "--model", model_dir, "--json")
+    rc, out, err = _run(capsys, recordings[2], "--fs-hz", 2 * FS, "--model", model_dir, "--json")
     assert rc == 1 and out == ""
     assert "2048 Hz" in err and "trained at 1024 Hz" in err
     clf = load_model(model_dir)
@@ -101,10 +135,7 @@ def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys):
         clf.predict(np.zeros((1, 2 * clf.record_length)), fs_hz=5000.0)
 
 
-def test_wrong_channel_count_is_an_error(model_dir, recordings, capsys):
-    rc, out, err = _run(capsys, recordings[2].with_name("level2_3ch.csv"), "--model", model_dir)
-    assert rc == 1 and out == ""
-    assert "3 channel(s)" in err and "expects 2 (acc_x, acc_y)" in err
+def test_wrong_record_shapes_are_errors(model_dir):
     clf = load_model(model_dir)
     with pytest.raises(ValueError, match="1 channels, the model expects 2"):
         clf.predict(np.zeros((2, 1, clf.record_length)))
@@ -115,7 +146,8 @@ def test_wrong_channel_count_is_an_error(model_dir, recordings, capsys):
 def test_missing_model_is_a_clear_error(tmp_path, recordings, capsys, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     rc, _, err = _run(capsys, recordings[2], "--model-name", "nothing-here")
-    assert rc == 1 and "models:/nothing-here@champion" in err and "train first" in err
+    assert rc == 1 and "train first" in err
+    assert not (tmp_path / "mlflow.db").exists()  # predict never creates a store
 
 
 def _legacy_file_store(folder, monkeypatch):
@@ -143,12 +175,79 @@ def test_legacy_file_store_detected_and_migration_command_works(tmp_path, record
     command = info.value.command
     assert command.startswith("mlflow migrate-filestore --source ")
     rc, _, err = _run(capsys, recordings[2])  # default model: looks into the store
-    assert rc == 2 and command in err
+    assert rc == 1 and command in err and len(err.strip().splitlines()) == 1
     # the printed command migrates the store; afterwards the default store opens with the old run
     subprocess.run(command.split() + ["--no-progress"], check=True, capture_output=True, cwd=tmp_path)
     store = ensure_store()
     assert store.uri == f"sqlite:///{tmp_path.resolve()}/mlruns/mlflow.db"
     assert MlflowClient(tracking_uri=store.uri).get_run(run_id).data.metrics == {"acc": 0.75}
+
+
+@pytest.fixture(scope="module")
+def condition_models(tmp_path_factory):
+    """Two models on the example records: one needing the load as an input, one in baseline mode."""
+    from sklearn import config_context
+    from sklearn.pipeline import Pipeline
+
+    from gearml.features import FeatureExtractor
+    from gearml.features.conditioned import ConditionAwareFeatures, ReferenceRecords
+    from gearml.learning import make_model
+
+    signals, meta = example_signals(fs_hz=FS, seed=1)
+    channels = tuple(signals)
+    X = np.concatenate([signals[c] for c in channels], axis=1)
+    y = meta["damage_level"].to_numpy()
+    names = ["healthy", "damage1", "damage2"]
+    out = {}
+    root = tmp_path_factory.mktemp("condition_models")
+    for name, kw, inputs, baseline in (
+        ("load_input", {"condition_inputs": ("load_percent",)}, ("load_percent",), "none"),
+        ("baseline", {"baseline": "change"}, (), "change"),
+    ):
+        fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
+        pipe = Pipeline([("features", ConditionAwareFeatures(fe, **kw)), ("model", make_model("lda"))])
+        healthy = y == 0
+        fit = {"conditions": meta}
+        if baseline != "none":
+            fit = {"conditions": meta[~healthy], "reference": ReferenceRecords(X[healthy], meta[healthy])}
+        with config_context(enable_metadata_routing=True):
+            pipe.fit(
+                X if baseline == "none" else X[~healthy], y if baseline == "none" else y[~healthy], **fit
+            )
+        model = AssessmentModel(
+            pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], names, inputs, baseline=baseline
+        )
+        out[name] = save_model(model, root / name)
+    return out
+
+
+def test_condition_inputs_come_from_the_options(condition_models, recordings, capsys):
+    model = condition_models["load_input"]
+    rc, _, err = _run(capsys, recordings[2], "--model", model)
+    assert rc == 1 and "load_percent" in err  # the model needs the load: no prediction without it
+    rc, out, _ = _run(capsys, recordings[2], "--model", model, "--load-percent", 50, "--json")
+    assert rc == 0 and sum(i["label"] == "damage2" for i in _lines(out)) >= 3
+    with pytest.raises(SystemExit) as usage:  # one load option at a time
+        predict.main([str(recordings[2]), "--model", str(model), "--load-percent", "50", "--load-nm", "3"])
+    assert usage.value.code == 2
+
+
+def test_baseline_mode_needs_healthy_recordings(condition_models, recordings, capsys):
+    model = condition_models["baseline"]
+    rc, _, err = _run(capsys, recordings[2], "--model", model, "--load-percent", 50)
+    assert rc == 1 and "--baseline HEALTHY_RECORDINGS" in err
+    rc, out, _ = _run(
+        capsys, recordings[2], "--model", model, "--load-percent", 50, "--baseline", recordings[0], "--json"
+    )
+    assert rc == 0 and sum(i["label"] == "damage2" for i in _lines(out)) >= 3
+    rc, _, err = _run(
+        capsys, recordings[2], "--model", model_dir_of(condition_models), "--baseline", recordings[0]
+    )
+    assert rc == 1 and "does not use a baseline" in err
+
+
+def model_dir_of(condition_models):
+    return condition_models["load_input"]
 
 
 def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, monkeypatch):
@@ -179,5 +278,5 @@ def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, mon
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     rc, out, _ = _run(capsys, spectraquest_dir / held_out, "--model-name", "sq-holdout", "--json")
     assert rc == 0
-    labels = [i["label"] for i in json.loads(out)]
+    labels = [i["label"] for i in _lines(out)]
     assert len(labels) >= 15 and np.mean(np.array(labels) == "broken") >= 0.8

@@ -1,7 +1,129 @@
-"""``gearml predict``: the same as ``python -m gearml.predict`` (see :mod:`gearml.predict`)."""
+"""``gearml predict`` / ``python -m gearml.predict``: apply an exported classifier to recordings.
+
+``python -m gearml.predict REC [REC ...]`` takes files, folders and globs (CSV/.gz, text/zip, .npy, .npz,
+.mat, .wav), loads the model once, cuts every recording into records of the model's length and prints
+one line per record and a summary per recording; ``--json`` prints one JSON object per record
+(``file``, ``record``, ``start_s``, ``label``, ``damage_level``, ``probabilities``) per line.
+Channels are taken by name (``--channel-map`` to map them explicitly; by position only for models with
+unnamed channels), and the output says how. ``--model``: a model URI (``models:/<name>@champion``,
+``runs:/<id>/model``, ``models:/m-...``) or a model folder; default ``models:/<--model-name>@champion``
+in the tracking store (never created). Conditions of the recordings: ``--speed-rpm``/``--speed-hz``,
+``--load-nm``/``--load-percent``/``--load-class``; ``--baseline`` healthy recordings of the same machine
+for baseline-mode models.
+"""
 
 from __future__ import annotations
 
-from gearml.predict import configure_parser, run
+import argparse
+import json
+import sys
 
-__all__ = ["configure_parser", "run"]
+DEFAULT_MODEL_NAME = "gearml-default"
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recordings", nargs="+", help="recording files, folders or globs")
+    parser.add_argument(
+        "--fs-hz",
+        type=float,
+        default=None,
+        help="sampling rate of the recordings in Hz (default: the model's)",
+    )
+    parser.add_argument("--fs", type=float, dest="fs_hz", default=None, help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--model", default=None, help="model URI or model folder (default: models:/<--model-name>@champion)"
+    )
+    parser.add_argument(
+        "--model-name",
+        default=DEFAULT_MODEL_NAME,
+        help=f"registered model whose champion is used without --model (default {DEFAULT_MODEL_NAME})",
+    )
+    parser.add_argument(
+        "--tracking-uri",
+        default=None,
+        help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///mlruns/mlflow.db)",
+    )
+    parser.add_argument("--overlap", type=float, default=0.0, help="fractional overlap of records, in [0, 1)")
+    speed = parser.add_mutually_exclusive_group()
+    speed.add_argument(
+        "--speed-rpm", type=float, default=None, help="input shaft speed of the recordings, rpm"
+    )
+    speed.add_argument("--speed-hz", type=float, default=None, help="input shaft speed of the recordings, Hz")
+    load = parser.add_mutually_exclusive_group()
+    load.add_argument("--load-nm", type=float, default=None, help="load torque of the recordings, N·m")
+    load.add_argument("--load-percent", type=float, default=None, help="load of the recordings, %%")
+    load.add_argument("--load-class", default=None, help="load of the recordings as a category, e.g. high")
+    parser.add_argument(
+        "--baseline",
+        nargs="+",
+        default=None,
+        metavar="HEALTHY_RECORDINGS",
+        help="healthy recordings of the same machine at the same conditions (baseline-mode models)",
+    )
+    parser.add_argument(
+        "--channel-map",
+        default=None,
+        help="model_channel=column pairs (a column name or 0-based index), comma separated, e.g. "
+        "input_accel=0,output_accel=1,tach=2",
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object per record on stdout")
+
+
+def conditions_of(args: argparse.Namespace) -> dict:
+    """The recordings' condition from the options (speed in rpm)."""
+    conditions = {}
+    if args.speed_rpm is not None or args.speed_hz is not None:
+        conditions["speed_rpm"] = args.speed_rpm if args.speed_rpm is not None else 60.0 * args.speed_hz
+    for name in ("load_nm", "load_percent", "load_class"):
+        if getattr(args, name) is not None:
+            conditions[name] = getattr(args, name)
+    return conditions
+
+
+def model_uri(args: argparse.Namespace) -> str:
+    return args.model or f"models:/{args.model_name}@champion"
+
+
+def run(args: argparse.Namespace) -> int:
+    import warnings
+
+    import pandas as pd
+
+    from gearml.tracking.apply import assess_recordings, parse_channel_map
+    from gearml.tracking.export import load_model
+
+    uri = model_uri(args)
+    channel_map = parse_channel_map(args.channel_map)
+    model = load_model(uri, tracking_uri=args.tracking_uri)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = assess_recordings(
+            args.recordings,
+            model,
+            fs_hz=args.fs_hz,
+            overlap=args.overlap,
+            conditions=conditions_of(args),
+            baseline=args.baseline,
+            channel_map=channel_map,
+        )
+    if args.json:
+        for item in result.to_records():
+            print(json.dumps(item))
+        return 0
+    table = result.table.rename(columns=lambda c: c.replace("proba_", "p_"))
+    print(f"model {uri}: {len(table)} records of {model.record_length} samples at {model.fs_hz:g} Hz")
+    for file, note in result.channel_notes.items():
+        print(f"  {file}: {note}")
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        print("\nsummary:")
+        print(result.summary().to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from gearml.cli import run_command
+
+    return run_command(
+        "predict", list(sys.argv[1:] if argv is None else argv), prog="python -m gearml.predict"
+    )

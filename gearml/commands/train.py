@@ -118,3 +118,9 @@ def print_summary(result, tracked, file=None) -> None:
         f"experiment {result.config.name!r} in {tracked.tracking_uri}; {result.seconds:.0f} s",
         file=file,
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    from gearml.cli import run_command
+
+    return run_command("train", list(sys.argv[1:] if argv is None else argv), prog="python -m gearml.train")

@@ -125,7 +125,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
     def transform(self, X, conditions=None, reference=None):
         check_is_fitted(self, "extractor_")
         X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
-        return self._represent(self.extractor_.transform(X, conditions=conditions), conditions, reference)
+        return self._represent(self.extractor_.transform(X, conditions=conditions), conditions, reference, X)
 
     def get_feature_names_out(self, input_features=None):
         check_is_fitted(self, "feature_names_out_")
@@ -166,7 +166,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                 scale = np.median(np.abs(excess[healthy]), axis=0)
                 self.slog_scale_ = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
 
-    def _represent(self, features, conditions, reference) -> np.ndarray:
+    def _represent(self, features, conditions, reference, X) -> np.ndarray:
         """The features in the representation (module docstring) plus the condition inputs."""
         inputs = self._inputs(conditions, len(features))
         if self.baseline == "none":
@@ -178,10 +178,10 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                     [_log(features) - 2.0 * np.log(torque)[:, None], np.log(torque)[:, None]]
                 )
         elif self.representation == "per_torque2":
-            x = self._excess(features, conditions, reference) / self.slog_scale_
+            x = self._excess(features, conditions, reference, X) / self.slog_scale_
             features = np.sign(x) * np.log1p(np.abs(x))
         else:
-            healthy = self._healthy(features, conditions, reference)
+            healthy = self._healthy(features, conditions, reference, X)
             if self.representation == "log":
                 features = _log(features) - healthy
             else:
@@ -203,8 +203,8 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
             "representation 'per_torque2' needs a numeric load (load_nm or load_percent) per record"
         )
 
-    def _excess(self, features, conditions, reference) -> np.ndarray:
-        healthy = self._healthy(features, conditions, reference)
+    def _excess(self, features, conditions, reference, X) -> np.ndarray:
+        healthy = self._healthy(features, conditions, reference, X)
         return (features - healthy) / self._torque(conditions, len(features))[:, None] ** 2
 
     def _inputs(self, conditions, n: int) -> np.ndarray:
@@ -239,6 +239,14 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
             )
         return reference
 
+    def _with_measured_speed(self, conditions: pd.DataFrame, X) -> pd.DataFrame:
+        """``conditions`` with ``speed_rpm`` from the tachometer where it is unknown (so references are
+        matched at the speed they really ran)."""
+        if "speed_rpm" in conditions and known(conditions["speed_rpm"]).all():
+            return conditions
+        speeds = self.extractor_.measured_speeds_rpm(X)
+        return conditions if speeds is None else conditions.assign(speed_rpm=speeds)
+
     def _match_columns(self, conditions: pd.DataFrame, ref: pd.DataFrame) -> list[str]:
         cols = []
         for c in self.match_on:
@@ -248,7 +256,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                     cols.append(c)
         return cols
 
-    def _healthy(self, features, conditions, reference) -> np.ndarray:
+    def _healthy(self, features, conditions, reference, X) -> np.ndarray:
         """The healthy reference of every record, in the representation's space (log for ``"log"``)."""
         ref = self._check_reference(reference)
         if conditions is None:
@@ -256,11 +264,13 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         if len(conditions) != len(features):
             raise InputError(f"conditions have {len(conditions)} rows for {len(features)} records")
         ref_features = self.extractor_.transform(ref.records, conditions=ref.conditions)
-        columns = self._match_columns(conditions, ref.conditions)
+        record_conditions = self._with_measured_speed(conditions, X)
+        ref_conditions = self._with_measured_speed(ref.conditions, ref.records)
+        columns = self._match_columns(record_conditions, ref_conditions)
         return _reference_means(
             ref_features,
-            ref.conditions.reset_index(drop=True),
-            conditions.reset_index(drop=True),
+            ref_conditions.reset_index(drop=True),
+            record_conditions.reset_index(drop=True),
             columns,
             space=_log if self.representation == "log" else (lambda v: v),
             tolerance=float(self.reference_tolerance),

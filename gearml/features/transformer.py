@@ -269,6 +269,15 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             gearbox.check_speed(speeds * 60.0)
         return speeds
 
+    def measured_speeds_rpm(self, X) -> np.ndarray | None:
+        """Input-shaft speed (rpm) of every record from the tachometer channel (fitted extractor), None
+        without one: what lets a record's measured speed stand for its condition."""
+        check_is_fitted(self, "feature_names_out_")
+        if self.tachometer_channel is None:
+            return None
+        X = np.asarray(X, dtype=np.float64)
+        return 60.0 * self._speeds_hz(self._split(X), None, self._gearbox_object(), _fingerprints(X))
+
     # -- sklearn API -----------------------------------------------------------------------------
     def fit(self, X, y=None, conditions=None):
         """Check the parameters, learn the layout, the band plan, the NA4*/NB4* baselines and the

@@ -193,7 +193,13 @@ class ExperimentTracker:
         exported = exported_model(result, model)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            info = log_model(exported, name="model", input_example=result.input_example)
+            # MLflow checks an input example by predicting it: only a model that needs nothing but records
+            example = (
+                result.input_example
+                if exported.baseline == "none" and not exported.condition_inputs
+                else None
+            )
+            info = log_model(exported, name="model", input_example=example)
         return info.model_uri
 
     # -- champion --------------------------------------------------------------------------------

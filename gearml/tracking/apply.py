@@ -1,0 +1,253 @@
+"""Apply an exported classifier to new recordings: read, map channels, cut into records, predict.
+
+:func:`assess_recordings` reads every recording (:func:`gearml.datasets.read_recording`), takes the
+model's channels from it **by name**, or by position only with an explicit ``channel_map`` (or when the
+model's channels are unnamed, ``ch0, ch1, ...``), cuts it into records of the model's record length
+(:func:`gearml.datasets.segment_channels`) and classifies every record with the model loaded once.
+The operating condition of the recordings (``speed_rpm``, ``load_nm``, ``load_percent``,
+``load_class``) goes with every record as the model's ``conditions``; in baseline mode the healthy
+``baseline`` recordings of the same machine are read the same way and passed as the ``reference``.
+Returns an :class:`Assessment` (``to_dataframe()``, ``summary()``, ``to_records()``, ``plot()``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gearml.errors import InputError
+
+#: Condition columns a user may give for the recordings (units in the names).
+CONDITION_FIELDS = ("speed_rpm", "load_nm", "load_percent", "load_class")
+
+
+@dataclass
+class Assessment:
+    """Per-record predictions of several recordings: ``table`` has ``file``, ``record``, ``start_s``,
+    ``label``, ``damage_level`` and ``proba_<label>`` columns; ``channel_notes`` says per file how its
+    channels were mapped to the model's."""
+
+    class_names: list[str]
+    table: pd.DataFrame
+    channel_notes: dict[str, str] = field(default_factory=dict)
+    model_uri: str = ""
+
+    def to_dataframe(self) -> pd.DataFrame:
+        return self.table.copy()
+
+    def to_records(self) -> list[dict]:
+        """One object per record (the ``--json`` lines): file, record, start_s, label, level, probability."""
+        return [
+            {
+                "file": str(row["file"]),
+                "record": int(row["record"]),
+                "start_s": float(row["start_s"]),
+                "label": str(row["label"]),
+                "damage_level": int(row["damage_level"]),
+                "probabilities": {c: float(row[f"proba_{c}"]) for c in self.class_names},
+            }
+            for _, row in self.table.iterrows()
+        ]
+
+    def summary(self) -> pd.DataFrame:
+        """One row per recording: records, majority label, mean probability of every class."""
+        rows = []
+        for file, part in self.table.groupby("file", sort=False):
+            row = {"file": file, "records": len(part), "majority_label": str(part["label"].mode().iloc[0])}
+            row.update({f"mean_p_{c}": float(part[f"proba_{c}"].mean()) for c in self.class_names})
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def plot(self, ax=None):
+        """Predicted damage level along every recording (one line per file)."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 3)) if ax is None else (ax.figure, ax)
+        for file, part in self.table.groupby("file", sort=False):
+            ax.plot(part["start_s"], part["damage_level"], "o-", ms=3, label=Path(str(file)).name)
+        ax.set_yticks(range(len(self.class_names)), self.class_names)
+        ax.set_xlabel("record start (s)")
+        ax.set_ylabel("predicted damage level")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        return fig
+
+
+def recording_files(sources: Sequence[str | os.PathLike]) -> list[Path]:
+    """The files of ``sources``: files, folders (every supported recording in them) or globs, in order."""
+    from gearml.datasets.importing import find_recordings
+
+    files: list[Path] = []
+    for source in sources:
+        files.extend(find_recordings(source))
+    if not files:
+        raise FileNotFoundError("no recordings given")
+    return list(dict.fromkeys(files))
+
+
+def parse_channel_map(text: str | None) -> dict[str, str | int] | None:
+    """``"model_channel=column,..."`` (a column name or a 0-based index) -> dict; None for None."""
+    if text is None:
+        return None
+    out: dict[str, str | int] = {}
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        name, sep, column = item.partition("=")
+        if not sep or not name.strip() or not column.strip():
+            raise InputError(f"--channel-map: {item!r} is not model_channel=column")
+        column = column.strip()
+        out[name.strip()] = int(column) if column.isdigit() else column
+    if not out:
+        raise InputError("--channel-map is empty")
+    return out
+
+
+def _unnamed(channels: Sequence[str]) -> bool:
+    return list(channels) == [f"ch{i}" for i in range(len(channels))]
+
+
+def map_channels(
+    signals: Mapping[str, np.ndarray], expected: Sequence[str], source: str, channel_map=None
+) -> tuple[dict[str, np.ndarray], str]:
+    """The model's channels from a recording's ``signals`` and a note on how they were found: by name;
+    by an explicit ``channel_map`` (model channel -> column name or index); or by position when the model's
+    channels are unnamed. Anything else is an ``InputError`` naming both channel lists."""
+    names = list(signals)
+    if channel_map is not None:
+        unknown = sorted(set(channel_map) - set(expected))
+        missing = [c for c in expected if c not in channel_map]
+        if unknown or missing:
+            raise InputError(
+                f"--channel-map must name every model channel {list(expected)} once; "
+                f"unknown {unknown}, missing {missing}"
+            )
+        out = {}
+        for channel in expected:
+            column = channel_map[channel]
+            if isinstance(column, int):
+                if not 0 <= column < len(names):
+                    raise InputError(
+                        f"{source}: --channel-map {channel}={column}: column index out of range {names}"
+                    )
+                column = names[column]
+            if column not in signals:
+                raise InputError(f"{source}: --channel-map {channel}={column}: no such column in {names}")
+            out[channel] = signals[column]
+        pairs = ", ".join(f"{c}<-{channel_map[c]}" for c in expected)
+        return out, f"channels mapped by --channel-map ({pairs})"
+    if all(c in signals for c in expected):
+        return {c: signals[c] for c in expected}, "channels matched by name"
+    if _unnamed(expected) and len(names) == len(expected):
+        return dict(zip(expected, (signals[n] for n in names), strict=True)), (
+            f"the model's channels are unnamed: taken by position ({', '.join(names)})"
+        )
+    raise InputError(
+        f"{source}: the recording has channels {names}, the model expects {list(expected)} by name; "
+        "rename the columns or give --channel-map model_channel=column,..."
+    )
+
+
+def condition_table(n: int, recording_id: str, conditions: Mapping[str, object] | None) -> pd.DataFrame:
+    """The ``conditions`` rows of ``n`` records of one recording (unknown values NaN / "")."""
+    conditions = dict(conditions or {})
+    unknown = sorted(set(conditions) - set(CONDITION_FIELDS))
+    if unknown:
+        raise InputError(f"conditions: unknown {unknown}; allowed: {list(CONDITION_FIELDS)}")
+    table = {"recording_id": [recording_id] * n}
+    for name in CONDITION_FIELDS:
+        value = conditions.get(name)
+        if name == "load_class":
+            table[name] = [str(value) if value is not None else ""] * n
+            continue
+        value = math.nan if value is None else float(value)
+        if not (math.isnan(value) or (math.isfinite(value) and value >= 0)):
+            raise InputError(f"{name} must be a finite number >= 0, got {value!r}")
+        table[name] = np.full(n, value)
+    return pd.DataFrame(table)
+
+
+def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, conditions=None):
+    """Records (n, n_channels * record_length), their start times (s), conditions and the channel note
+    of one recording for ``model`` (an :class:`gearml.tracking.export.AssessmentModel`)."""
+    from gearml.datasets import read_recording, segment_channels
+
+    fs = model.fs_hz if fs_hz is None else float(fs_hz)
+    model.check_fs(fs)  # before reading: a wrong rate is an error, not a prediction
+    recording = read_recording(path, fs_hz=fs)
+    chosen, note = map_channels(recording.signals, model.channel_names, str(path), channel_map)
+    cut, starts = segment_channels(chosen, model.record_length, overlap=overlap, name=str(path))
+    records = np.concatenate([cut[c] for c in model.channel_names], axis=1)
+    table = condition_table(len(records), recording.recording_id, conditions)
+    return records, starts / recording.fs_hz, table, note
+
+
+def assess_recordings(
+    paths: Sequence[str | os.PathLike],
+    model,
+    *,
+    fs_hz: float | None = None,
+    overlap: float = 0.0,
+    conditions: Mapping[str, object] | None = None,
+    baseline: Sequence[str | os.PathLike] | None = None,
+    channel_map: Mapping[str, str | int] | None = None,
+) -> Assessment:
+    """Classify every record of every recording in ``paths`` (files, folders, globs) with ``model``.
+
+    ``conditions``: the operating condition of the recordings (:data:`CONDITION_FIELDS`), the same for
+    all; ``baseline``: healthy recordings of the same machine (baseline-mode models need them), read
+    with the same channels and conditions. See the module docstring.
+    """
+    from gearml.features.conditioned import ReferenceRecords
+
+    files = recording_files(paths)
+    reference = None
+    if model.baseline != "none":
+        if not baseline:
+            raise InputError(
+                "the model compares every record with healthy baseline recordings of the same machine: "
+                "give them with --baseline HEALTHY_RECORDINGS"
+            )
+        parts = [
+            read_records(
+                p, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions
+            )
+            for p in recording_files(baseline)
+        ]
+        reference = ReferenceRecords(
+            np.concatenate([r for r, *_ in parts]), pd.concat([t for _, _, t, _ in parts], ignore_index=True)
+        )
+    elif baseline:
+        raise InputError("--baseline: the model does not use a baseline (it was trained without one)")
+    blocks, starts, tables, notes = [], [], [], {}
+    for path in files:
+        records, start_s, table, note = read_records(
+            path, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions
+        )
+        blocks.append(records)
+        starts.append(start_s)
+        tables.append(table.assign(file=str(path)))
+        notes[str(path)] = note
+    records = np.concatenate(blocks)
+    table = pd.concat(tables, ignore_index=True)
+    predicted = model.predict(
+        records, conditions=table.drop(columns="file"), reference=reference, fs_hz=fs_hz
+    )
+    out = pd.concat(
+        [
+            pd.DataFrame(
+                {
+                    "file": table["file"],
+                    "record": np.concatenate([np.arange(len(b)) for b in blocks]),
+                    "start_s": np.concatenate(starts),
+                }
+            ),
+            predicted.reset_index(drop=True),
+        ],
+        axis=1,
+    )
+    return Assessment(class_names=list(model.class_names), table=out, channel_notes=notes)
