@@ -159,9 +159,8 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         if self.baseline == "change":
             self.n_reference_records_ = len(self._check_reference(reference).records)
             if self.representation == "per_torque2":
-                excess = self._excess(
-                    self.extractor_.transform(X, conditions=conditions), conditions, reference
-                )
+                features = self.extractor_.transform(X, conditions=conditions)
+                excess = self._excess(features, conditions, reference, X)
                 healthy = np.ones(len(X), dtype=bool) if y is None else np.asarray(y) == np.min(y)
                 scale = np.median(np.abs(excess[healthy]), axis=0)
                 self.slog_scale_ = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)

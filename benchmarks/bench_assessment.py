@@ -1,0 +1,332 @@
+"""Damage assessment at operating conditions the training data did not hold (issue 9), side by side.
+
+For every data set and scheme of the issue's target table, in one run:
+
+- the method: the ``assessment`` and ``assessment_baseline`` models of the shipped experiments (order-band
+  powers, representation and classifier chosen inside every training fold), no-baseline and baseline mode;
+- the baseline: today's models on the paper's 11 indicators (LDA, RBF-SVM, random forest, k-NN, KFDA;
+  the best of them per fold is reported, in the same mode: raw indicators, or their change percentage
+  against the same healthy reference);
+- beside every held-out fold, the within-condition ceiling: the same model trained and tested at that
+  condition only, grouped by recording (simulation only: the real sets hold one recording per class and
+  condition, so no grouped split exists inside one condition).
+
+Every choice is made inside the training folds (gearml.learning.evaluation); reference records (the first
+half of every healthy recording) are never fitted or scored.
+
+    python benchmarks/bench_assessment.py [--only sim|spectraquest|phm09] [--no-train-time]
+
+prints the table and writes benchmarks/results/assessment.json (``{"rows": [...]}``, one row per data,
+scheme, mode, model and fold, plus the aggregate rows the targets are stated on). ``--no-train-time``
+skips the last row (``python -m gearml.train`` from scratch in a temporary folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results" / "assessment.json"
+PAPER_MODELS = ("lda", "svm", "random_forest", "knn", "kfda")
+LOADED = ("load=200", "load=600", "load=1000")
+
+
+def _dataset(config, datasets_dir):
+    from gearml.learning.experiment import provide_dataset
+
+    return provide_dataset(config, datasets_dir=datasets_dir, progress=False)
+
+
+def _specs(config, labels):
+    found = {m.label: m for m in config.models}
+    missing = [label for label in labels if label not in found]
+    if missing:
+        raise SystemExit(f"{config.source}: models {missing} not in the experiment")
+    return [found[label] for label in labels]
+
+
+def _paper_specs(mode: str):
+    from gearml.learning.experiment import ModelSpec
+
+    features = {
+        "set": "paper",
+        "representation": "linear",
+        "baseline": "change" if mode == "baseline" else "none",
+    }
+    return [
+        ModelSpec(name=name, run_name=f"paper_{name}", ranking={}, features=features) for name in PAPER_MODELS
+    ]
+
+
+def _evaluate(config, spec, dataset, channels, scheme, metadata, rows=None):
+    """EvaluationResult of one model on one scheme (rows: a subset of the records, for ceilings)."""
+    from gearml.learning.evaluation import evaluate, reference_mask, scheme_splits
+    from gearml.learning.experiment import build_pipeline, inner_scheme
+
+    meta = metadata if rows is None else metadata.iloc[rows].reset_index(drop=True)
+    X = dataset.records(list(channels))
+    if rows is not None:
+        X = X[rows]
+    y = meta["damage_level"].to_numpy()
+    pipeline = build_pipeline(
+        config, spec, dataset.fs_hz, channels, getattr(dataset, "tachometer_channel", None)
+    )
+    if spec.tune is not None and spec.inner == "auto":
+        pipeline.set_params(tune__inner=inner_scheme(spec, scheme))
+    fspec = config.model_features(spec)
+    mask = reference_mask(meta, config.evaluation.reference_fraction) if fspec.baseline != "none" else None
+    splits = scheme_splits(scheme, meta, cv_folds=4, seed=config.seed)
+    levels = sorted(np.unique(metadata["damage_level"]).tolist())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return evaluate(pipeline, X, y, splits, scheme=scheme, conditions=meta, reference=mask, levels=levels)
+
+
+def _recall_10_30(result, class_names) -> float:
+    picks = [i for i, c in enumerate(class_names) if c in ("crack_10", "crack_20", "crack_30")]
+    if not picks:
+        return float("nan")
+    cm = result.confusion
+    return float(np.trace(cm[np.ix_(picks, picks)]) / cm[picks].sum()) if cm[picks].sum() else float("nan")
+
+
+def _fold_recall_10_30(fold, class_names) -> float:
+    picks = [i for i, c in enumerate(class_names) if c in ("crack_10", "crack_20", "crack_30")]
+    cm = fold.confusion
+    total = cm[picks].sum() if picks else 0
+    return float(np.trace(cm[np.ix_(picks, picks)]) / total) if total else float("nan")
+
+
+def run_data(name, config_path, labels, scheme_targets, channels=None, ceiling=False, datasets_dir=None):
+    """Rows for one data set: every scheme, both modes, the method and the best paper-indicator model."""
+    from gearml.learning.evaluation import scheme_condition
+    from gearml.learning.experiment import load_experiment
+
+    config = load_experiment(config_path)
+    if channels is not None:
+        config = replace(config, dataset=replace(config.dataset, channels=tuple(channels)))
+    dataset = _dataset(config, datasets_dir)
+    tach = getattr(dataset, "tachometer_channel", None)
+    chosen = tuple(config.dataset.channels or [c for c in dataset.channels if c != tach])
+    channels_all = chosen + ((tach,) if tach and tach not in chosen else ())
+    metadata = dataset.metadata.reset_index(drop=True)
+    names = metadata.drop_duplicates("damage_level").sort_values("damage_level")["label"].astype(str).tolist()
+    rows = []
+    for spec in _specs(config, labels):
+        mode = "baseline" if config.model_features(spec).baseline != "none" else "no_baseline"
+        for scheme in scheme_targets:
+            start = time.perf_counter()
+            method = _evaluate(config, spec, dataset, channels_all, scheme, metadata)
+            paper = [
+                _evaluate(config, p, dataset, channels_all, scheme, metadata) for p in _paper_specs(mode)
+            ]
+            column = None
+            if ceiling:
+                from gearml.datasets.metadata import condition_column
+
+                column = condition_column(metadata, scheme_condition(scheme))
+            for i, fold in enumerate(method.folds):
+                best_paper = max(p.folds[i].accuracy for p in paper)
+                ceil = np.nan
+                if column is not None:
+                    value = fold.name.split("=", 1)[1]
+                    inside = np.flatnonzero(
+                        metadata[column].map(lambda v: f"{v:g}" if isinstance(v, float) else str(v)) == value
+                    )
+                    ceil = _evaluate(
+                        config, spec, dataset, channels_all, "grouped_cv", metadata, rows=inside
+                    ).mean_accuracy
+                rows.append(
+                    {
+                        "data": name,
+                        "scheme": scheme,
+                        "mode": mode,
+                        "model": spec.label,
+                        "fold": fold.name,
+                        "accuracy": fold.accuracy,
+                        "mae_levels": fold.mae_levels,
+                        "recall_10_30": _fold_recall_10_30(fold, names),
+                        "baseline_accuracy": best_paper,
+                        "ceiling": ceil,
+                        "target": None,
+                        "met": None,
+                        "seconds": None,
+                    }
+                )
+            seconds = time.perf_counter() - start
+            target = scheme_targets[scheme].get(mode)
+            aggregates = [("all folds", [f.name for f in method.folds])]
+            if name == "simulation":
+                aggregates = [("loaded folds", list(LOADED)), ("0 N·m fold", ["load=0"])]
+            for label, folds in aggregates:
+                pick = [f for f in method.folds if f.name in folds]
+                acc = float(np.mean([f.accuracy for f in pick]))
+                mae = float(np.mean([f.mae_levels for f in pick]))
+                rec = float(np.nanmean([_fold_recall_10_30(f, names) for f in pick]))
+                base = float(
+                    np.mean(
+                        [
+                            max(p.folds[i].accuracy for p in paper)
+                            for i, f in enumerate(method.folds)
+                            if f.name in folds
+                        ]
+                    )
+                )
+                ceilings = [
+                    r["ceiling"]
+                    for r in rows
+                    if r["data"] == name
+                    and r["scheme"] == scheme
+                    and r["mode"] == mode
+                    and r["fold"] in folds
+                ]
+                goal = target if label != "0 N·m fold" else None
+                met = None
+                if goal is not None:
+                    met = (
+                        acc >= goal["accuracy"]
+                        and mae <= goal.get("mae_levels", np.inf)
+                        and ("recall_10_30" not in goal or rec >= goal["recall_10_30"])
+                    )
+                rows.append(
+                    {
+                        "data": name,
+                        "scheme": scheme,
+                        "mode": mode,
+                        "model": spec.label,
+                        "fold": label,
+                        "accuracy": acc,
+                        "mae_levels": mae,
+                        "recall_10_30": rec,
+                        "baseline_accuracy": base,
+                        "ceiling": float(np.nanmean(ceilings))
+                        if ceilings and np.isfinite(ceilings).any()
+                        else np.nan,
+                        "target": goal,
+                        "met": met,
+                        "seconds": seconds,
+                    }
+                )
+            print(
+                f"{name} {scheme} {mode} {spec.label}: {[round(f.accuracy, 3) for f in method.folds]} "
+                f"({seconds:.0f} s)",
+                flush=True,
+            )
+    return rows
+
+
+def train_time() -> dict:
+    """``python -m gearml.train`` (the README's first command) in an empty folder, generation included."""
+    with tempfile.TemporaryDirectory(prefix="gearml-train-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k != "MLFLOW_TRACKING_URI"}
+        start = time.perf_counter()
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "gearml.train",
+                "--no-progress",
+                "--datasets-dir",
+                str(Path(tmp) / "datasets"),
+            ],
+            cwd=tmp,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"python -m gearml.train failed: {done.stderr.strip()[-2000:]}")
+    return {
+        "data": "simulation",
+        "scheme": "python -m gearml.train, fresh folder",
+        "mode": "both",
+        "model": "default experiment",
+        "fold": "wall time",
+        "accuracy": None,
+        "mae_levels": None,
+        "recall_10_30": None,
+        "baseline_accuracy": None,
+        "ceiling": None,
+        "target": {"seconds": 180.0},
+        "met": seconds <= 180.0,
+        "seconds": seconds,
+    }
+
+
+DATA = {
+    "simulation": dict(
+        config_path=REPO / "experiments" / "default.toml",
+        labels=("assessment", "assessment_baseline"),
+        scheme_targets={
+            "leave_one_load_out": {
+                "no_baseline": {"accuracy": 0.90},
+                "baseline": {"accuracy": 0.95, "mae_levels": 0.1, "recall_10_30": 0.9},
+            }
+        },
+        ceiling=True,
+    ),
+    "spectraquest_a4": dict(
+        config_path=REPO / "experiments" / "spectraquest.toml",
+        labels=("assessment", "assessment_baseline"),
+        scheme_targets={
+            "leave_one_load_out": {"no_baseline": {"accuracy": 0.95}, "baseline": {"accuracy": 0.95}}
+        },
+        channels=("a4",),
+    ),
+    "phm09": dict(
+        config_path=REPO / "experiments" / "phm09.toml",
+        labels=("assessment", "assessment_baseline"),
+        scheme_targets={
+            "leave_one_speed_out": {"no_baseline": {"accuracy": 0.98}, "baseline": {"accuracy": 0.98}},
+            "leave_one_load_out": {"no_baseline": {"accuracy": 0.90}, "baseline": {"accuracy": 0.90}},
+        },
+    ),
+}
+
+
+def _print(frame: pd.DataFrame) -> None:
+    shown = frame.drop(columns=["target"]).copy()
+    with pd.option_context("display.width", 220, "display.max_columns", 20, "display.max_rows", 500):
+        print(shown.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=sorted(DATA), action="append", default=None)
+    parser.add_argument("--no-train-time", action="store_true")
+    parser.add_argument("--datasets-dir", default=None, help="folder of the datasets (default ./datasets)")
+    args = parser.parse_args(argv)
+    rows = []
+    for name in args.only or list(DATA):
+        rows += run_data(name, datasets_dir=args.datasets_dir, **DATA[name])
+    if not args.no_train_time and not args.only:
+        rows.append(train_time())
+    frame = pd.DataFrame(rows)
+    _print(frame)
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    clean = json.loads(frame.to_json(orient="records"))
+    RESULTS.write_text(
+        json.dumps(
+            {"benchmark": __doc__.splitlines()[0], "cpu_count": os.cpu_count(), "rows": clean}, indent=1
+        )
+        + "\n"
+    )
+    print(f"wrote {RESULTS}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
