@@ -174,7 +174,8 @@ def run_data(name, config_path, labels, scheme_targets, channels=None, ceiling=F
                 pick = [f for f in method.folds if f.name in folds]
                 acc = float(np.mean([f.accuracy for f in pick]))
                 mae = float(np.mean([f.mae_levels for f in pick]))
-                rec = float(np.nanmean([_fold_recall_10_30(f, names) for f in pick]))
+                recalls = [r for r in (_fold_recall_10_30(f, names) for f in pick) if np.isfinite(r)]
+                rec = float(np.mean(recalls)) if recalls else float("nan")
                 base = float(
                     np.mean(
                         [
