@@ -32,9 +32,9 @@ def read_file(path: str | os.PathLike) -> dict[str, Any]:
         else:
             data = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot parse config ({exc})") from exc
+        raise InputError(f"{path}: invalid TOML ({exc})") from exc
     except Exception as exc:  # yaml.YAMLError
-        raise InputError(f"{path}: cannot parse config ({type(exc).__name__}: {exc})") from exc
+        raise InputError(f"{path}: invalid YAML ({type(exc).__name__}: {exc})") from exc
     if not isinstance(data, dict):
         raise InputError(f"{path}: a config file holds a table of keys, got {type(data).__name__}")
     return data

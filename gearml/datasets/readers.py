@@ -132,7 +132,7 @@ def read_recording(
     fs = _resolve_fs(path, given_fs, file_fs)
     if channel_names is not None:
         signals = _name_channels(path, signals, channel_names, named)
-    signals = _select_channels(path, signals, channels)
+    signals = select_channels(path, signals, channels)
     if tachometer_channel is not None and tachometer_channel not in signals:
         raise InputError(
             f"{path}: tachometer_channel {tachometer_channel!r} is not among the channels {list(signals)}"
@@ -200,9 +200,9 @@ def _name_channels(
     return dict(zip(names, signals.values(), strict=True))
 
 
-def _select_channels(
-    path: Path, signals: dict[str, np.ndarray], channels: Sequence[str | int] | None
-) -> dict:
+def select_channels(path, signals: dict[str, np.ndarray], channels: Sequence[str | int] | None) -> dict:
+    """The ``channels`` (names or 0-based indices, in that order) of a recording's ``signals``;
+    ``InputError`` naming the file for an unknown name or an index out of range. None: all."""
     if channels is None:
         return signals
     if isinstance(channels, (str, int)):

@@ -210,13 +210,9 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         if isinstance(g, dict):
             table = dict(g)
         else:
-            import tomllib
-            from pathlib import Path
+            from gearml.configfile import read_file
 
-            path = Path(g)
-            if not path.is_file():
-                raise FileNotFoundError(f"gearbox file {str(path)!r} does not exist")
-            table = tomllib.loads(path.read_text())
+            table = read_file(g)
         gearbox_from_dict(table, str(g) if not isinstance(g, dict) else "gearbox")  # checked now
         return table
 

@@ -33,10 +33,8 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -615,15 +613,9 @@ def gearbox_from_dict(data: dict, source: str = "gearbox") -> Gearbox:
 
 def load_gearbox(path) -> Gearbox:
     """Read a gearbox TOML file (format: ``docs/signals.md``; examples in ``experiments/gearboxes/``)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"gearbox file {str(path)!r} does not exist")
-    with path.open("rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{path}: invalid TOML: {exc}") from None
-    return gearbox_from_dict(data, str(path))
+    from gearml.configfile import read_file
+
+    return gearbox_from_dict(read_file(path), str(path))
 
 
 def paper_gearbox(design=None, speed_min_rpm: float = 100.0, speed_max_rpm: float = 3000.0) -> Gearbox:

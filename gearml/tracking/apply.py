@@ -117,6 +117,8 @@ def map_channels(
     """The model's channels from a recording's ``signals`` and a note on how they were found: by name;
     by an explicit ``channel_map`` (model channel -> column name or index); or by position when the model's
     channels are unnamed. Anything else is an ``InputError`` naming both channel lists."""
+    from gearml.datasets.readers import select_channels
+
     names = list(signals)
     if channel_map is not None:
         unknown = sorted(set(channel_map) - set(expected))
@@ -126,18 +128,8 @@ def map_channels(
                 f"--channel-map must name every model channel {list(expected)} once; "
                 f"unknown {unknown}, missing {missing}"
             )
-        out = {}
-        for channel in expected:
-            column = channel_map[channel]
-            if isinstance(column, int):
-                if not 0 <= column < len(names):
-                    raise InputError(
-                        f"{source}: --channel-map {channel}={column}: column index out of range {names}"
-                    )
-                column = names[column]
-            if column not in signals:
-                raise InputError(f"{source}: --channel-map {channel}={column}: no such column in {names}")
-            out[channel] = signals[column]
+        columns = select_channels(source, dict(signals), [channel_map[c] for c in expected])
+        out = dict(zip(expected, columns.values(), strict=True))
         pairs = ", ".join(f"{c}<-{channel_map[c]}" for c in expected)
         return out, f"channels mapped by --channel-map ({pairs})"
     if all(c in signals for c in expected):
