@@ -297,12 +297,13 @@ def main(argv: list[str] | None = None) -> int:
 
     baseline = None
     if not args.no_baseline:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         base = simulate_reference(
             gs, condition, options, method="LSODA", rtol=args.baseline_rtol, rhs=python_rhs
         )
         baseline = {
             "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0,
             "rhs_evaluations": base.stats["rhs_evaluations"],
             "jacobian_evaluations": base.stats["jacobian_evaluations"],
             "time_per_rhs_evaluation_s": base.stats["time_per_rhs_evaluation_s"],

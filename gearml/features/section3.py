@@ -176,7 +176,9 @@ def paper_section3_sweep(
         noise_color=noise_color, duration_s=duration_s,
     )  # fmt: skip
     # a derived cache like ``datasets.ensure``: regenerated when the config or the generator changed
-    report = run_generation(config, datasets_dir=datasets_dir, workers=workers, progress=progress, overwrite=True)
+    report = run_generation(
+        config, datasets_dir=datasets_dir, workers=workers, progress=progress, overwrite=True
+    )
     frame = feature_frame(report.dataset, config.recording.channels, features="paper")
     return CrackSweep(
         frame,

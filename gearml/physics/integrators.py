@@ -61,8 +61,8 @@ def integrate_fixed_step(
     n_sensor = models[0].sensor_xy.shape[0]
     dt = 1.0 / (fs_hz * substeps)
     packed = pack_batch(models, kins)
-    q0 = np.ascontiguousarray(np.stack(q0s, axis=-1), dtype=np.float64)
-    v0 = np.ascontiguousarray(np.stack(v0s, axis=-1), dtype=np.float64)
+    q0 = np.ascontiguousarray(np.stack(q0s, axis=-1), dtype=np.float64).ravel()  # flat, batch index last
+    v0 = np.ascontiguousarray(np.stack(v0s, axis=-1), dtype=np.float64).ravel()
     limit = np.asarray(limits_m if limits_m is not None else [1e-2] * n_batch, dtype=np.float64)
     shape = (n_batch, n_out, n) if store_dofs else (n_batch, 0, n)
     out_q, out_v, out_a = np.zeros(shape), np.zeros(shape), np.zeros(shape)

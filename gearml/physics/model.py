@@ -180,7 +180,9 @@ BATCH_FIELDS = (
     "sensor_cos",  # (S,)
     "sensor_sin",  # (S,)
 )
-"""Order of the arrays in the tuple the kernels take (:func:`pack_batch`); B = recordings in the batch."""
+"""Order of the arrays in the tuple the kernels take (:func:`pack_batch`); B = recordings in the batch.
+Arrays with a batch index are stored flat (C order, the batch index last: element ``(r, b)`` at
+``r * B + b``) so the kernels index them with one unsigned offset; indices are unsigned (uint64)."""
 
 
 def pack_batch(models: list[CompiledModel], kins: list[KinematicParameters]) -> tuple:
@@ -213,8 +215,8 @@ def pack_batch(models: list[CompiledModel], kins: list[KinematicParameters]) -> 
     np.add.at(indptr, rows + 1, 1)
     indptr = np.cumsum(indptr)
 
-    def stack(values):
-        return np.ascontiguousarray(np.stack(values, axis=-1), dtype=np.float64)
+    def stack(values, dtype=np.float64):
+        return np.ascontiguousarray(np.stack(values, axis=-1), dtype=dtype).ravel()
 
     tables = []
     start = np.zeros((n_mesh, len(models)), np.uint64)
@@ -240,9 +242,9 @@ def pack_batch(models: list[CompiledModel], kins: list[KinematicParameters]) -> 
         np.ascontiguousarray(first.g_idx, dtype=np.uint64),
         stack([m.g_val for m in models]),
         np.ascontiguousarray(np.concatenate(tables), dtype=np.float64),
-        start,
-        tab_n,
-        inv_period,
+        start.ravel(),
+        tab_n.ravel(),
+        inv_period.ravel(),
         stack([np.asarray(k.mesh_rate_hz, dtype=np.float64) for k in kins]),
         stack([m.mesh_offset for m in models]),
         stack([m.mesh_mu for m in models]),
