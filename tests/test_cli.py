@@ -45,7 +45,7 @@ def test_usage_errors_exit_2(capsys):
         (
             PermissionError(13, "Permission denied", "/x/y"),
             1,
-            "gearml stiffness: error: /x/y: [Errno 13] Permission denied",
+            "gearml stiffness: error: [Errno 13] Permission denied: '/x/y'",
         ),
         (ValueError("bad value"), 1, "gearml stiffness: error: bad value"),
     ],
