@@ -104,6 +104,8 @@ def run_record(result, model, tracked) -> dict:
 def print_summary(result, tracked, file=None) -> None:
     import pandas as pd
 
+    from gearml.tracking.runs import ui_link
+
     file = file or sys.stdout
     frame = result.to_dataframe()
     frame.insert(1, "run_id", [tracked.run_of(m).run_id for m in frame["model"]])
@@ -115,7 +117,9 @@ def print_summary(result, tracked, file=None) -> None:
         f"\nchampion: {champion.label} (run {tracked.champion.run_id}), {result.primary} accuracy "
         f"{accuracy:.3f}; "
         f"registered as models:/{tracked.registered_model}@champion (version {tracked.registered_version})\n"
-        f"experiment {result.config.name!r} in {tracked.tracking_uri}; {result.seconds:.0f} s",
+        f"experiment {result.config.name!r} in {tracked.tracking_uri}; {result.seconds:.0f} s\n"
+        f"compare the runs: mlflow ui --backend-store-uri {tracked.tracking_uri}\n"
+        f"  then open {ui_link(tracked)}",
         file=file,
     )
 

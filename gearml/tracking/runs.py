@@ -22,8 +22,12 @@ import numpy as np
 import pandas as pd
 
 CHAMPION_ALIAS = "champion"
-#: MLflow 3 opens experiments in its GenAI view unless this tag says they hold model training runs.
+#: The experiment holds model-training runs. (MLflow 3.18's UI still opens on its GenAI view until the
+#: user switches to "Model training", or a link carries ``?workflowType=machine_learning``: :func:`ui_link`.)
 EXPERIMENT_KIND_TAG = ("mlflow.experimentKind", "custom_model_development")
+#: A saved view of the runs table (MLflow UI "Views"): sorted by the primary scheme's accuracy, that
+#: accuracy and its MAE in levels as columns. The tag format is the UI's own (MLflow 3.18).
+SAVED_VIEW_KEY = "gearml-primary"
 
 
 @dataclass
@@ -81,6 +85,7 @@ class ExperimentTracker:
         self.client = MlflowClient(tracking_uri=self.store.uri, registry_uri=self.store.uri)
         self.client.set_experiment_tag(self.experiment_id, *EXPERIMENT_KIND_TAG)
         self.tracked = TrackedExperiment(self.store.uri, experiment_name, self.experiment_id)
+        self._view_saved = False
         self._dataset_input = None
 
     # -- one run per model ---------------------------------------------------------------------------
@@ -102,6 +107,15 @@ class ExperimentTracker:
                 warnings.simplefilter("ignore")  # MLflow's hints about integer columns and local sources
                 mlflow.log_input(self._dataset(result), context="training")
             metrics = model.metrics()
+            # the headline metrics first: the UI lists a run's metrics, and preselects the compare plot's,
+            # in logging order
+            headline = [
+                f"{s}_{m}"
+                for s in dict.fromkeys((result.primary, *model.evaluations))
+                for m in ("accuracy", "mae_levels")
+            ]
+            first = {k: float(metrics[k]) for k in headline if k in metrics and np.isfinite(metrics[k])}
+            mlflow.log_metrics(first)
             for scheme, evaluation in model.evaluations.items():
                 for step, fold in enumerate(evaluation.folds):
                     mlflow.log_metric(f"{scheme}_fold_accuracy", fold.accuracy, step=step)
@@ -139,10 +153,38 @@ class ExperimentTracker:
             if model.tuned:
                 mlflow.log_params(flat_params("tune.best.", model.tuned["best_params"]))
             model_uri = self._log_exported(result, model)
-            mlflow.log_metrics({k: float(v) for k, v in metrics.items() if np.isfinite(v)})
+            mlflow.log_metrics({k: float(v) for k, v in metrics.items() if k not in first and np.isfinite(v)})
         tracked = TrackedRun(model.label, run.info.run_id, model_uri, metrics)
+        if not self._view_saved:
+            self._save_view(result.primary)
         self.tracked.runs.append(tracked)
         return tracked
+
+    def _save_view(self, primary: str) -> None:
+        """The saved runs-table view of :data:`SAVED_VIEW_KEY` (best effort: an unknown UI format only
+        means the view does not show)."""
+        import time
+
+        now = int(time.time() * 1000)
+        state = {
+            "orderByKey": f"metrics.`{primary}_accuracy`",
+            "orderByAsc": False,
+            "selectedColumns": [
+                f"metrics.`{primary}_accuracy`",
+                f"metrics.`{primary}_mae_levels`",
+                "attributes.`Models`",
+            ],
+        }
+        view = {
+            "name": f"gearml: {primary} accuracy",
+            "createdAt": now,
+            "updatedAt": now,
+            "state": json.dumps(state),
+        }
+        self.client.set_experiment_tag(
+            self.experiment_id, f"mlflow.sharedViewState.{SAVED_VIEW_KEY}", json.dumps(view)
+        )
+        self._view_saved = True
 
     def _params(self, result, model) -> dict[str, Any]:
         config = result.config
@@ -162,7 +204,7 @@ class ExperimentTracker:
             "primary_scheme": config.primary,
             "seed": config.seed,
             "mode": model.mode,
-            "model": model.spec.name,
+            "model": _model_name(model),
             **flat_params("features.", model.features.as_table()),
             **flat_params("ranking.", config.ranking_of(model.spec) or {"method": "none"}),
             **flat_params("model.", model.spec.params),
@@ -220,6 +262,21 @@ class ExperimentTracker:
         self.tracked.registered_model = result.config.registered_model
         self.tracked.registered_version = str(version.version)
         return self.tracked
+
+
+def _model_name(model) -> str:
+    """The model's registry name, or ``a|b|...`` when the classifier itself is chosen inside the folds."""
+    choices = (model.spec.tune or {}).get("clf") if isinstance(model.spec.tune, dict) else None
+    return "|".join(map(str, choices)) if choices else model.spec.name
+
+
+def ui_link(tracked: TrackedExperiment, port: int = 5000) -> str:
+    """The MLflow UI address of the experiment's runs table in the "Model training" view and the saved
+    view (sorted by the primary accuracy)."""
+    return (
+        f"http://127.0.0.1:{port}/#/experiments/{tracked.experiment_id}/runs"
+        f"?workflowType=machine_learning&viewStateShareKey={SAVED_VIEW_KEY}"
+    )
 
 
 def _features_step(pipeline):
