@@ -60,6 +60,9 @@ def _message(exc: BaseException) -> str:
 def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
     """Parse ``argv`` for command ``name`` and run it, with the error handling of the module docstring."""
     prog = prog or f"gearml {name}"
+    # MLflow's INFO notices ("Creating initial MLflow database tables", "Validating input example ...")
+    # are nothing a user can act on; its warnings and errors stay
+    os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
     module = importlib.import_module(f"gearml.commands.{name}")
     parser = argparse.ArgumentParser(prog=prog, description=COMMANDS[name])
     module.configure_parser(parser)

@@ -41,12 +41,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import logging
-
     from gearml.learning.experiment import load_experiment, with_gearbox
     from gearml.tracking.runs import train
 
-    logging.getLogger("mlflow").setLevel(logging.ERROR)  # notices a user cannot act on
     config = load_experiment(args.config)
     if args.gearbox is not None:
         config = with_gearbox(config, args.gearbox)
