@@ -73,7 +73,7 @@ def test_mesh_rows_vanish_for_rigid_motions():
 def test_paper_static_load_sharing_and_torque_balance():
     gs = paper_gearset(0.0)
     load = 600.0
-    forces = dict(zip((m.name for m in gs.meshes), gs.static_mesh_forces(load), strict=True))
+    forces = dict(zip((m.name for m in gs.meshes), gs.static_mesh_forces(load_nm=load), strict=True))
     assert all(f > 0 for f in forces.values())  # every loaded flank in contact
     r_s2 = gs.body("sun2").radius_m
     r_s1 = gs.body("sun1").radius_m

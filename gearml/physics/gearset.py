@@ -420,22 +420,22 @@ class GearSet:
         g = self.mesh_rows()
         return c_sup + (g.T * (mu * k_mesh)) @ g
 
-    def load_vector(self, load_torque_nm: float) -> np.ndarray:
-        """Constant generalised force (N): load torque (plus drag) on the load body's ``u`` and the
-        planet pin errors' support preload."""
+    def load_vector(self, load_nm: float) -> np.ndarray:
+        """Constant generalised force (N): the load torque ``load_nm`` (N·m, plus drag) on the load
+        body's ``u`` and the planet pin errors' support preload."""
         f = self.support_rest_force()
         if self.load_body is None:
             return f
         body = self.body(self.load_body)
         f[self.dof(body.name, "u")] = (
-            self.load_direction * (load_torque_nm + self.drag_torque_nm) / body.radius_m
+            self.load_direction * (load_nm + self.drag_torque_nm) / body.radius_m
         )
         return f
 
-    def static_deflection(self, load_torque_nm: float) -> np.ndarray:
-        """Static displacement (m) at mean mesh stiffness under the load torque (linear)."""
+    def static_deflection(self, load_nm: float) -> np.ndarray:
+        """Static displacement (m) at mean mesh stiffness under the load torque ``load_nm`` (N·m; linear)."""
         k = self.stiffness_matrix()
-        f = self.load_vector(load_torque_nm)
+        f = self.load_vector(load_nm)
         try:
             return np.linalg.solve(k, f)
         except np.linalg.LinAlgError as exc:
@@ -444,15 +444,15 @@ class GearSet:
                 "held by a support); add a torsional support to the input body"
             ) from exc
 
-    def static_mesh_forces(self, load_torque_nm: float) -> np.ndarray:
+    def static_mesh_forces(self, load_nm: float) -> np.ndarray:
         """Static mesh forces (N, positive = loaded flank in contact) at mean stiffness."""
-        return self.mean_mesh_stiffness() * (self.mesh_rows() @ self.static_deflection(load_torque_nm))
+        return self.mean_mesh_stiffness() * (self.mesh_rows() @ self.static_deflection(load_nm))
 
-    def with_loaded_flanks(self, load_torque_nm: float = 1000.0) -> GearSet:
+    def with_loaded_flanks(self, load_nm: float = 1000.0) -> GearSet:
         """Copy with every mesh's ``flank`` chosen so that the load compresses it (δ > 0)."""
         gs = self
         for _ in range(4):
-            forces = gs.static_mesh_forces(load_torque_nm)
+            forces = gs.static_mesh_forces(load_nm)
             flip = forces < 0.0
             if not np.any(flip):
                 return gs
