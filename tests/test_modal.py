@@ -1,4 +1,5 @@
-"""Modal analysis against Lin & Parker (1999) (physics.md section 4) and the `gearml modal` command."""
+"""Modal analysis against Lin & Parker (1999) (physics.md section 4), the golden modal tables
+(tests/golden/modal.json: ``python tests/golden/regenerate.py --only modal``) and `gearml modal`."""
 
 from __future__ import annotations
 
@@ -12,12 +13,49 @@ from gearml.physics.gearset import load_gearset
 from gearml.physics.modal import modal_analysis
 from gearml.physics.presets import lin_parker_1999, paper_gearset
 from tests.conftest import REPO_ROOT
+from tests.golden import regenerate as golden
 
 # Lin & Parker (1999), 3 planets (Hz), as published (physics.md section 4): one decimal
 LP_ROTATIONAL = [0.0, 1475.7, 1930.3, 2658.3, 7462.8, 11775.3]
 LP_TRANSLATIONAL = [743.2, 1102.4, 1896.0, 2276.4, 6986.3, 9647.9]
 LP_ATOL_HZ = 0.1  # README / docs/dynamics.md: every published frequency within 0.1 Hz
 LP_RTOL = 5e-3  # the issue's acceptance (0.5 %), implied by the 0.1 Hz above 20 Hz
+# Golden tables: symmetric eigenproblems of <= 39 DOF (LAPACK), the same bits run to run; other BLAS
+# builds move the roots by ~1e-12 relative. 1e-6 is 10x tighter than the rel_tol 1e-5 that merges
+# repeated roots (a change of multiplicity is caught exactly, separately); the rigid-body root is 0 Hz.
+GOLDEN_RTOL, GOLDEN_ATOL_HZ = 1e-6, 1e-6
+GOLDEN_TABLES = tuple(golden.load("modal")["tables"])
+
+
+@pytest.fixture(scope="module")
+def modal_tables():
+    return golden.modal_tables()
+
+
+def test_golden_modal_file_holds_every_table(modal_tables):
+    assert sorted(GOLDEN_TABLES) == sorted(modal_tables), golden.mismatch(
+        "modal", "the list of gear sets", f"computed {sorted(modal_tables)}, golden {sorted(GOLDEN_TABLES)}"
+    )
+
+
+@pytest.mark.parametrize("name", GOLDEN_TABLES)
+def test_modal_table_matches_the_golden_file(modal_tables, name):
+    expected = golden.load("modal")["tables"][name]
+    actual = modal_tables[name]
+    structure = [(r["kind"], r["multiplicity"]) for r in actual]
+    expected_structure = [(r["kind"], r["multiplicity"]) for r in expected]
+    assert structure == expected_structure, golden.mismatch(
+        "modal", f"{name}: (kind, multiplicity) of the distinct roots", f"{structure} vs {expected_structure}"
+    )
+    golden.assert_close(
+        "modal",
+        f"{name}: natural frequencies (Hz)",
+        [r["frequency_hz"] for r in actual],
+        [r["frequency_hz"] for r in expected],
+        [f"root {i} ({r['kind']})" for i, r in enumerate(expected)],
+        rtol=GOLDEN_RTOL,
+        atol=GOLDEN_ATOL_HZ,
+    )
 
 
 def test_lin_parker_three_planets_matches_published_frequencies():

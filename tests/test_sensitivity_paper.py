@@ -1,16 +1,20 @@
-"""The paper's Section 3 conclusions, checked from computed numbers on a simulated crack sweep.
+"""The paper's Section 3 conclusions: the rules on constructed tables, the simulated sweep against the
+golden Section 3 table.
 
 Sweep: ``gearml.features.section3.paper_section3_sweep()``, the dataset of
-``experiments/datasets/section3.toml`` (generated and cached by ``gearml.datasets.generation``):
-``paper_gearset(crack_level)`` for crack levels 0-70 % in steps of 10 %, 700 rpm and 600 N·m (middle of
-the paper's load range), 2 s at 5120 Hz, two runs per level (differing in where the cracked tooth
-starts), channel ``sun2_torsional_accel`` (the sun-2 rotational acceleration: in our model the in-phase
-planets cancel the fixed-frame sun translations of a healthy set, and only the rotational channel shows
-the paper's healthy mesh impulses every 1/182 s), no added noise (the paper's simulated responses are
-noise-free). Change fractions (Eq. 7) of the feature means per level against the healthy level.
+``experiments/datasets/section3.toml`` (``paper_gearset(crack_level)`` for crack levels 0-70 % in steps
+of 10 %, 700 rpm and 600 N·m, 2 s at 5120 Hz, two runs per level differing in where the cracked tooth
+starts, channel ``sun2_torsional_accel``, no added noise). It is simulated afresh into a temporary
+folder (16 recordings, about 10 s; bit-identical per seed), so the numbers are today's simulator's,
+never those of a ``datasets/section3`` generated before a code change.
 
-Operationalisation of each conclusion (fixed before looking at the numbers; the constants live in
-``gearml.features.sensitivity`` so that ``section3_conclusions`` applies the same rules elsewhere):
+Its change table, healthy means and the verdicts of ``section3_conclusions`` are compared with
+``tests/golden/section3.json`` (regenerate with ``python tests/golden/regenerate.py --only section3``
+after a deliberate change, and review the diff). Which conclusions the simulator reproduces, and why
+not the others, is read there (``conclusions[].detail``) and in docs/features.md.
+
+Operationalisation of each conclusion (constants of ``gearml.features.section3``, fixed before looking
+at the numbers); ``test_section3_conclusions_*`` check each rule on tables built to pass or fail it:
 
 - "the shape indicator hardly responds": |change| < 10 % at every level;
 - "RMS and σ change less than 30 % at 70 %": |change| of both at 70 % < 30 %;
@@ -22,8 +26,7 @@ Operationalisation of each conclusion (fixed before looking at the numbers; the 
 - "the impulse indicator is the most sensitive for 0-30 %": of the 11 indicators, impulse has the
   largest |mean change| over 10, 20 and 30 %.
 
-A conclusion the simulator does not reproduce is ``xfail(strict=True)`` with the measured numbers.
-``pytest -s tests/test_sensitivity_paper.py`` prints the tables (16 simulations on first use, then cached).
+``pytest -s tests/test_sensitivity_paper.py`` prints the tables.
 """
 
 from __future__ import annotations
@@ -33,22 +36,32 @@ import pandas as pd
 import pytest
 
 from gearml.features.section3 import (
-    EARLY_LEVELS,
     RMS_STD_MAX_CHANGE_AT_70,
+    SECTION3_CHANNEL,
+    SECTION3_LEVELS,
+    SECTION3_LOAD_NM,
+    SECTION3_SPEED_RPM,
     SHAPE_MAX_CHANGE,
     SHARP_MIN_RISE,
-    SHARP_RATIO,
     STEADY_TOLERANCE,
     paper_section3_sweep,
     section3_conclusions,
 )
+from tests.golden import regenerate as golden
+
+# The sweep is bit-identical per seed (same machine: regenerating it gives the same bits, and the golden
+# file stores each float's shortest round-trip repr). Another CPU or numba/LLVM build may contract
+# operations differently (FMA): relative differences ~1e-13 in the signals, so ~1e-11 percentage points
+# (pp) in a change. Tolerances: 1e-7 pp + 1e-9 relative on the changes, 1e-9 relative on the healthy
+# means and the conclusions' deciding numbers; the smallest change the conclusions look at is 0.1 pp.
+CHANGE_ATOL_PP, GOLDEN_RTOL = 1e-7, 1e-9
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def sweep():
-    sweep = paper_section3_sweep()
+def sweep(tmp_path_factory):
+    sweep = golden.fresh_section3_sweep(tmp_path_factory.mktemp("datasets"), workers=1)
     means = sweep.result.changes.pivot_table(index="crack_level", columns="feature", values="mean")
     print("\nfeature means:\n", means.rename(columns=lambda c: c.split("__", 1)[1]).to_string())
     print("\nchange (%):\n", (100 * sweep.change).round(2).to_string())
@@ -57,140 +70,154 @@ def sweep():
 
 
 @pytest.fixture(scope="module")
-def change(sweep):
-    c = sweep.change
-    return c.set_axis(np.round(c.index.to_numpy(dtype=float), 6))
-
-
-# Measured on the sweep of experiments/datasets/section3.toml (seed 0; docs/features.md).
-XFAIL_SKEWNESS = (
-    "simulator: skewness change -5.4 % at 50 %, -19.7 % at 60 %, -134.8 % at 70 %: the skewness itself "
-    "rises sharply from 50 % (-0.284 healthy, -0.269 at 50 %, +0.099 at 70 %), but the healthy value is "
-    "negative, so Eq. 7 turns the rise into a falling change percentage"
-)
-XFAIL_IMPULSE_EARLY = (
-    "simulator: at 10-30 % crack every indicator changes < 3.6 %; |mean change| impulse 1.61 % "
-    "(rank 5/11), largest mean_frequency 1.88 % (the spectral centroid responds first)"
-)
-XFAIL_STEADY = (
-    "simulator: crest/clearance/impulse change +0.0, +1.4, -0.1, +3.6, +7.6, +6.4, +14.7, +132 % (impulse "
-    "+0.0, +1.4, -0.1, +3.5, +7.5, +6.2, +15.1, +154 %): they rise overall but step down by 1.4-1.7 pp at 20 "
-    "and 50 %; below 50 % the two runs' mesh phases move them by about as much as the crack does (with the "
-    "phases of seeds 1 and 2 the same solver gives steps >= -0.2 pp)"
-)
+def expected():
+    return golden.load("section3")
 
 
 def test_sweep_is_the_documented_one(sweep):
-    """The sweep is the paper condition: 8 levels x 2 runs, 600 N·m, 700 rpm, noise-free, 11 indicators,
-    with the generator's metadata."""
+    """The paper condition (700 rpm) at the module's load and channel: 8 levels x 2 runs, noise-free,
+    no speed scatter, the runs of a level differing in their mesh phase, 11 indicators."""
     frame = sweep.frame
-    assert sorted(frame["crack_level"].unique()) == pytest.approx(np.arange(8) / 10)
-    assert frame.groupby("crack_level").size().eq(2).all()
-    assert (frame["load_nm"] == 600.0).all() and (frame["speed_rpm"] == 700.0).all()
-    assert np.isinf(frame["snr_db"]).all() and (frame["source"] == "simulation").all()
+    assert sweep.channels == (SECTION3_CHANNEL,)
+    assert sorted(frame["crack_level"].unique()) == pytest.approx(SECTION3_LEVELS)
     assert frame.groupby("crack_level")["run"].apply(lambda r: sorted(r) == [0, 1]).all()
-    assert sweep.dataset.manifest["config"]["scatter"]["tolerance_fraction"] == 0.0
-    assert sweep.change.shape == (8, 11)
-    assert np.isfinite(sweep.change.to_numpy()).all()
+    assert (frame["load_nm"] == SECTION3_LOAD_NM).all() and (frame["speed_rpm"] == 700.0).all()
+    assert SECTION3_SPEED_RPM == 700.0  # the paper's drive speed
+    assert (frame["speed_actual_rpm"] == frame["speed_rpm"]).all()  # no speed scatter
+    assert np.isinf(frame["snr_db"]).all() and (frame["source"] == "simulation").all()
+    x = sweep.dataset.signals(SECTION3_CHANNEL)
+    meta = sweep.dataset.metadata
+    for level, rows in meta.groupby("crack_level").groups.items():
+        a, b = x[rows[0]], x[rows[1]]
+        assert not np.array_equal(a, b), f"runs of crack level {level} are the same signal"
+        assert abs(a.std() / b.std() - 1) < 0.02  # same condition, other mesh phase: same level
+    assert sweep.change.shape == (8, 11) and np.isfinite(sweep.change.to_numpy()).all()
 
 
-def test_shape_indicator_hardly_responds(change):
-    shape = change["shape"].abs()
-    assert shape.max() < SHAPE_MAX_CHANGE, f"shape changes {np.round(100 * shape.to_numpy(), 1)} %"
-
-
-def test_rms_and_std_change_less_than_30_percent_at_70(change):
-    for f in ("rms", "std"):
-        assert abs(change.loc[0.7, f]) < RMS_STD_MAX_CHANGE_AT_70, (
-            f"{f} changes {100 * change.loc[0.7, f]:.1f} % at 70 %"
+def test_section3_table_matches_the_golden_file(sweep, expected):
+    change = sweep.change
+    levels = [round(float(v), 6) for v in change.index]
+    assert levels == expected["crack_levels"], golden.mismatch(
+        "section3", "crack levels", f"{levels} vs golden {expected['crack_levels']}"
+    )
+    assert list(change.columns) == list(expected["change_percent"]), golden.mismatch(
+        "section3", "indicators", f"{list(change.columns)}"
+    )
+    actual = golden.section3_golden(sweep)
+    for key in ("channel", "load_nm", "speed_rpm", "snr_db", "runs_per_level", "n_records"):
+        assert actual["sweep"][key] == expected["sweep"][key], golden.mismatch(
+            "section3", f"sweep {key}", f"{actual['sweep'][key]!r} vs golden {expected['sweep'][key]!r}"
         )
-
-
-@pytest.mark.parametrize(
-    "feature",
-    [
-        pytest.param(f, marks=pytest.mark.xfail(strict=True, reason=XFAIL_STEADY))
-        for f in ("crest", "clearance", "impulse")
-    ],
-)
-def test_crest_clearance_impulse_rise_steadily(change, feature):
-    y = change[feature].to_numpy()
-    assert (np.diff(y) >= -STEADY_TOLERANCE).all(), f"{feature} steps down: {np.round(100 * y, 2)} %"
-    assert y[-1] > 0, f"{feature} changes {100 * y[-1]:.1f} % at 70 %"
-
-
-@pytest.mark.parametrize(
-    "feature",
-    ["kurtosis", pytest.param("skewness", marks=pytest.mark.xfail(strict=True, reason=XFAIL_SKEWNESS))],
-)
-def test_kurtosis_and_skewness_rise_sharply_from_50_percent(change, feature):
-    y = change[feature]
-    early_step = (y[0.5] - y[0.0]) / 5
-    late_step = (y[0.7] - y[0.5]) / 2
-    assert late_step >= SHARP_RATIO * abs(early_step), (
-        f"{feature}: mean step 0-50 % {100 * early_step:+.1f} pp, 50-70 % {100 * late_step:+.1f} pp"
+    features = list(expected["change_percent"])
+    golden.assert_close(
+        "section3",
+        "change (%) per crack level and indicator",
+        [actual["change_percent"][f] for f in features],
+        [expected["change_percent"][f] for f in features],
+        [f"{f} at {100 * c:.0f} %" for f in features for c in levels],
+        rtol=GOLDEN_RTOL,
+        atol=CHANGE_ATOL_PP,
     )
-    assert y[0.7] - y[0.5] >= SHARP_MIN_RISE, f"{feature}: {100 * y[0.5]:.1f} % -> {100 * y[0.7]:.1f} %"
-
-
-@pytest.mark.xfail(strict=True, reason=XFAIL_IMPULSE_EARLY)
-def test_impulse_is_the_most_sensitive_for_0_to_30_percent(change):
-    early = change.loc[list(EARLY_LEVELS)].mean().abs()
-    assert early.idxmax() == "impulse", (
-        f"largest |mean change| at 10-30 %: {early.idxmax()} ({100 * early.max():.2f} %), "
-        f"impulse {100 * early['impulse']:.2f} %"
+    golden.assert_close(
+        "section3",
+        "healthy mean per indicator",
+        [actual["healthy_mean"][f] for f in features],
+        [expected["healthy_mean"][f] for f in features],
+        features,
+        rtol=GOLDEN_RTOL,
     )
 
 
-def test_section3_conclusions_gives_the_verdicts_of_these_tests(change):
-    """The helper behind the condition matrix in docs/features.md applies the same rules."""
-    verdict = section3_conclusions(change)["holds"]
-    expected = {
-        "shape": True,
-        "rms_std": True,
-        "crest": False,
-        "clearance": False,
-        "impulse": False,
-        "kurtosis": True,
-        "skewness": False,
-        "impulse_early": False,
-    }
-    assert verdict.to_dict() == expected
+def test_section3_verdicts_match_the_golden_file(sweep, expected):
+    verdicts = sweep.conclusions()
+    names = [r["conclusion"] for r in expected["conclusions"]]
+    assert list(verdicts.index) == names, golden.mismatch(
+        "section3", "conclusions", f"{list(verdicts.index)} vs golden {names}"
+    )
+    for row in expected["conclusions"]:
+        got = verdicts.loc[row["conclusion"]]
+        assert bool(got["holds"]) == row["holds"], golden.mismatch(
+            "section3",
+            f"verdict of {row['conclusion']!r}",
+            f"holds={bool(got['holds'])} ({got['detail']}), golden holds={row['holds']} ({row['detail']})",
+        )
+    values = [float(verdicts.loc[n, "value"]) for n in names]
+    golden_values = [np.inf if r["value"] is None else r["value"] for r in expected["conclusions"]]
+    golden.assert_close(
+        "section3", "conclusions' deciding numbers", values, golden_values, names, rtol=GOLDEN_RTOL
+    )
+
+
+# ------------------------------------------------------------------------ the rules on constructed tables
+LV = np.arange(8) / 10
+SHARP = np.where(LV > 0.5, 4 * (LV - 0.5), 0.0)  # flat to 50 %, +80 % at 70 %
 
 
 def _table(**columns) -> pd.DataFrame:
-    levels = np.arange(8) / 10
     names = (
         "rms std skewness kurtosis crest clearance shape impulse mean_frequency rms_frequency std_frequency"
     ).split()
     data = {n: columns.get(n, np.zeros(8)) for n in names}
-    return pd.DataFrame(data, index=pd.Index(levels, name="crack_level"))
+    return pd.DataFrame(data, index=pd.Index(LV, name="crack_level"))
+
+
+def _good() -> pd.DataFrame:
+    """A table made to satisfy every conclusion."""
+    return _table(
+        rms=0.2 * LV, std=0.2 * LV, crest=LV, clearance=LV, impulse=2 * LV, kurtosis=SHARP, skewness=SHARP
+    )
+
+
+def _verdict(**override) -> pd.Series:
+    table = _good()
+    for column, values in override.items():
+        table[column] = values
+    return section3_conclusions(table)["holds"]
 
 
 def test_section3_conclusions_on_constructed_tables():
-    """A table made to satisfy every conclusion passes; breaking one flips exactly that verdict."""
-    lv = np.arange(8) / 10
-    sharp = np.where(lv > 0.5, 4 * (lv - 0.5), 0.0)  # flat to 50 %, +80 % at 70 %
-    good = _table(
-        rms=0.2 * lv, std=0.2 * lv, crest=lv, clearance=lv, impulse=2 * lv, kurtosis=sharp, skewness=sharp
-    )
-    assert section3_conclusions(good)["holds"].all()
+    """The good table passes; breaking one conclusion flips exactly that verdict."""
+    assert _verdict().all()
+    steady_drop = np.where(LV == 0.3, 0.0, LV)  # drops 20 pp at 30 %, then rises again
     cases = {
-        "shape": {"shape": 0.3 * lv},  # 21 % at 70 %
-        "rms_std": {"rms": 0.5 * lv},  # 35 % at 70 %
-        "crest": {"crest": np.where(lv == 0.3, 0.0, lv)},  # drops 30 pp at 40 %
-        "skewness": {"skewness": 0.3 * lv},  # linear: no sharp onset
-        "impulse_early": {"mean_frequency": 3 * lv},  # overtakes impulse at 10-30 %
+        "shape": {"shape": 0.3 * LV},  # 21 % at 70 %
+        "rms_std": {"std": 0.5 * LV},  # σ 35 % at 70 % (RMS within)
+        "crest": {"crest": steady_drop},
+        "clearance": {"clearance": steady_drop},
+        "impulse": {"impulse": -2 * LV},  # falls steadily: negative at 70 %
+        "kurtosis": {"kurtosis": 0.3 * LV},  # linear: no sharp onset
+        "skewness": {"skewness": 0.3 * LV},
+        "impulse_early": {"mean_frequency": 3 * LV},  # overtakes impulse at 10-30 %
     }
     for name, override in cases.items():
-        bad = good.copy()
-        for col, values in override.items():
-            bad[col] = values
-        verdict = section3_conclusions(bad)["holds"]
+        verdict = _verdict(**override)
         assert not verdict[name], name
         assert verdict.drop(name).all(), (name, verdict.to_dict())
     with pytest.raises(ValueError, match="crack levels"):
-        section3_conclusions(good.drop(index=0.5))
+        section3_conclusions(_good().drop(index=0.5))
+
+
+def test_section3_conclusions_limits():
+    """Each rule decides at its constant: just inside passes, just outside fails."""
+    eps = 1e-6
+    shape_peak = np.where(LV == 0.4, 1.0, 0.0)
+    assert _verdict(shape=(SHAPE_MAX_CHANGE - eps) * shape_peak)["shape"]
+    assert not _verdict(shape=-(SHAPE_MAX_CHANGE + eps) * shape_peak)["shape"]  # |change| counts
+    at_70 = np.where(LV == 0.7, 1.0, 0.0)
+    assert _verdict(rms=-(RMS_STD_MAX_CHANGE_AT_70 - eps) * at_70)["rms_std"]
+    assert not _verdict(rms=(RMS_STD_MAX_CHANGE_AT_70 + eps) * at_70)["rms_std"]
+    dip = np.where(LV == 0.4, -1.0, 0.0)  # flat at +10 %, one step down at 40 %, then back up
+    assert _verdict(crest=0.1 + (STEADY_TOLERANCE - eps) * dip)["crest"]
+    assert not _verdict(crest=0.1 + (STEADY_TOLERANCE + eps) * dip)["crest"]
+    assert not _verdict(impulse=np.zeros(8))["impulse"]  # flat: not a rise (change at 70 % must be > 0)
+    # sharp rise: 3 x the early step is enough, but the rise 50 -> 70 % must also reach 10 pp
+    early = 0.02 * np.minimum(LV, 0.5) / 0.5  # +2 pp over 0-50 %: mean step 0.4 pp per 10 %
+    enough = early + np.where(LV > 0.5, (SHARP_MIN_RISE + eps) * (LV - 0.5) / 0.2, 0.0)
+    assert _verdict(kurtosis=enough)["kurtosis"]
+    small = early + np.where(LV > 0.5, (SHARP_MIN_RISE - 1e-3) * (LV - 0.5) / 0.2, 0.0)
+    assert not _verdict(kurtosis=small)["kurtosis"]  # 12 x the early step, but only 9.9 pp
+    steep_early = 0.5 * np.minimum(LV, 0.5) / 0.5  # +50 pp over 0-50 %: 10 pp per 10 %
+    assert not _verdict(kurtosis=steep_early + enough - early)["kurtosis"]  # late step not 3 x early
 
 
 def test_paper_section3_sweep_rejects_bad_input():

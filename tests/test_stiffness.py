@@ -1,9 +1,10 @@
-"""Potential-energy mesh stiffness against closed forms and the paper's published values.
+"""Potential-energy mesh stiffness against closed forms, the paper's published values and the golden file.
 
 Closed forms: Hertz k_h = pi E L / (4 (1 - nu^2)); Tian's (2004) alpha-integrals of the bending,
 shear and axial energies of an involute tooth clamped on its base circle; the root-to-base-circle
 segment's polynomial integrals (written with every r_b factor explicit). Published: the paper's
 healthy and cracked mean sun2-planet stiffness (acceptance: 2 % healthy, 6 % cracked, decreasing).
+Regression: tests/golden/stiffness.json (``python tests/golden/regenerate.py --only stiffness``).
 """
 
 from __future__ import annotations
@@ -16,12 +17,7 @@ import pytest
 from scipy.integrate import quad
 
 from gearml.physics.geometry import GearPair, SpurGear
-from gearml.physics.paper_design import (
-    PAPER_CRACK_LEVELS,
-    PAPER_MEAN_STIFFNESS_N_PER_M,
-    paper_design,
-    paper_mesh_tables,
-)
+from gearml.physics.paper_design import PAPER_CRACK_LEVELS, paper_design, paper_mesh_tables
 from gearml.physics.stiffness import (
     MeshStiffnessTable,
     StiffnessOptions,
@@ -32,13 +28,12 @@ from gearml.physics.stiffness import (
     pair_stiffness,
     tooth_compliance,
 )
+from tests.golden import regenerate as golden
 
 GEAR = SpurGear(30, 3e-3, 0.02)
-
-# The paper's mean sun2-planet mesh stiffness (N/m) at crack levels 0, 10, ..., 70 % (its Sect. 2;
-# physics.md section 1), written out here so the module's constants are checked against them.
-PAPER_LEVELS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
-PAPER_STIFFNESS = (1.783e9, 1.672e9, 1.564e9, 1.463e9, 1.351e9, 1.234e9, 1.119e9, 0.9889e9)
+# quadrature of fixed nodes and tolerances: the same bits run to run; 1e-9 leaves room for another
+# libm/BLAS, and is far below any change of the model (the crack levels differ by >= 0.8 %)
+GOLDEN_RTOL = 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -243,21 +238,33 @@ def test_crack_monotone_and_continuous_across_centre_line(design):
     np.testing.assert_allclose(below, above, rtol=1e-3)
 
 
-def test_paper_acceptance(design):
+def test_paper_stiffness_within_2_percent_healthy_6_percent_cracked_and_decreasing(design):
     table = design.comparison(PAPER_CRACK_LEVELS)
-    errors = table["relative_error"].to_numpy()
-    assert abs(errors[0]) < 0.02
-    assert np.all(np.abs(errors[1:]) < 0.06)
-    assert np.all(np.diff(table["mean_stiffness"].to_numpy()) < 0)
-    assert tuple(PAPER_CRACK_LEVELS) == PAPER_LEVELS
-    assert PAPER_MEAN_STIFFNESS_N_PER_M == dict(zip(PAPER_LEVELS, PAPER_STIFFNESS, strict=True))
-    np.testing.assert_array_equal(table["crack_level"], PAPER_LEVELS)
-    np.testing.assert_array_equal(table["paper"], PAPER_STIFFNESS)
-    np.testing.assert_allclose(
-        table["relative_error"],
-        table["mean_stiffness"].to_numpy() / np.array(PAPER_STIFFNESS) - 1,
-        rtol=1e-12,
+    model, paper = table["mean_stiffness"].to_numpy(), table["paper"].to_numpy()
+    errors = model / paper - 1
+    assert abs(errors[0]) < 0.02, f"healthy: {model[0]:.4e} N/m vs the paper's {paper[0]:.4e}"
+    assert np.all(np.abs(errors[1:]) < 0.06), f"relative errors {np.round(100 * errors, 2)} %"
+    assert np.all(np.diff(model) < 0)  # a longer crack always softens the mesh
+    np.testing.assert_allclose(table["relative_error"], errors, rtol=1e-12)
+
+
+def test_paper_table_matches_the_golden_file(design):
+    expected = golden.load("stiffness")["rows"]
+    actual = golden.stiffness_golden()["rows"]
+    levels = [r["crack_level"] for r in expected]
+    assert [r["crack_level"] for r in actual] == levels, golden.mismatch(
+        "stiffness", "crack levels", f"{[r['crack_level'] for r in actual]} vs golden {levels}"
     )
+    labels = [f"{100 * c:.0f} %" for c in levels]
+    for column, rtol in (("mean_stiffness_n_per_m", GOLDEN_RTOL), ("paper_n_per_m", 0.0)):
+        golden.assert_close(
+            "stiffness",
+            column,
+            [r[column] for r in actual],
+            [r[column] for r in expected],
+            labels,
+            rtol=rtol,
+        )
 
 
 def test_driver_reverses_the_contact_path(design):
@@ -330,14 +337,13 @@ def test_bad_crack_input(design):
         mesh_stiffness(pair, [0.5], ToothCrack(6e-3, section_rule="tip_line"))
 
 
-def test_cli_json_and_figure(tmp_path, capsys):
+def test_cli_json_and_figure(design, tmp_path, capsys):
     from gearml.cli import main
 
     assert main(["stiffness", "--json", "--out", str(tmp_path), "--points-per-cycle", "32"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert [r["crack_level"] for r in rows] == list(PAPER_LEVELS)
     assert set(rows[0]) == {"crack_level", "mean_stiffness", "paper"}
-    assert [r["paper"] for r in rows] == list(PAPER_STIFFNESS)
-    errors = [r["mean_stiffness"] / p - 1 for r, p in zip(rows, PAPER_STIFFNESS, strict=True)]
-    assert abs(errors[0]) < 0.02 and max(abs(e) for e in errors[1:]) < 0.06
+    # the command prints the library's table, every number as it is (JSON keeps the float's bits)
+    table = design.comparison(PAPER_CRACK_LEVELS)
+    assert rows == table[["crack_level", "mean_stiffness", "paper"]].to_dict("records")
     assert (tmp_path / "stiffness_vs_sun_angle.png").stat().st_size > 10_000
