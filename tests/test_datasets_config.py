@@ -2,28 +2,36 @@
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
 
 from gearml.datasets.config import GenerationConfig, config_from_dict, load_config
 from gearml.datasets.generation import crack_label, default_config_path, work_units
+from gearml.physics.paper_design import PAPER_CRACK_LEVELS, paper_design
 from gearml.signals.noise import add_noise, coloured_noise
 
 
-def test_default_config_is_the_papers_grid():
+def test_default_config_sweeps_the_papers_crack_levels_in_a_full_grid_for_grouped_cv():
     cfg = load_config(default_config_path("default"))
-    assert cfg.name == "default"
-    assert cfg.grid.crack_levels == pytest.approx((0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7))
-    assert cfg.grid.loads_nm == (0.0, 200.0, 600.0, 1000.0)
-    assert cfg.recording.fs_hz == 5120.0
+    g = cfg.grid
+    # the paper's crack levels at the paper's drive speed (published values, not a copy of the file)
+    assert g.crack_levels == pytest.approx(PAPER_CRACK_LEVELS)
+    assert g.speeds_rpm == (paper_design().speed_rpm,)
+    # the full grid, each point `repeats` times as runs 0..repeats-1, labelled from its crack level
     units = work_units(cfg)
-    assert len(units) == 8 * 4 * cfg.grid.repeats
-    assert {u.label for u in units} == {f"crack_{p:02d}" for p in range(0, 80, 10)}
-    assert sorted({(u.label, u.damage_level) for u in units})[-1] == ("crack_70", 7)
-    # several recordings per (crack, load), and several records per recording for grouped CV
-    assert cfg.grid.repeats >= 2 and cfg.recording.duration_s // cfg.recording.record_duration_s >= 2
+    point = lambda u: (u.crack_level, u.load_nm, u.speed_rpm, u.snr_db, u.noise_color)  # noqa: E731
+    grid = itertools.product(g.crack_levels, g.loads_nm, g.speeds_rpm, g.snr_db, g.noise_colors)
+    assert Counter(point(u) for u in units) == dict.fromkeys(grid, g.repeats)
+    assert len({(point(u), u.run) for u in units}) == len(units)  # each point's runs are distinct ...
+    assert {u.run for u in units} == set(range(g.repeats))  # ... and numbered 0..repeats-1
+    assert all(u.label == crack_label(u.crack_level) for u in units)
+    assert all(u.damage_level == sorted(g.crack_levels).index(u.crack_level) for u in units)
+    # grouped CV: several recordings per (crack, load) and several records per recording
+    assert g.repeats >= 2 and cfg.recording.duration_s // cfg.recording.record_duration_s >= 2
 
 
 def test_work_units_order_and_ids():

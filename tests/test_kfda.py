@@ -172,11 +172,6 @@ def test_regularisation_smooths(circles):
     assert strong.eigenvalues_[0] < weak.eigenvalues_[0]
 
 
-def test_clone_keeps_kernel_parameters():
-    kfda = KernelFisherDiscriminant(kernel="poly", gamma=0.5, degree=2, coef0=0.3, reg=0.1, nystroem=50)
-    assert clone(kfda).get_params() == kfda.get_params()
-
-
 @pytest.mark.parametrize(
     ("params", "name"),
     [

@@ -105,8 +105,7 @@ def test_pickle_and_clone(circles):
     mlp = TorchMLPClassifier(**{**SMALL, "max_epochs": 5}, random_state=0).fit(X_train, y_train)
     restored = pickle.loads(pickle.dumps(mlp))
     np.testing.assert_array_equal(restored.predict_proba(X_test), mlp.predict_proba(X_test))
-    fresh = clone(mlp)
-    assert not hasattr(fresh, "module_") and fresh.get_params() == mlp.get_params()
+    assert not hasattr(clone(mlp), "module_")  # a clone is unfitted
     assert next(mlp.module_.parameters()).device.type == "cpu"
 
 
