@@ -34,7 +34,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gearbox", default=None, help="gearbox file (replaces [features] gearbox)")
     parser.add_argument("--models", nargs="+", default=None, help="train only these models (run names)")
     parser.add_argument(
-        "--workers", type=int, default=None, help="processes generating a dataset (default: all cores)"
+        "--workers",
+        type=int,
+        default=None,
+        help="processes generating the dataset (default: all cores) and training models (default: 2)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--json", action="store_true", help="print one JSON object per run on stdout")

@@ -63,7 +63,7 @@ def _svm(random_state):
 
 
 def _random_forest(random_state):
-    return [("clf", RandomForestClassifier(n_estimators=300, n_jobs=-1, random_state=random_state))]
+    return [("clf", RandomForestClassifier(n_estimators=300, n_jobs=1, random_state=random_state))]
 
 
 def _knn(random_state):

@@ -709,52 +709,112 @@ def run_experiment(
         frame = feature_frame(dataset, channels, config.features.set, **extra)
         result.sensitivity = sensitivity_analysis(frame, level_column="damage_level")
     result.feature_table = frame
-    snr = metadata["snr_db"].to_numpy(dtype=float)
-    varied_snr = np.unique(snr[np.isfinite(snr)]).size > 1
-    for spec in specs:
+    job = _ModelJob(config, Path(dataset.path), float(dataset.fs_hz), record_channels, tachometer, splits)
+    n_processes = _model_processes(workers, len(specs))
+    if n_processes <= 1:
+        data = (X, metadata)
+        for spec in specs:
+            with tqdm(total=job.n_fits, desc=spec.label, unit="fit", disable=not progress, leave=True) as bar:
+                model = job.run(spec, data, bar.update)
+            result.models.append(model)
+            if on_model_done is not None:
+                on_model_done(result, model)
+    else:
+        del X  # the workers read the records themselves
+        finished = _run_in_processes(job, specs, n_processes, progress)
+        for model in finished:  # in the order they finish: each is logged as soon as it is there
+            result.models.append(model)
+            if on_model_done is not None:
+                on_model_done(result, model)
+        order = {spec.label: i for i, spec in enumerate(specs)}
+        result.models.sort(key=lambda m: order[m.label])
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def _model_processes(workers: int | None, n_models: int) -> int:
+    """Processes evaluating models side by side: ``workers`` (default: the cores, at most 2: the
+    records are loaded once per process), never more than the models."""
+    if workers is not None and workers < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    wanted = workers if workers is not None else min(2, os.cpu_count() or 1)
+    return max(1, min(wanted, n_models))
+
+
+@dataclass
+class _ModelJob:
+    """Everything a process needs to evaluate and fit one model of an experiment (picklable)."""
+
+    config: ExperimentConfig
+    dataset_path: Path
+    fs_hz: float
+    channels: tuple[str, ...]
+    tachometer: str | None
+    splits: dict[str, list]
+
+    @property
+    def n_fits(self) -> int:
+        return sum(len(v) for v in self.splits.values()) + 1
+
+    def data(self):
+        from gearml.datasets import load
+
+        dataset = load(self.dataset_path)
+        return dataset.records(list(self.channels)), dataset.metadata.reset_index(drop=True)
+
+    def run(self, spec: ModelSpec, data=None, progress=None) -> ModelResult:
+        """Evaluate ``spec`` on every scheme, the noise curves, and fit the exported pipeline."""
+        config = self.config
+        X, metadata = data if data is not None else self.data()
+        y = metadata["damage_level"].to_numpy(dtype=np.int64)
+        levels = sorted(np.unique(y).tolist())
+        names = metadata.drop_duplicates("damage_level").set_index("damage_level")["label"].astype(str)
+        class_names = [names[v] for v in levels]
+        ev = config.evaluation
+        snr = metadata["snr_db"].to_numpy(dtype=float)
+        varied_snr = np.unique(snr[np.isfinite(snr)]).size > 1
         fspec = config.model_features(spec)
-        pipeline = build_pipeline(config, spec, dataset.fs_hz, record_channels, tachometer)
+        pipeline = build_pipeline(config, spec, self.fs_hz, self.channels, self.tachometer)
         mask = reference_mask(metadata, ev.reference_fraction) if fspec.baseline != "none" else None
-        total = sum(len(v) for v in splits.values()) + 1
         t0 = time.perf_counter()
-        with tqdm(total=total, desc=spec.label, unit="fit", disable=not progress, leave=True) as bar:
-            evaluations, curves = {}, {}
-            for scheme, scheme_splits_ in splits.items():
-                if spec.tune is not None and spec.inner == "auto":
-                    pipeline.set_params(tune__inner=inner_scheme(spec, scheme))
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", UserWarning)  # ranking k > features, small folds
-                    evaluations[scheme] = evaluate(
-                        pipeline,
-                        X,
-                        y,
-                        scheme_splits_,
-                        scheme=scheme,
-                        conditions=metadata,
-                        reference=mask,
-                        levels=levels,
-                        class_names=class_names,
-                        progress=bar.update,
-                    )
-                if varied_snr:
-                    curves[f"{scheme}_snr"] = accuracy_by_noise(evaluations[scheme], snr)
-            if ev.noise_snr_db:
-                curves["added_noise"] = noise_robustness(
-                    evaluations[config.primary],
+        evaluations, curves = {}, {}
+        for scheme, scheme_splits_ in self.splits.items():
+            if spec.tune is not None and spec.inner == "auto":
+                pipeline.set_params(tune__inner=inner_scheme(spec, scheme))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # ranking k > features, small folds
+                evaluations[scheme] = evaluate(
+                    pipeline,
                     X,
                     y,
-                    ev.noise_snr_db,
-                    n_channels=len(record_channels),
+                    scheme_splits_,
+                    scheme=scheme,
                     conditions=metadata,
                     reference=mask,
-                    seed=config.seed,
+                    levels=levels,
+                    class_names=class_names,
+                    progress=progress,
                 )
-            fit_start = time.perf_counter()
-            if spec.tune is not None and spec.inner == "auto":
-                pipeline.set_params(tune__inner=inner_scheme(spec, config.primary))
-            exported = _fit_final(pipeline, X, y, metadata, mask)
-            bar.update(1)
-        model = ModelResult(
+            if varied_snr:
+                curves[f"{scheme}_snr"] = accuracy_by_noise(evaluations[scheme], snr)
+        if ev.noise_snr_db:
+            curves["added_noise"] = noise_robustness(
+                evaluations[config.primary],
+                X,
+                y,
+                ev.noise_snr_db,
+                n_channels=len(self.channels),
+                conditions=metadata,
+                reference=mask,
+                seed=config.seed,
+            )
+        fit_start = time.perf_counter()
+        if spec.tune is not None and spec.inner == "auto":
+            pipeline.set_params(tune__inner=inner_scheme(spec, config.primary))
+        exported = _fit_final(pipeline, X, y, metadata, mask)
+        if progress is not None:
+            progress()
+        return ModelResult(
             spec=spec,
             features=fspec,
             evaluations=evaluations,
@@ -764,11 +824,44 @@ def run_experiment(
             seconds=time.perf_counter() - t0,
             tuned=_tuned(exported),
         )
-        result.models.append(model)
-        if on_model_done is not None:
-            on_model_done(result, model)
-    result.seconds = time.perf_counter() - start
-    return result
+
+
+def _run_job(job: _ModelJob, spec: ModelSpec) -> ModelResult:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):  # one BLAS thread per process: the processes share the cores
+        return job.run(spec)
+
+
+def _run_in_processes(job: _ModelJob, specs: list[ModelSpec], n_processes: int, progress: bool):
+    """Yield the models' results as the processes finish them (longest-running models first), with one
+    progress bar over the models."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    from tqdm.auto import tqdm
+
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["gearml.learning.experiment", "gearml.features.transformer"])
+    ordered = sorted(specs, key=lambda s: (s.tune is None, s.name not in ("mlp", "kfda")))  # long ones first
+    with (
+        ProcessPoolExecutor(max_workers=n_processes, mp_context=context) as pool,
+        tqdm(
+            total=len(specs), desc=f"models ({n_processes} processes)", unit="model", disable=not progress
+        ) as bar,
+    ):
+        pending = {pool.submit(_run_job, job, spec): spec for spec in ordered}
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    spec = pending.pop(future)
+                    bar.set_postfix_str(spec.label)
+                    bar.update(1)
+                    yield future.result()
+        finally:
+            for future in pending:
+                future.cancel()
 
 
 def _fit_final(pipeline, X, y, metadata: pd.DataFrame, mask: np.ndarray | None):

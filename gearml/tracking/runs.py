@@ -235,12 +235,7 @@ class ExperimentTracker:
         exported = exported_model(result, model)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            # MLflow checks an input example by predicting it: only a model that needs nothing but records
-            example = (
-                result.input_example
-                if exported.baseline == "none" and not exported.condition_inputs
-                else None
-            )
+            example = _self_sufficient_example(exported, result.input_example)
             info = log_model(exported, name="model", input_example=example)
         return info.model_uri
 
@@ -262,6 +257,20 @@ class ExperimentTracker:
         self.tracked.registered_model = result.config.registered_model
         self.tracked.registered_version = str(version.version)
         return self.tracked
+
+
+def _self_sufficient_example(exported, example):
+    """``example`` if the model predicts it from the records alone (MLflow checks an input example by
+    predicting it without conditions or references), else None (the signature stays)."""
+    from gearml.errors import InputError
+
+    if example is None or exported.baseline != "none" or exported.condition_inputs:
+        return None
+    try:
+        exported.predict(example)
+    except (InputError, ValueError):
+        return None
+    return example
 
 
 def _model_name(model) -> str:
