@@ -73,7 +73,7 @@ def _paper_specs(mode: str):
 def _evaluate(config, spec, dataset, channels, scheme, metadata, rows=None):
     """EvaluationResult of one model on one scheme (rows: a subset of the records, for ceilings)."""
     from gearml.learning.evaluation import evaluate, reference_mask, scheme_splits
-    from gearml.learning.experiment import build_pipeline, inner_scheme
+    from gearml.learning.experiment import build_pipeline, set_inner
 
     meta = metadata if rows is None else metadata.iloc[rows].reset_index(drop=True)
     X = dataset.records(list(channels))
@@ -83,8 +83,7 @@ def _evaluate(config, spec, dataset, channels, scheme, metadata, rows=None):
     pipeline = build_pipeline(
         config, spec, dataset.fs_hz, channels, getattr(dataset, "tachometer_channel", None)
     )
-    if spec.tune is not None and spec.inner == "auto":
-        pipeline.set_params(tune__inner=inner_scheme(spec, scheme))
+    set_inner(pipeline, spec, scheme)
     fspec = config.model_features(spec)
     mask = reference_mask(meta, config.evaluation.reference_fraction) if fspec.baseline != "none" else None
     splits = scheme_splits(scheme, meta, cv_folds=4, seed=config.seed)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from sklearn.datasets import make_classification
+from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.model_selection import StratifiedKFold, cross_val_score
 from sklearn.neighbors import KNeighborsClassifier
 from sklearn.pipeline import Pipeline
@@ -26,6 +27,7 @@ from gearml.learning import (
     describe_models,
     make_model,
 )
+from gearml.learning.ensemble import SoftVoteClassifier
 
 ESTIMATORS = [
     KernelFisherDiscriminant(),
@@ -41,6 +43,7 @@ ESTIMATORS = [
     # own group (inner="recording"); inner="load" needs routed conditions (tests/test_experiment.py)
     GroupedGridSearch(KNeighborsClassifier(), {"n_neighbors": [1, 3]}, n_splits=2, random_state=0),
     ConditionAwareFeatures(),
+    SoftVoteClassifier([("lda", LinearDiscriminantAnalysis()), ("knn", KNeighborsClassifier(3))]),
 ]
 
 

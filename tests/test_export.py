@@ -93,6 +93,18 @@ def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
         out["lda_conditions"] = (pipeline, ("speed_rpm",), "none")
         features = ConditionAwareFeatures(_extractor(channels), baseline="change")
         out["lda_change"] = (Pipeline([("features", features), ("model", make_model("lda"))]), (), "change")
+        from gearml.learning.ensemble import SoftVoteClassifier
+
+        members = [
+            (
+                f"m{i}",
+                Pipeline(
+                    [("features", ConditionAwareFeatures(_extractor(channels))), ("model", make_model(n))]
+                ),
+            )
+            for i, n in enumerate(("lda", "knn"))
+        ]
+        out["ensemble"] = (SoftVoteClassifier(members), (), "none")
     return out
 
 
@@ -125,14 +137,17 @@ def _pipeline_file(folder):
     return folder / "data" / export.DATA_SUBDIR / export.PIPELINE_FILE
 
 
-@pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change"])
+@pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change", "ensemble"])
 def test_every_model_round_trips_with_identical_predictions(saved, data, name):
     if name not in saved:
         pytest.skip("gearml.features.conditioned is not there")
     model, folder, before, routed = saved[name]
     loaded = load_model(folder)
     assert loaded.info() == model.info()
-    assert type(loaded.pipeline[-1]) is type(model.pipeline[-1])
+    def last(pipeline):
+        return pipeline[-1] if hasattr(pipeline, "steps") else pipeline
+
+    assert type(last(loaded.pipeline)) is type(last(model.pipeline))
     pd.testing.assert_frame_equal(loaded.predict(data[0], **routed), before, check_exact=True)
     assert (before["damage_level"].to_numpy() == data[1]).mean() > 0.6  # a fitted model, not a constant
 
@@ -144,7 +159,10 @@ def test_trusted_types_are_exactly_what_the_models_need(saved):
     for _, folder, _, _ in saved.values():
         needed |= set(skops_io.get_untrusted_types(file=_pipeline_file(folder)))
     if "sklearn.pipeline.Pipeline" not in needed:  # skops was imported elsewhere first, with its list
-        needed |= {t for t in TRUSTED_TYPES if t.startswith("sklearn.") and not t.split(".")[-1].startswith("_")}
+        public = [
+            t for t in TRUSTED_TYPES if t.startswith("sklearn.") and not t.split(".")[-1].startswith("_")
+        ]
+        needed |= set(public)
     expected = set(TRUSTED_TYPES)
     if not HAS_CONDITIONED:
         expected.discard("gearml.features.conditioned.ConditionAwareFeatures")

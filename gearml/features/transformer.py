@@ -11,7 +11,13 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from gearml.datasets.metadata import known
 from gearml.physics.gearbox import gearbox_from_dict
-from gearml.signals.bands import band_names, order_band_powers, third_octave_order_bands
+from gearml.signals.bands import (
+    THIRD_OCTAVE_HALF_WIDTH,
+    band_names,
+    band_powers,
+    third_octave_bands,
+    third_octave_order_bands,
+)
 from gearml.signals.speed import speed_from_spectrum
 from gearml.signals.tachometer import pulse_times
 
@@ -30,21 +36,23 @@ __all__ = ["FeatureExtractor", "feature_frame", "resolve_features"]
 
 #: Feature families whose columns depend on the fitted state (band plan, gearbox): tokens in ``features``.
 ORDER_BANDS = "order_bands"
+HZ_BANDS = "hz_bands"
 ANGLE = "angle"
-FAMILIES = (ORDER_BANDS, ANGLE)
+FAMILIES = (ORDER_BANDS, HZ_BANDS, ANGLE)
 
 FEATURE_SETS = {
     "paper": PAPER_FEATURES,
     "classical": STATELESS_CLASSICAL_FEATURES,
     "all": PAPER_FEATURES + STATELESS_CLASSICAL_FEATURES,
     ORDER_BANDS: (ORDER_BANDS,),
+    HZ_BANDS: (HZ_BANDS,),
     ANGLE: (ANGLE,),
 }
 
 
 def resolve_features(features) -> tuple[str, ...]:
     """Feature names (and family tokens) of a set name (``"paper"``, ``"classical"``, ``"all"``,
-    ``"order_bands"``, ``"angle"``) or a list of names and tokens."""
+    ``"order_bands"``, ``"hz_bands"``, ``"angle"``) or a list of names and tokens."""
     if isinstance(features, str):
         if features not in FEATURE_SETS:
             raise ValueError(
@@ -77,6 +85,10 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
       (:mod:`gearml.signals.bands`), ``<channel>__band_o<centre>``; the band plan is fixed by ``fit``:
       from order 1 up to the Nyquist order at the gearbox's ``speed_max_rpm`` (without a gearbox: the
       fastest training record), bands of at least two spectral lines at the slowest training record;
+    - ``"hz_bands"``: the power in 1/3-octave bands fixed in Hz (centres 1000·2^(k/3) Hz),
+      ``<channel>__band_hz<centre>``, from 0.8 × the slowest training speed (or the lowest band two
+      spectral lines wide) up to the Nyquist frequency: the structural resonances, whatever the speed;
+      ``band_offset`` (a fraction of a band, both band families) shifts the band plan by that much;
     - ``"angle"``: the angle-domain features of every gear and bearing of ``gearbox``
       (:func:`gearml.features.angle.angle_features`), the envelope band chosen by the kurtogram of the
       healthy training records (``fit``);
@@ -114,6 +126,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         gear: GearSpec | dict | str | None = None,
         gearbox: str | dict | None = None,
         tachometer_channel: str | None = None,
+        band_offset: float = 0.0,
         on_invalid: str = "raise",
         chunk_size: int = 256,
         cache: bool = True,
@@ -131,6 +144,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         self.gear = gear
         self.gearbox = gearbox
         self.tachometer_channel = tachometer_channel
+        self.band_offset = band_offset
         self.on_invalid = on_invalid
         self.chunk_size = chunk_size
         self.cache = cache
@@ -296,17 +310,26 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         gearbox = self._gearbox_object()
         self.gear_ = self._gear() if classical else None
         self.band_edges_orders_ = None
+        self.band_edges_hz_ = None
         self.angle_bands_hz_ = None
         speeds = self._speeds_hz(blocks, conditions, gearbox, _fingerprints(X)) if families else None
         if ORDER_BANDS in families:
             fastest = None if gearbox is None else gearbox.speed_max_rpm / 60.0
-            self.band_edges_orders_ = _band_plan(self.fs_hz, self.n_samples_per_channel_, speeds, fastest)
+            self.band_edges_orders_ = _band_plan(
+                self.fs_hz, self.n_samples_per_channel_, speeds, fastest, self.band_offset
+            )
+        if HZ_BANDS in families:
+            self.band_edges_hz_ = _hz_band_plan(
+                self.fs_hz, self.n_samples_per_channel_, float(np.min(speeds)), self.band_offset
+            )
         if ANGLE in families:
             self.angle_bands_hz_ = {c: choose_band(blocks[c][healthy], self.fs_hz) for c in vibration}
         per_channel = []
         for f in names:
             if f == ORDER_BANDS:
                 per_channel += band_names(self.band_edges_orders_)
+            elif f == HZ_BANDS:
+                per_channel += band_names(self.band_edges_hz_, "hz")
             elif f == ANGLE:
                 per_channel += angle_feature_names(gearbox)
             else:
@@ -365,7 +388,9 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     def _cache_key(self) -> tuple:
         base = self.baseline_variances_
         base = None if base is None else tuple(tuple(float(v) for v in b) for b in base)
-        plan = None if self.band_edges_orders_ is None else self.band_edges_orders_.tobytes()
+        plan = tuple(
+            None if e is None else e.tobytes() for e in (self.band_edges_orders_, self.band_edges_hz_)
+        )
         bands = None if self.angle_bands_hz_ is None else tuple(sorted(self.angle_bands_hz_.items()))
         params = {k: v for k, v in self.get_params().items() if k not in ("cache", "chunk_size")}
         return (repr(sorted(params.items(), key=lambda kv: kv[0])), self.n_features_in_, base, plan, bands)
@@ -400,7 +425,9 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             parts = []
             for f in names:
                 if f == ORDER_BANDS:
-                    parts.append(order_band_powers(block, self.fs_hz, speeds, self.band_edges_orders_))
+                    parts.append(band_powers(block, self.fs_hz, self.band_edges_orders_, speeds))
+                elif f == HZ_BANDS:
+                    parts.append(band_powers(block, self.fs_hz, self.band_edges_hz_))
                 elif f == ANGLE:
                     frame = angle_features(
                         block,
@@ -427,17 +454,26 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
 
 
 def _band_plan(
-    fs_hz: float, n_samples: int, speeds_hz: np.ndarray, fastest_hz: float | None = None
+    fs_hz: float, n_samples: int, speeds_hz: np.ndarray, fastest_hz: float | None = None, offset: float = 0.0
 ) -> np.ndarray:
     """1/3-octave order bands from order 1 to the Nyquist order of the fastest speed (the gearbox's
     ``speed_max_rpm`` when given, else the fastest training record), keeping the bands at least two
     spectral lines wide at the slowest training record."""
-    edges = third_octave_order_bands((fs_hz / 2.0) / float(fastest_hz or np.max(speeds_hz)))
+    edges = third_octave_order_bands((fs_hz / 2.0) / float(fastest_hz or np.max(speeds_hz)), offset)
     line_hz = fs_hz / n_samples
     wide = (edges[:, 1] - edges[:, 0]) * float(np.min(speeds_hz)) >= 2.0 * line_hz
     if not wide.any():
         raise ValueError(f"records of {n_samples} samples are too short for any order band at this speed")
     return edges[wide]
+
+
+def _hz_band_plan(fs_hz: float, n_samples: int, slowest_hz: float, offset: float = 0.0) -> np.ndarray:
+    """1/3-octave bands fixed in Hz (centres 1000·2^(k/3) Hz) from 0.8 × the slowest shaft speed, at
+    least two spectral lines wide, to the Nyquist frequency."""
+    line_hz = fs_hz / n_samples
+    two_lines = 2.0 * line_hz / (THIRD_OCTAVE_HALF_WIDTH - 1.0 / THIRD_OCTAVE_HALF_WIDTH)  # lowest centre
+    low = max(0.8 * slowest_hz, two_lines / THIRD_OCTAVE_HALF_WIDTH)
+    return third_octave_bands(low, fs_hz / 2.0, 1000.0, offset)
 
 
 def feature_frame(dataset, channels=None, features="paper", *, gear=None, **conventions) -> pd.DataFrame:

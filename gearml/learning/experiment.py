@@ -77,7 +77,8 @@ class ModelSpec:
     keys, and ``tune``: None (fixed parameters), True (``TUNING_GRIDS[name]``) or a grid, searched by an
     inner cross-validation ``inner`` inside every fit: "recording", a condition such as "load", a list of
     conditions (the first with 3 or more values left out), or "auto" (the outer scheme's condition first,
-    then load and speed)."""
+    then load and speed). ``members``: feature overrides, one per member of a soft-vote ensemble of the
+    model (each member its own features and, when tuned, its own in-fold choice)."""
 
     name: str
     run_name: str | None = None
@@ -86,6 +87,7 @@ class ModelSpec:
     features: dict = field(default_factory=dict)
     tune: bool | dict | None = None
     inner: str | tuple[str, ...] = "recording"
+    members: tuple[dict, ...] = ()
 
     def __post_init__(self) -> None:
         from .baselines import MODEL_NAMES, TUNING_GRIDS
@@ -103,6 +105,8 @@ class ModelSpec:
             raise ValueError(f"tune must be true or a table of non-empty candidate lists, got {tune!r}")
         if self.inner != "recording" and self.tune is None:
             raise ValueError("inner is only used with tune")
+        if any(not isinstance(m, dict) for m in self.members) or len(self.members) == 1:
+            raise ValueError("members must be two or more tables of feature overrides")
 
     @property
     def label(self) -> str:
@@ -302,6 +306,8 @@ def config_from_dict(
         if spec.ranking:
             _check_ranking(spec.ranking, f"{where}.ranking", source)
         features.updated(spec.features, f"{where}.features", source)  # checked now, not mid-run
+        for j, member in enumerate(spec.members):
+            features.updated({**spec.features, **member}, f"{where}.members[{j}]", source)
         models.append(spec)
     name = exp.get("name", f"gearml-{dataset.name}")
     try:
@@ -472,14 +478,32 @@ def build_pipeline(
     tachometer_channel: str | None = None,
 ):
     """The exported object of a model: ``Pipeline([features, (select), model steps])`` over raw records,
-    inside a :class:`~gearml.learning.baselines.GroupedGridSearch` when the model is tuned."""
+    inside a :class:`~gearml.learning.baselines.GroupedGridSearch` when the model is tuned, and a
+    :class:`~gearml.learning.ensemble.SoftVoteClassifier` of such pipelines when it has ``members``."""
+    from .ensemble import SoftVoteClassifier
+
+    if not spec.members:
+        return _member_pipeline(
+            config, spec, config.model_features(spec), fs_hz, channels, tachometer_channel
+        )
+    members = []
+    for i, overrides in enumerate(spec.members):
+        fspec = config.features.updated(
+            {**spec.features, **overrides}, f"{spec.label} members[{i}]", config.source
+        )
+        members.append(
+            (f"member{i}", _member_pipeline(config, spec, fspec, fs_hz, channels, tachometer_channel))
+        )
+    return SoftVoteClassifier(members)
+
+
+def _member_pipeline(config, spec, fspec, fs_hz, channels, tachometer_channel):
     from gearml.features.conditioned import ConditionAwareFeatures
     from gearml.features.transformer import FeatureExtractor
 
     from .baselines import make_model, make_tuned_model
     from .ranking import RankingSelector
 
-    fspec = config.model_features(spec)
     extra = extractor_keywords(config, fspec)
     if tachometer_channel is not None:
         extra.setdefault("tachometer_channel", tachometer_channel)
@@ -510,6 +534,15 @@ def build_pipeline(
         inner=inner_scheme(spec, config.primary),
         **spec.params,
     )
+
+
+def set_inner(pipeline, spec: ModelSpec, scheme: str) -> None:
+    """Point a tuned model's inner search (every member's, for an ensemble) at ``scheme``'s condition."""
+    if spec.tune is None or spec.inner != "auto":
+        return
+    members = [m for _, m in pipeline.estimators] if hasattr(pipeline, "estimators") else [pipeline]
+    for member in members:
+        member.set_params(tune__inner=inner_scheme(spec, scheme))
 
 
 def inner_scheme(spec: ModelSpec, scheme: str) -> str | tuple[str, ...]:
@@ -779,8 +812,7 @@ class _ModelJob:
         t0 = time.perf_counter()
         evaluations, curves = {}, {}
         for scheme, scheme_splits_ in self.splits.items():
-            if spec.tune is not None and spec.inner == "auto":
-                pipeline.set_params(tune__inner=inner_scheme(spec, scheme))
+            set_inner(pipeline, spec, scheme)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # ranking k > features, small folds
                 evaluations[scheme] = evaluate(
@@ -809,8 +841,7 @@ class _ModelJob:
                 seed=config.seed,
             )
         fit_start = time.perf_counter()
-        if spec.tune is not None and spec.inner == "auto":
-            pipeline.set_params(tune__inner=inner_scheme(spec, config.primary))
+        set_inner(pipeline, spec, config.primary)
         exported = _fit_final(pipeline, X, y, metadata, mask)
         if progress is not None:
             progress()
@@ -880,15 +911,27 @@ def _fit_final(pipeline, X, y, metadata: pd.DataFrame, mask: np.ndarray | None):
 
 
 def _tuned(model) -> dict[str, Any]:
-    steps = dict(getattr(model, "steps", []))
-    search = steps.get("tune")
-    if search is None:
+    """What the inner searches chose: grid, inner scheme, best parameters (``member<i>.`` prefixed for an
+    ensemble) and the mean inner accuracy."""
+    members = model.estimators_ if hasattr(model, "estimators_") else [model]
+    searches = [dict(getattr(m, "steps", [])).get("tune") for m in members]
+    if not any(s is not None for s in searches):
         return {}
+    if len(searches) == 1:
+        search = searches[0]
+        return {
+            "grid": search.param_grid,
+            "inner": search.inner,
+            "best_params": search.best_params_,
+            "best_score": search.best_score_,
+        }
     return {
-        "grid": search.param_grid,
-        "inner": search.inner,
-        "best_params": search.best_params_,
-        "best_score": search.best_score_,
+        "grid": searches[0].param_grid,
+        "inner": searches[0].inner,
+        "best_params": {
+            f"member{i}.{k}": v for i, s in enumerate(searches) for k, v in s.best_params_.items()
+        },
+        "best_score": float(np.mean([s.best_score_ for s in searches])),
     }
 
 

@@ -1,12 +1,14 @@
-"""Band powers in shaft orders: 1/3-octave bands whose edges move with each record's shaft speed.
+"""Band powers: 1/3-octave bands fixed in shaft orders (moving with each record's speed) or in Hz.
 
-A band is fixed in orders (frequency / reference-shaft speed), so a record at 30 Hz and one at 50 Hz
-put the same gear and bearing lines in the same band; structural resonances (fixed in Hz) move across
-bands with speed. :func:`third_octave_order_bands` gives the band plan (centres 2^(k/3) orders, edges
-centre·2^(∓1/6), k >= 0, up to a highest order), :func:`order_band_powers` the power of each record in
-each band from its Hann-windowed power spectral density (``P(f) = 2|X(f)|² / (fs Σw²)``, units²/Hz, the
-mean removed first), summed over the bins with ``f`` in ``[lo·f_ref, hi·f_ref)``: units² per band.
-Cost: one rfft per record plus two searchsorted per band (about 0.1 ms for a 1 s record at 5120 Hz).
+A band fixed in orders (frequency / reference-shaft speed) puts the same gear and bearing lines in the
+same band at 30 Hz and at 50 Hz; a band fixed in Hz keeps a structural resonance in one band whatever
+the speed. :func:`third_octave_bands` gives a band plan (centres ``reference·2^((k + offset)/3)``, edges
+centre·2^(∓1/6), inside [low, high]); :func:`band_powers` the power of each record in each band from its
+Hann-windowed power spectral density (``P(f) = 2|X(f)|² / (fs Σw²)``, units²/Hz, the mean removed
+first), summed over the bins with ``f`` in ``[lo·scale, hi·scale)`` (scale: the record's shaft speed in
+Hz for order bands, 1 for Hz bands): units² per band. ``offset`` (a fraction of a band) places a second
+plan between the first's edges. Cost: one rfft per record plus two searchsorted per band (about 0.1 ms
+for a 1 s record at 5120 Hz).
 """
 
 from __future__ import annotations
@@ -18,36 +20,51 @@ from gearml.errors import InputError
 THIRD_OCTAVE_HALF_WIDTH = 2.0 ** (1.0 / 6.0)
 
 
-def third_octave_order_bands(max_order: float) -> np.ndarray:
-    """Band edges in orders, shape (n_bands, 2): centres 2^(k/3) for k = 0, 1, ... with the upper edge
-    at most ``max_order`` (the Nyquist order of the fastest record: fs / 2 / speed)."""
-    if not (np.isfinite(max_order) and max_order >= THIRD_OCTAVE_HALF_WIDTH):
-        raise InputError(f"max_order must be at least {THIRD_OCTAVE_HALF_WIDTH:.3f}, got {max_order!r}")
-    k_max = int(np.floor(3.0 * np.log2(max_order / THIRD_OCTAVE_HALF_WIDTH) + 1e-9))
-    centres = 2.0 ** (np.arange(k_max + 1) / 3.0)
+def third_octave_bands(low: float, high: float, reference: float = 1.0, offset: float = 0.0) -> np.ndarray:
+    """Band edges, shape (n_bands, 2): centres ``reference·2^((k + offset)/3)`` for every integer k
+    whose band [centre·2^(-1/6), centre·2^(1/6)) lies inside [low, high] (same unit as ``reference``:
+    orders with reference 1, Hz with reference 1000)."""
+    if not (np.isfinite(low) and np.isfinite(high) and 0 < low < high):
+        raise InputError(f"band limits must satisfy 0 < low < high, got {low!r}, {high!r}")
+    if not 0.0 <= offset < 1.0:
+        raise InputError(f"offset must be a fraction of a band in [0, 1), got {offset!r}")
+    k_lo = int(np.ceil(3.0 * np.log2(low * THIRD_OCTAVE_HALF_WIDTH / reference) - offset - 1e-9))
+    k_hi = int(np.floor(3.0 * np.log2(high / THIRD_OCTAVE_HALF_WIDTH / reference) - offset + 1e-9))
+    if k_hi < k_lo:
+        raise InputError(f"no 1/3-octave band fits between {low:g} and {high:g}")
+    centres = reference * 2.0 ** ((np.arange(k_lo, k_hi + 1) + offset) / 3.0)
     return np.column_stack([centres / THIRD_OCTAVE_HALF_WIDTH, centres * THIRD_OCTAVE_HALF_WIDTH])
 
 
-def band_names(edges_orders: np.ndarray) -> list[str]:
-    """Feature names of the bands: ``band_o<centre>`` (centre in orders, 3 significant digits)."""
-    centres = np.sqrt(edges_orders[:, 0] * edges_orders[:, 1])
-    return [f"band_o{c:.3g}" for c in centres]
+def third_octave_order_bands(max_order: float, offset: float = 0.0) -> np.ndarray:
+    """Order bands from the one centred on order 1 (or the first after it, with ``offset``) up to
+    ``max_order`` (the Nyquist order of the fastest record: fs / 2 / speed)."""
+    if not (np.isfinite(max_order) and max_order >= THIRD_OCTAVE_HALF_WIDTH):
+        raise InputError(f"max_order must be at least {THIRD_OCTAVE_HALF_WIDTH:.3f}, got {max_order!r}")
+    return third_octave_bands(1.0 / THIRD_OCTAVE_HALF_WIDTH, max_order, 1.0, offset)
 
 
-def order_band_powers(X, fs_hz: float, speed_hz, edges_orders) -> np.ndarray:
-    """Power of every record of ``X`` (n_records, n_samples) in every order band: (n_records, n_bands).
+def band_names(edges: np.ndarray, unit: str = "o") -> list[str]:
+    """Feature names of the bands: ``band_<unit><centre>`` (``o``: orders, ``hz``: Hz; 3 significant
+    digits of the centre)."""
+    centres = np.sqrt(edges[:, 0] * edges[:, 1])
+    return [f"band_{unit}{c:.3g}" for c in centres]
 
-    ``speed_hz``: the reference shaft's speed, one value per record (or a scalar); ``edges_orders``
-    from :func:`third_octave_order_bands`. A band reaching above a record's Nyquist frequency is an
-    ``InputError`` (the record is faster than the band plan allows).
+
+def band_powers(X, fs_hz: float, edges, scale_hz=1.0) -> np.ndarray:
+    """Power of every record of ``X`` (n_records, n_samples) in every band: (n_records, n_bands).
+
+    ``edges`` from :func:`third_octave_bands`, in Hz times ``scale_hz`` (for order bands: the reference
+    shaft's speed in Hz, one value per record or a scalar). A band reaching above a record's Nyquist
+    frequency is an ``InputError`` (for order bands: the record is faster than the band plan allows).
     """
     X = np.asarray(X, dtype=np.float64)
     if X.ndim != 2 or X.shape[1] < 8:
         raise InputError(f"records must be 2-D (n_records, n_samples >= 8), got shape {X.shape}")
-    edges = np.asarray(edges_orders, dtype=np.float64)
-    speed = np.broadcast_to(np.asarray(speed_hz, dtype=np.float64), (len(X),))
+    edges = np.asarray(edges, dtype=np.float64)
+    speed = np.broadcast_to(np.asarray(scale_hz, dtype=np.float64), (len(X),))
     if not np.all(np.isfinite(speed) & (speed > 0)):
-        raise InputError("speed_hz must be a positive finite shaft speed for every record")
+        raise InputError("the band scale (shaft speed, Hz) must be positive and finite for every record")
     nyquist = fs_hz / 2.0
     too_fast = edges[-1, 1] * speed > nyquist * (1 + 1e-9)
     if too_fast.any():

@@ -43,10 +43,11 @@ FORMAT_VERSION = 1
 BASELINE_MODES = ("none", "change")
 FS_REL_TOL = 1e-6
 
-#: Types a gearml pipeline file may hold beyond skops' defaults (builtins, numpy arrays and dtypes). Every entry is used by some model of
-#: ``gearml.learning.make_model`` / ``make_tuned_model`` and tests/test_export.py asserts that the union of
-#: the types the saved models need is exactly this list, so a new class fails that test instead of
-#: silently failing to load. Add a type only if constructing it from stored attributes cannot run code.
+#: Types a gearml pipeline file may hold beyond skops' defaults (builtins, numpy arrays and dtypes).
+#: Every entry is used by some model of ``gearml.learning.make_model`` / ``make_tuned_model`` / the
+#: experiment's ensembles, and tests/test_export.py asserts that the union of the types the saved models
+#: need is exactly this list, so a new class fails that test instead of silently failing to load. Add a
+#: type only if constructing it from stored attributes cannot run code.
 TRUSTED_TYPES: tuple[str, ...] = (
     # gearml's estimators and their parameter objects (plain attributes; __setstate__ at most rebuilds
     # the MLP's torch network from numpy weights)
@@ -57,6 +58,7 @@ TRUSTED_TYPES: tuple[str, ...] = (
     "gearml.learning.kfda.KernelFisherDiscriminant",
     "gearml.learning.mlp.TorchMLPClassifier",
     "gearml.learning.baselines.GroupedGridSearch",
+    "gearml.learning.ensemble.SoftVoteClassifier",
     # the scikit-learn estimators of gearml's pipelines (skops is imported without its list of every
     # scikit-learn estimator, see _skops_io, so each one a pipeline holds is listed here)
     "sklearn.pipeline.Pipeline",
@@ -338,6 +340,10 @@ def _feature_extractors(estimator) -> list:
             continue
         nested = list(est.get_params(deep=True).values()) if hasattr(est, "get_params") else []
         nested += [getattr(est, a) for a in ("best_estimator_", "extractor_") if hasattr(est, a)]
+        nested += list(getattr(est, "estimators_", []))  # a fitted ensemble's members
+        for value in list(nested):  # an ensemble's (name, estimator) pairs
+            if isinstance(value, list):
+                nested += [v[1] if isinstance(v, tuple) and len(v) == 2 else v for v in value]
         stack += [v for v in nested if hasattr(v, "get_params")]
     return found
 

@@ -188,7 +188,7 @@ class ExperimentTracker:
 
     def _params(self, result, model) -> dict[str, Any]:
         config = result.config
-        features_step = _features_step(model.exported)
+        features_steps = _features_steps(model.exported)
         params = {
             "dataset": result.dataset_name,
             "dataset_path": str(result.dataset_path),
@@ -197,7 +197,7 @@ class ExperimentTracker:
             "fs_hz": result.fs_hz,
             "channels": ",".join(result.channels),
             "record_length": result.record_length,
-            "n_features": len(features_step.get_feature_names_out()) if features_step is not None else -1,
+            "n_features": sum(len(f.get_feature_names_out()) for f in features_steps),
             "levels": ",".join(result.class_names),
             "schemes": ",".join(config.evaluation.schemes),
             "cv_folds": config.evaluation.cv_folds,
@@ -288,11 +288,17 @@ def ui_link(tracked: TrackedExperiment, port: int = 5000) -> str:
     )
 
 
-def _features_step(pipeline):
-    steps = dict(getattr(pipeline, "steps", []))
-    if "tune" in steps:
-        steps = dict(steps["tune"].best_estimator_.steps)
-    return steps.get("features")
+def _features_steps(pipeline) -> list:
+    """The fitted feature steps of an exported pipeline (one per member of an ensemble)."""
+    members = getattr(pipeline, "estimators_", [pipeline])
+    out = []
+    for member in members:
+        steps = dict(getattr(member, "steps", []))
+        if "tune" in steps:
+            steps = dict(steps["tune"].best_estimator_.steps)
+        if "features" in steps:
+            out.append(steps["features"])
+    return out
 
 
 def exported_model(result, model):
