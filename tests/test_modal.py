@@ -18,7 +18,7 @@ from tests.golden import regenerate as golden
 # Lin & Parker (1999), 3 planets (Hz), as published (physics.md section 4): one decimal
 LP_ROTATIONAL = [0.0, 1475.7, 1930.3, 2658.3, 7462.8, 11775.3]
 LP_TRANSLATIONAL = [743.2, 1102.4, 1896.0, 2276.4, 6986.3, 9647.9]
-LP_ATOL_HZ = 0.1  # README / docs/dynamics.md: every published frequency within 0.1 Hz
+LP_ATOL_HZ = 0.1  # README / docs/physics.md: every published frequency within 0.1 Hz
 LP_RTOL = 5e-3  # the acceptance (0.5 %), implied by the 0.1 Hz above 20 Hz
 # Golden tables: symmetric eigenproblems of <= 39 DOF (LAPACK), the same bits run to run; other BLAS
 # builds move the roots by ~1e-12 relative. 1e-6 is 10x tighter than the rel_tol 1e-5 that merges

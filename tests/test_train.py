@@ -191,7 +191,7 @@ def test_champion_is_the_best_run_and_predicts(runs):
     assert np.allclose(pred.filter(like="proba_").sum(axis=1), 1.0)
 
 
-def test_summary_table_and_exit_codes(trained, capsys):
+def test_summary_table_and_exit_codes(trained, capsys, tmp_path):
     _, uri, argv, main = trained
     base = [a for a in argv if a != "--json"]
     assert main([*base, "--models", "lda"]) == 0
@@ -200,6 +200,10 @@ def test_summary_table_and_exit_codes(trained, capsys):
     assert main([*base, "--models", "nope"]) == 1
     assert "gearml.train: error: --models ['nope'] not in the experiment" in capsys.readouterr().err
     assert main(["--config", "/does/not/exist.toml"]) == 1
+    fresh_store = tmp_path / "mlruns"
+    fresh = [*base, "--tracking-uri", f"sqlite:///{fresh_store / 'mlflow.db'}", "--models", "nope"]
+    assert main(fresh) == 1
+    assert not fresh_store.exists(), "a misspelt --models must fail before a store is created"
     with pytest.raises(SystemExit) as usage:
         main(["--no-such-option"])
     assert usage.value.code == 2

@@ -673,6 +673,18 @@ class ExperimentResult:
 # runner
 
 
+def select_models(config: ExperimentConfig, models: list[str] | None) -> list[ModelSpec]:
+    """The experiment's models named in ``models`` (all when ``None`` or empty); ``InputError`` naming
+    any that the experiment does not hold."""
+    specs = list(config.models)
+    if not models:
+        return specs
+    unknown = sorted(set(models) - {m.label for m in specs})
+    if unknown:
+        raise InputError(f"--models {unknown} not in the experiment; models: {[m.label for m in specs]}")
+    return [m for m in specs if m.label in models]
+
+
 def run_experiment(
     config: ExperimentConfig,
     *,
@@ -694,12 +706,7 @@ def run_experiment(
     from gearml.features.transformer import feature_frame
 
     start = time.perf_counter()
-    specs = list(config.models)
-    if models:
-        unknown = sorted(set(models) - {m.label for m in specs})
-        if unknown:
-            raise InputError(f"--models {unknown} not in the experiment; models: {[m.label for m in specs]}")
-        specs = [m for m in specs if m.label in models]
+    specs = select_models(config, models)
     dataset = provide_dataset(
         config, datasets_dir=datasets_dir, data_dir=data_dir, workers=workers, progress=progress
     )

@@ -3,7 +3,7 @@
 Any gearbox: fixed-axis meshes (external or internal), planetary stages (simple or double-planet,
 any member held or none, compound trains sharing shafts), an input (reference) shaft with its
 allowed speed range, an optional tachometer and optional rolling bearings. Read from TOML with
-:func:`load_gearbox` (format in ``docs/signals.md``, examples in ``experiments/gearboxes/``).
+:func:`load_gearbox` (format in ``docs/physics.md`` section 7, examples in ``experiments/gearboxes/``).
 
 Every characteristic frequency is given as an **order** of the input shaft: frequency / input-shaft
 frequency, so it holds at every speed. Shaft speed ratios are signed (a fixed-axis external mesh
@@ -612,7 +612,7 @@ def gearbox_from_dict(data: dict, source: str = "gearbox") -> Gearbox:
 
 
 def load_gearbox(path) -> Gearbox:
-    """Read a gearbox TOML file (format: ``docs/signals.md``; examples in ``experiments/gearboxes/``)."""
+    """Read a gearbox TOML file (format: ``docs/physics.md`` section 7; examples in ``experiments/gearboxes/``)."""
     from gearml.configfile import read_file
 
     return gearbox_from_dict(read_file(path), str(path))

@@ -531,7 +531,7 @@ def _angle(entry: dict, base: str, where: str, required: bool) -> float:
 
 
 def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:
-    """Build a :class:`GearSet` from the TOML layout documented in docs/dynamics.md (SI units;
+    """Build a :class:`GearSet` from the TOML layout documented in docs/physics.md section 7 (SI units;
     angles as ``*_rad`` or ``*_deg``; a mesh without ``backlash_m`` is linear)."""
     _check_keys(data, _TOP_KEYS, source)
     try:
@@ -580,7 +580,7 @@ def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:
 
 
 def load_gearset(path) -> GearSet:
-    """Read a gear-set TOML file (format: docs/dynamics.md, example: experiments/gearsets/)."""
+    """Read a gear-set TOML file (format: docs/physics.md section 7, example: experiments/gearsets/)."""
     import tomllib
     from pathlib import Path
 

@@ -3,7 +3,7 @@
 What the paper fixes (physics.md section 1): drive 700 rpm, f1 = 168 Hz, f2 = 182 Hz,
 fs2 = 18.2 Hz, healthy sun2-planet mean stiffness 1.783e9 N/m, crack levels 10..70 % of a 9.42 mm
 total crack length starting at the sun-2 tooth root. Everything else is an assumption, each a named
-field of ``PaperDesign`` with its unit and reason (see docs/stiffness.md):
+field of ``PaperDesign`` with its unit and reason (see docs/physics.md section 3):
 
 - stage 1: sun 18, planet 27, ring 72, 3 planets (physics.md section 2); stage 2 (double planet):
   sun 30, planets 18 (meshing the sun) and 21 (meshing the ring), ring 78, 3 planet sets. The ring

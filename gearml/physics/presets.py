@@ -4,8 +4,8 @@
 characterization of the unique properties of planetary gear free vibration", J. Vib. Acoust. 121,
 316-321 (values in ``../shared/reference/physics.md`` section 4).
 
-``paper_gearset(crack_level, **overrides)``: see :mod:`gearml.physics.paper_model` notes below and
-docs/dynamics.md; every assumed value is a named field of :class:`PaperDynamicsParameters`.
+``paper_gearset(crack_level, **overrides)``: the paper's set (docs/physics.md section 3); every
+assumed value is a named field of :class:`PaperDynamics` (dynamics) or ``PaperDesign`` (geometry).
 """
 
 from __future__ import annotations

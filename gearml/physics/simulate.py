@@ -39,7 +39,7 @@ DEFAULT_SENSOR_DIRECTION_RAD = math.pi / 2  # fixed y
 DECIMATION_TAIL_SAMPLES = 16  # extra output samples simulated so the anti-alias filter has no edge at the end
 MIN_STEPS_PER_MESH_CYCLE = 100
 """Smallest number of steps per cycle of the fastest mesh: 4 steps across each 0.04-cycle contact
-change (``CONTACT_RAMP_CYCLES``). Binding only at speeds far above the paper's (about 14,000 rpm for the
+change (``CONTACT_RAMP_CYCLES``). Binding only at speeds well above the paper's (from about 3,350 rpm for the
 paper preset at 5120 Hz); then the step is shortened, with a warning."""
 MAX_STEPS = 20_000_000
 """Refuse a simulation needing more steps than this (about 2 min of CPU): the inputs are out of range."""

@@ -25,7 +25,7 @@ centre line). Effective sections I = h_e^3 L / 12, A = h_e L with ``section_rule
 else 2 h_x; case 2 (crack past the centre line, h_q < 0) h_e = h_x + h_q (the ligament) for the
 sections below the crack tip, x <= x_mouth + q cos(nu), and h_e = h_x (the unloaded half) above
 it. Both cases meet continuously at h_q = 0. ``"tip_line"`` is case 1 alone; ``"crack_extent"``
-weakens only the sections spanned by the crack. See docs/stiffness.md.
+weakens only the sections spanned by the crack. See docs/physics.md section 2.
 
 Phase convention: a mesh cycle is one base pitch travelled along the line of action; at phase 0
 a tooth pair (for a cracked gear: the cracked tooth) enters contact at the start of the active

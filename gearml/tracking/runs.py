@@ -332,8 +332,9 @@ def train(
     """Run ``config`` (:func:`gearml.learning.experiment.run_experiment`), log every model as it finishes
     and register the champion; returns ``(ExperimentResult, TrackedExperiment)``. ``on_run(model, run)``
     is called after each model is logged."""
-    from gearml.learning.experiment import run_experiment
+    from gearml.learning.experiment import run_experiment, select_models
 
+    select_models(config, models)  # a misspelt model fails before any store is created
     tracker = ExperimentTracker(config.name, tracking_uri)
 
     def on_model_done(result, model):
