@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("GEARML_SHARED", REPO_ROOT.parent / "shared"))
 SPECTRAQUEST_DIR = SHARED / "data" / "spectraquest"
+PHM09_DIR = SHARED / "data" / "phm09"
 
 
 @pytest.fixture(scope="session")
@@ -28,3 +29,15 @@ def spectraquest_dir() -> Path:
             pytest.fail(message + " (GEARML_REQUIRE_DATA is set)")
         pytest.skip(message)
     return SPECTRAQUEST_DIR
+
+
+@pytest.fixture(scope="session")
+def phm09_dir() -> Path:
+    """Folder of the PHM 2009 gearbox subset (zip archives and ``manifest.csv``); skipped where absent
+    unless ``GEARML_REQUIRE_DATA`` is set, like :func:`spectraquest_dir`."""
+    if not any(PHM09_DIR.glob("*.zip")) or not (PHM09_DIR / "manifest.csv").is_file():
+        message = f"PHM 2009 recordings not found in {PHM09_DIR}"
+        if os.environ.get("GEARML_REQUIRE_DATA"):
+            pytest.fail(message + " (GEARML_REQUIRE_DATA is set)")
+        pytest.skip(message)
+    return PHM09_DIR

@@ -3,7 +3,6 @@ manifest with speeds in Hz, categorical loads and runs, and the real PHM 2009 fo
 
 from __future__ import annotations
 
-import os
 import zipfile
 from pathlib import Path
 
@@ -13,22 +12,9 @@ import pytest
 from gearml.datasets import import_recordings, load, read_recording
 from gearml.errors import InputError
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-PHM09_DIR = Path(os.environ.get("GEARML_SHARED", REPO_ROOT.parent / "shared")) / "data" / "phm09"
 CHANNELS = ["input_accel", "output_accel", "tach"]
 FS = 2000.0
 ORDER = ["healthy", "chipped", "broken"]
-
-
-@pytest.fixture(scope="module")
-def phm09_dir() -> Path:
-    """The shared PHM 2009 subset; skipped where absent unless ``GEARML_REQUIRE_DATA`` is set."""
-    if not any(PHM09_DIR.glob("*.zip")) or not (PHM09_DIR / "manifest.csv").is_file():
-        message = f"PHM 2009 recordings not found in {PHM09_DIR}"
-        if os.environ.get("GEARML_REQUIRE_DATA"):
-            pytest.fail(message + " (GEARML_REQUIRE_DATA is set)")
-        pytest.skip(message)
-    return PHM09_DIR
 
 
 def phm_text(table: np.ndarray) -> str:

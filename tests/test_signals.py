@@ -5,9 +5,7 @@ pulses (synthetic and the PHM 2009 recordings), and the errors on bad input."""
 from __future__ import annotations
 
 import io
-import os
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -30,7 +28,6 @@ from gearml.signals import (
 )
 
 FS = 5120.0
-PHM = Path(os.environ.get("GEARML_SHARED", Path(__file__).resolve().parents[2] / "shared")) / "data" / "phm09"
 
 
 def ramp(f0=10.0, f1=20.0, duration=4.0, fs=FS):
@@ -261,21 +258,12 @@ def test_line_levels_peak_and_power():
 
 
 # -- PHM 2009 tachometer -------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def phm_dir():
-    if not (PHM / "manifest.csv").is_file():
-        if os.environ.get("GEARML_REQUIRE_DATA"):
-            pytest.fail(f"PHM 2009 recordings not found in {PHM} (GEARML_REQUIRE_DATA is set)")
-        pytest.skip(f"PHM 2009 recordings not found in {PHM}")
-    return PHM
-
-
 @pytest.mark.parametrize(
     "file", ["spur 1_30hz_High_1.zip", "spur 2_40hz_Low_1.zip", "spur 4_50hz_High_1.zip"]
 )
-def test_phm_tachometer_speed_matches_the_manifest(phm_dir, file):
-    manifest = pd.read_csv(phm_dir / "manifest.csv").set_index("file")
-    with zipfile.ZipFile(phm_dir / file) as z:
+def test_phm_tachometer_speed_matches_the_manifest(phm09_dir, file):
+    manifest = pd.read_csv(phm09_dir / "manifest.csv").set_index("file")
+    with zipfile.ZipFile(phm09_dir / file) as z:
         data = np.loadtxt(io.BytesIO(z.read(z.namelist()[0])), max_rows=2 * 66667)
     fs = 66666.67
     tach = data[:, 2].reshape(2, -1)  # two 1 s records
