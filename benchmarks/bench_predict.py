@@ -43,7 +43,7 @@ def _model(root: Path) -> tuple[Path, str]:
     from gearml.features.conditioned import ConditionAwareFeatures
     from gearml.learning import make_model
     from gearml.tracking.export import AssessmentModel, log_model, save_model
-    from gearml.tracking.store import ensure_store
+    from gearml.tracking.store import ensure_store, get_or_create_experiment
 
     signals, meta = example_signals(fs_hz=FS, n_samples=int(FS), channels=CHANNELS, seed=1)
     X = np.concatenate([signals[c] for c in CHANNELS], axis=1)
@@ -56,8 +56,7 @@ def _model(root: Path) -> tuple[Path, str]:
     store = ensure_store(f"sqlite:///{root / 'mlruns' / 'mlflow.db'}")
     mlflow.set_tracking_uri(store.uri)
     mlflow.set_registry_uri(store.uri)
-    mlflow.set_experiment("bench-predict")
-    with mlflow.start_run():
+    with mlflow.start_run(experiment_id=get_or_create_experiment(store, "bench-predict")):
         info = log_model(model, name="model", input_example=X[:1])
     version = mlflow.register_model(info.model_uri, "bench-predict")
     mlflow.tracking.MlflowClient().set_registered_model_alias("bench-predict", "champion", version.version)

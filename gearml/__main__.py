@@ -1,3 +1,3 @@
-from gearml.cli import main
+from gearml.cli import console
 
-raise SystemExit(main())
+console()

@@ -14,10 +14,12 @@ that turns failures into what a user sees, the same for every command:
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import sqlite3
 import sys
+from typing import NoReturn
 
 from gearml.errors import GearmlError, UsageError
 
@@ -63,6 +65,7 @@ def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
     # MLflow's INFO notices ("Creating initial MLflow database tables", "Validating input example ...")
     # are nothing a user can act on; its warnings and errors stay
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # a bar per model download
     module = importlib.import_module(f"gearml.commands.{name}")
     parser = argparse.ArgumentParser(prog=prog, description=COMMANDS[name])
     module.configure_parser(parser)
@@ -95,5 +98,18 @@ def main(argv: list[str] | None = None) -> int:
     return run_command(argv[0], argv[1:])
 
 
+def exit_process(code: int) -> NoReturn:
+    """End a command-line process with ``code``. ``gc.freeze()`` first: the interpreter's final
+    collections then skip the objects of the ~2,000 modules a command imports (about 0.3 s of a
+    2 s prediction); atexit handlers and stream flushing run as usual."""
+    gc.freeze()
+    raise SystemExit(code)
+
+
+def console() -> NoReturn:
+    """The ``gearml`` console script."""
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    console()

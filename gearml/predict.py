@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
+from gearml.cli import exit_process
 from gearml.commands.predict import main
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_process(main())

@@ -23,6 +23,8 @@ import sys
 import uuid
 import warnings
 import zipfile
+from pathlib import Path
+from urllib.parse import urlparse
 
 import numpy as np
 import pandas as pd
@@ -46,6 +48,7 @@ from gearml.tracking.export import (
     model_signature,
     save_model,
 )
+from gearml.tracking.store import registered_model_folder
 
 FS = 1024.0
 CLASS_NAMES = ("healthy", "damage1", "damage2")
@@ -144,6 +147,7 @@ def test_every_model_round_trips_with_identical_predictions(saved, data, name):
     model, folder, before, routed = saved[name]
     loaded = load_model(folder)
     assert loaded.info() == model.info()
+
     def last(pipeline):
         return pipeline[-1] if hasattr(pipeline, "steps") else pipeline
 
@@ -527,6 +531,22 @@ def test_log_model_and_load_by_uri(saved, data, tmp_path, monkeypatch):
     with pytest.raises(InputError, match=r"models:/nothing@champion: cannot load .*train first"):
         load_model("models:/nothing@champion", tracking_uri=store.uri)
     assert list((tmp_path / "cwd").iterdir()) == []
+
+    # the registry read without MLflow finds the folder MLflow itself resolves, or says it cannot
+    download_uri = MlflowClient(store.uri).get_model_version_download_uri("export-test", version.version)
+    resolved = Path(urlparse(download_uri).path)  # a file: URI here
+    assert registered_model_folder(store.uri, "export-test", alias="champion") == resolved
+    assert registered_model_folder(store.uri, "export-test", version=int(version.version)) == resolved
+    assert registered_model_folder(store.uri, "export-test", alias="staging") is None
+    assert registered_model_folder(store.uri, "nothing", version=1) is None
+    assert registered_model_folder("http://127.0.0.1:1", "export-test", alias="champion") is None
+    probe = (
+        "import sys; from gearml.tracking.export import load_model; "
+        f"load_model('models:/export-test@champion', tracking_uri={store.uri!r}); "
+        "print('mlflow' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert done.stdout.strip() == "False", done.stderr
 
 
 def test_mlflow_models_predict_cli(saved, tmp_path):

@@ -43,8 +43,9 @@ def test_linear_kernel_reproduces_lda_directions(iris):
     cosine = np.abs(np.sum(_unit_columns(directions) * _unit_columns(lda.scalings_[:, :2]), axis=0))
     np.testing.assert_allclose(cosine, 1.0, atol=1e-5)
     # Fisher ratios share the between-class variance like LDA's explained_variance_ratio_
-    np.testing.assert_allclose(kfda.eigenvalues_ / kfda.eigenvalues_.sum(), lda.explained_variance_ratio_,
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        kfda.eigenvalues_ / kfda.eigenvalues_.sum(), lda.explained_variance_ratio_, rtol=1e-4
+    )
     # and the projections of the two agree up to scale and sign, point by point
     z_kfda, z_lda = kfda.transform(X), lda.transform(X)
     for k in range(2):
@@ -74,8 +75,9 @@ def test_poly_kernel_learns_quadratic_boundary():
     X = rng.uniform(-1, 1, size=(300, 2))
     y = (X[:, 0] * X[:, 1] > 0).astype(int)  # XOR quadrants: quadratic boundary x1*x2 = 0
     cv = StratifiedKFold(5, shuffle=True, random_state=0)
-    acc_poly = cross_val_score(KernelFisherDiscriminant(kernel="poly", degree=2, gamma=1.0, coef0=1.0),
-                               X, y, cv=cv).mean()
+    acc_poly = cross_val_score(
+        KernelFisherDiscriminant(kernel="poly", degree=2, gamma=1.0, coef0=1.0), X, y, cv=cv
+    ).mean()
     acc_linear = cross_val_score(KernelFisherDiscriminant(kernel="linear"), X, y, cv=cv).mean()
     assert acc_poly > 0.9
     assert acc_linear < 0.7
@@ -206,8 +208,12 @@ def spectraquest_features(spectraquest_dir, tmp_path_factory):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        dataset = import_spectraquest(spectraquest_dir, name="sq_kfda", record_duration_s=1.0,
-                                      datasets_dir=tmp_path_factory.mktemp("datasets"))
+        dataset = import_spectraquest(
+            spectraquest_dir,
+            name="sq_kfda",
+            record_duration_s=1.0,
+            datasets_dir=tmp_path_factory.mktemp("datasets"),
+        )
         return feature_frame(dataset)  # the paper's 11 indicators per channel
 
 
@@ -224,6 +230,7 @@ def test_spectraquest_leave_one_load_out(spectraquest_features):
     loads = frame["load_percent"].to_numpy()
     assert len(np.unique(loads)) == 5
     for subset in (columns, [c for c in columns if c.startswith("a1__")]):
-        scores = cross_val_score(make_model("kfda"), frame[subset].to_numpy(), y, groups=loads,
-                                 cv=LeaveOneGroupOut())
+        scores = cross_val_score(
+            make_model("kfda"), frame[subset].to_numpy(), y, groups=loads, cv=LeaveOneGroupOut()
+        )
         assert scores.min() >= 0.98, scores

@@ -15,8 +15,13 @@ from sklearn.model_selection import train_test_split
 
 from gearml.learning import TorchMLPClassifier
 
-SMALL = {"hidden_layer_sizes": (16,), "max_epochs": 60, "learning_rate": 1e-2, "batch_size": 32,
-         "n_threads": 1}
+SMALL = {
+    "hidden_layer_sizes": (16,),
+    "max_epochs": 60,
+    "learning_rate": 1e-2,
+    "batch_size": 32,
+    "n_threads": 1,
+}
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +59,15 @@ def test_early_stopping_restores_best_epoch():
     rng = np.random.default_rng(0)
     X = rng.normal(size=(300, 5))
     y = (X[:, 0] + rng.normal(scale=1.5, size=300) > 0).astype(int)  # noisy: overfits quickly
-    mlp = TorchMLPClassifier(hidden_layer_sizes=(64, 64), learning_rate=1e-2, max_epochs=400, patience=8,
-                             weight_decay=0.0, n_threads=1, random_state=0).fit(X, y)
+    mlp = TorchMLPClassifier(
+        hidden_layer_sizes=(64, 64),
+        learning_rate=1e-2,
+        max_epochs=400,
+        patience=8,
+        weight_decay=0.0,
+        n_threads=1,
+        random_state=0,
+    ).fit(X, y)
     curve = np.asarray(mlp.validation_loss_curve_)
     assert mlp.n_epochs_ < 400
     assert len(curve) == mlp.n_epochs_

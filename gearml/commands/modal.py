@@ -6,7 +6,7 @@ import argparse
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("gearset_file", nargs="?", help="gear-set TOML file (format: docs/physics.md section 7)")
+    parser.add_argument("gearset_file", nargs="?", help="gear-set TOML file (docs/physics.md section 7)")
     parser.add_argument("--preset", choices=("lin-parker-1999", "paper"), help="built-in gear set")
     parser.add_argument(
         "--planets", type=int, default=3, help="planets of the lin-parker-1999 preset (default 3)"

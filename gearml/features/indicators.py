@@ -19,7 +19,6 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from scipy.signal import get_window
 
@@ -205,69 +204,38 @@ def paper_indicators(
     return out
 
 
-@numba.njit(cache=True)
-def _time_stats(x, out):
-    """Per row: mean, Σ(x-x̄)², mean((x-x̄)³), mean((x-x̄)⁴), peak |x|, RMS, mean|x|, mean sqrt|x|."""
-    n_rec, n = x.shape
-    for r in range(n_rec):
-        s = 0.0
-        s2 = 0.0
-        sa = 0.0
-        ssq = 0.0
-        pk = 0.0
-        for i in range(n):
-            v = x[r, i]
-            a = abs(v)
-            s += v
-            s2 += v * v
-            sa += a
-            ssq += np.sqrt(a)
-            if a > pk:
-                pk = a
-        m = s / n
-        c2 = 0.0
-        c3 = 0.0
-        c4 = 0.0
-        for i in range(n):
-            d = x[r, i] - m
-            d2 = d * d
-            c2 += d2
-            c3 += d2 * d
-            c4 += d2 * d2
-        out[r, 0] = m
-        out[r, 1] = c2
-        out[r, 2] = c3 / n
-        out[r, 3] = c4 / n
-        out[r, 4] = pk
-        out[r, 5] = np.sqrt(s2 / n)
-        out[r, 6] = sa / n
-        out[r, 7] = ssq / n
+def _time_stats(x: np.ndarray, out: np.ndarray) -> None:
+    """Per row of ``x`` into ``out[:, :8]``: mean, Σ(x-x̄)², mean((x-x̄)³), mean((x-x̄)⁴), peak |x|, RMS,
+    mean|x|, mean sqrt|x|. Plain numpy, two temporaries of the chunk's size (no compiled kernel: its
+    start-up, about 0.4 s, would be most of a one-recording prediction)."""
+    n = x.shape[1]
+    mean = x.sum(axis=1) / n
+    work = np.abs(x)
+    out[:, 4] = work.max(axis=1)
+    out[:, 6] = work.sum(axis=1) / n
+    out[:, 7] = np.sqrt(work, out=work).sum(axis=1) / n
+    out[:, 5] = np.sqrt(np.einsum("ij,ij->i", x, x) / n)
+    d = np.subtract(x, mean[:, None], out=work)
+    d2 = d * d
+    out[:, 0] = mean
+    out[:, 1] = d2.sum(axis=1)
+    out[:, 2] = np.einsum("ij,ij->i", d2, d) / n
+    out[:, 3] = np.einsum("ij,ij->i", d2, d2) / n
 
 
-@numba.njit(cache=True)
-def _spectral_sums(F, freqs, gain, window_sum, power, out):
-    """Per row of rfft lines F: Σs, FC, RMSF and Σ(f-FC)²s of the one-sided spectrum s."""
-    n_rec, k = F.shape
-    line = np.empty(k)
-    for r in range(n_rec):
-        tot = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for j in range(k):
-            a = abs(F[r, j]) / window_sum
-            v = a * a * gain[j] if power else a * gain[j]
-            line[j] = v
-            tot += v
-            s1 += freqs[j] * v
-            s2 += freqs[j] * freqs[j] * v
-        fc = s1 / tot if tot > 0 else np.nan
-        dev = 0.0
-        for j in range(k):
-            dev += (freqs[j] - fc) ** 2 * line[j]
-        out[r, 0] = tot
-        out[r, 1] = fc
-        out[r, 2] = np.sqrt(s2 / tot) if tot > 0 else np.nan
-        out[r, 3] = dev
+def _spectral_sums(F, freqs, gain, window_sum, power, out) -> None:
+    """Per row of rfft lines ``F`` into ``out[:, :4]``: Σs, FC, RMSF and Σ(f-FC)²s of the one-sided
+    spectrum s (amplitude, or power when ``power``); FC, RMSF NaN where Σs = 0."""
+    line = np.abs(F)
+    line /= window_sum
+    line = line * line * gain if power else line * gain
+    total = line.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fc = np.where(total > 0, (line @ freqs) / total, np.nan)
+        out[:, 0] = total
+        out[:, 1] = fc
+        out[:, 2] = np.where(total > 0, np.sqrt((line @ (freqs * freqs)) / total), np.nan)
+        out[:, 3] = np.einsum("ij,ij->i", (freqs[None, :] - fc[:, None]) ** 2, line)
 
 
 def degenerate_records(sigma, peak) -> tuple[np.ndarray, np.ndarray]:

@@ -612,7 +612,7 @@ def gearbox_from_dict(data: dict, source: str = "gearbox") -> Gearbox:
 
 
 def load_gearbox(path) -> Gearbox:
-    """Read a gearbox TOML file (format: ``docs/physics.md`` section 7; examples in ``experiments/gearboxes/``)."""
+    """Read a gearbox TOML file (``docs/physics.md`` section 7; examples in ``experiments/gearboxes/``)."""
     from gearml.configfile import read_file
 
     return gearbox_from_dict(read_file(path), str(path))

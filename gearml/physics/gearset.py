@@ -427,9 +427,7 @@ class GearSet:
         if self.load_body is None:
             return f
         body = self.body(self.load_body)
-        f[self.dof(body.name, "u")] = (
-            self.load_direction * (load_nm + self.drag_torque_nm) / body.radius_m
-        )
+        f[self.dof(body.name, "u")] = self.load_direction * (load_nm + self.drag_torque_nm) / body.radius_m
         return f
 
     def static_deflection(self, load_nm: float) -> np.ndarray:

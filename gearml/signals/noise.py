@@ -85,5 +85,3 @@ def add_noise(signal: np.ndarray, snr_db, color: str, rng: np.random.Generator) 
     noise_std = np.sqrt(signal_power(x) / 10.0 ** (np.where(np.isfinite(snr), snr, 0.0) / 10.0))
     noise_std = np.where(np.isfinite(snr), noise_std, 0.0)
     return x + noise_std[..., None] * _shaped_noise(rng, x.shape, color)
-
-

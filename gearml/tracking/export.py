@@ -664,7 +664,29 @@ def load_model(uri_or_folder: str | os.PathLike, *, tracking_uri: str | None = N
     return _download_and_load(source, parsed.scheme, tracking_uri)
 
 
+def _registered_in_place(source: str, tracking_uri: str | None) -> Path | None:
+    """Folder of ``models:/<name>@<alias>`` or ``models:/<name>/<version>`` in a local SQLite store, read
+    without MLflow (:func:`gearml.tracking.store.registered_model_folder`); None for anything else."""
+    from gearml.tracking.store import check_not_legacy, registered_model_folder, resolve_tracking_uri
+
+    rest = source[len("models:/") :]
+    name, alias, version = rest, None, None
+    if "@" in rest:
+        name, _, alias = rest.rpartition("@")
+    elif rest.count("/") == 1 and rest.split("/")[1].isdigit():
+        name, version = rest.split("/")[0], int(rest.split("/")[1])
+    if not name or "/" in name or (alias is None and version is None) or (alias is not None and "/" in alias):
+        return None
+    uri = resolve_tracking_uri(tracking_uri)
+    check_not_legacy(uri)
+    return registered_model_folder(uri, name, alias=alias, version=version)
+
+
 def _download_and_load(source: str, scheme: str, tracking_uri: str | None) -> AssessmentModel:
+    if scheme == "models":
+        folder = _registered_in_place(source, tracking_uri)
+        if folder is not None:
+            return _load_data(check_model_folder(folder), source)
     import mlflow.artifacts
     from mlflow.exceptions import MlflowException
 

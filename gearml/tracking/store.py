@@ -166,6 +166,47 @@ def _sqlite_kind(db: Path) -> str:
     return "mlflow"
 
 
+def registered_model_folder(uri: str, name: str, *, alias: str | None = None, version: int | None = None):
+    """Local folder of the registered model version ``name@alias`` (or ``name`` version ``version``) in
+    the SQLite store ``uri``, read-only and without importing MLflow (its import and store set-up are
+    most of a prediction's start-up). ``None`` whenever the case is not that simple (another backend,
+    workspaces in use, a schema or a row that differs from what MLflow 3 writes, a version not READY,
+    artifacts that are not a local folder): the caller then asks MLflow, which answers or explains."""
+    db = sqlite_path(uri)
+    workspaces = os.environ.get("MLFLOW_ENABLE_WORKSPACES", "").lower() in ("1", "true")
+    if db is None or not db.is_file() or workspaces:
+        return None
+    try:
+        connection = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        try:
+            if alias is not None:
+                rows = connection.execute(
+                    "SELECT version FROM registered_model_aliases WHERE name = ? AND alias = ?", (name, alias)
+                ).fetchall()
+                if len(rows) != 1:
+                    return None
+                version = rows[0][0]
+            rows = connection.execute(
+                "SELECT storage_location, status FROM model_versions WHERE name = ? AND version = ?",
+                (name, int(version)),
+            ).fetchall()
+        finally:
+            connection.close()
+    except (sqlite3.Error, TypeError, ValueError):
+        return None
+    if len(rows) != 1 or rows[0][1] != "READY" or not isinstance(rows[0][0], str):
+        return None
+    location = rows[0][0]
+    parsed = urlparse(location)
+    if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
+        folder = Path(unquote(parsed.path))
+    elif parsed.scheme == "" and Path(location).is_absolute():
+        folder = Path(location)
+    else:
+        return None
+    return folder if folder.is_dir() else None
+
+
 def _nearest_existing(path: Path) -> Path:
     path = path.absolute()
     while not path.exists() and path != path.parent:
