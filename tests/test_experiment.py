@@ -195,6 +195,14 @@ def test_per_model_ranking_and_feature_overrides():
             },
             "primary",
         ),
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda", "schemes": ["grouped_cv"]}]},
+            "hold the primary 'leave_one_load_out'",
+        ),
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda", "schemes": ["leave_one_speed_out"]}]},
+            "must be among the \\[evaluation\\] schemes",
+        ),
     ],
 )
 def test_bad_config_names_the_key(raw, match):

@@ -54,6 +54,13 @@ inner = "load"
 name = "lda"
 run_name = "lda_baseline"
 features = { baseline = "change" }
+
+[[models]]
+name = "lda"
+run_name = "lda_or_forest"
+tune = { clf = ["lda", { name = "random_forest", n_estimators = 7 }] }
+inner = "load"
+schemes = ["leave_one_load_out"]
 """
 
 
@@ -93,10 +100,11 @@ def _store_runs(uri):
 
 def test_json_prints_one_object_per_run(runs):
     _, _, lines = runs
-    assert [line["model"] for line in lines] == ["lda", "kfda", "kfda_tuned", "lda_baseline"]
+    assert [line["model"] for line in lines] == ["lda", "kfda", "kfda_tuned", "lda_baseline", "lda_or_forest"]
     assert sum(line["champion"] for line in lines) == 1
     for line in lines:
-        assert set(line["metrics"]) == {"grouped_cv", "leave_one_load_out"}
+        own = {"leave_one_load_out"} if line["model"] == "lda_or_forest" else {"grouped_cv"}
+        assert set(line["metrics"]) == {"leave_one_load_out"} | own
         lolo = line["metrics"]["leave_one_load_out"]
         assert set(lolo["folds"]) == {"load=0", "load=50", "load=100"}
         assert lolo["accuracy"] == pytest.approx(np.mean([f["accuracy"] for f in lolo["folds"].values()]))
@@ -107,7 +115,7 @@ def test_json_prints_one_object_per_run(runs):
 def test_one_run_per_model_with_params_and_metrics(runs):
     dataset, uri, lines = runs
     client, experiment, store = _store_runs(uri)
-    assert set(store) == {"lda", "kfda", "kfda_tuned", "lda_baseline"}
+    assert set(store) == {"lda", "kfda", "kfda_tuned", "lda_baseline", "lda_or_forest"}
     assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"  # opens on the runs
     for name, run in store.items():
         p, m = run.data.params, run.data.metrics
@@ -115,6 +123,9 @@ def test_one_run_per_model_with_params_and_metrics(runs):
         assert p["dataset"] == "example" and float(p["fs_hz"]) == dataset.fs_hz
         assert int(p["record_length"]) == dataset.n_samples and p["channels"] == "acc_x,acc_y"
         assert int(p["n_features"]) == 22  # 11 paper indicators x 2 channels
+        if name == "lda_or_forest":  # scored by its own schemes only
+            assert p["schemes"] == "leave_one_load_out" and not any(k.startswith("grouped_cv") for k in m)
+            continue
         folds = [m[f"leave_one_load_out_load_{v}_accuracy"] for v in ("0", "50", "100")]
         assert m["leave_one_load_out_accuracy"] == pytest.approx(np.mean(folds))
         history = client.get_metric_history(run.info.run_id, "grouped_cv_fold_accuracy")
@@ -140,6 +151,12 @@ def test_tuned_run_logs_its_grid_and_choice(runs):
     assert float(p["tune.best.clf__gamma"]) in TINY_GRID["gamma"]
     assert float(p["tune.best.clf__reg"]) in TINY_GRID["reg"]
     assert 0.8 < m["tune_inner_cv_accuracy"] <= 1.0
+    grid = json.loads(store["lda_or_forest"].data.params["tune.grid"])["clf"]  # the table became a forest
+    assert grid == [
+        "LinearDiscriminantAnalysis()",
+        "RandomForestClassifier(n_estimators=7, n_jobs=1, random_state=0)",
+    ]
+    assert json.loads(store["lda_or_forest"].data.params["tune.best.clf"]) in grid
 
 
 def test_dataset_input_and_figures(runs):
@@ -171,7 +188,7 @@ def test_champion_is_the_best_run_and_predicts(runs):
         key=lambda r: (
             r["metrics"]["leave_one_load_out"]["accuracy"],
             -r["metrics"]["leave_one_load_out"]["mae_levels"],
-            r["metrics"]["grouped_cv"]["accuracy"],
+            r["metrics"].get("grouped_cv", {}).get("accuracy", -np.inf),  # a model may skip it
         ),
     )
     assert version.run_id == best["run_id"] and best["champion"]

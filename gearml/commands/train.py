@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _scores(config, model) -> str:
     m = model.metrics()
-    return ", ".join(f"{s} {m.get(f'{s}_accuracy', float('nan')):.3f}" for s in config.evaluation.schemes)
+    return ", ".join(f"{s} {m[f'{s}_accuracy']:.3f}" for s in config.model_schemes(model.spec))
 
 
 def run_record(result, model, tracked) -> dict:

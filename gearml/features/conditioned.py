@@ -294,7 +294,7 @@ def _key(value):
     return None if value is None else str(value)
 
 
-def _describe(row: pd.Series, columns: list[str]) -> str:
+def _describe(row: dict, columns: list[str]) -> str:
     return ", ".join(f"{c}={row[c]}" for c in columns)
 
 
@@ -308,7 +308,6 @@ def _reference_means(
 ) -> np.ndarray:
     """Healthy reference feature vector for every record (rows of ``cond``), in ``space``: the mean of
     the reference records (linear) mapped by ``space``, interpolated there (see the module docstring)."""
-    out = np.empty((len(cond), ref_features.shape[1]))
     numeric = [c for c in columns if _numeric(ref_cond[c]) and _numeric(cond[c])]
     ref_rec = ref_cond["recording_id"].astype(str).to_numpy() if "recording_id" in ref_cond else None
     rec = cond["recording_id"].astype(str).to_numpy() if "recording_id" in cond else None
@@ -331,15 +330,33 @@ def _reference_means(
             return math.isclose(a, b, rel_tol=SAME_CONDITION_RTOL, abs_tol=1e-12)
         return a == b
 
-    for i in range(len(cond)):
-        row = cond.iloc[i]
+    # one answer per (condition, recording): the records of a recording share it
+    conditions = cond[columns]
+    codes = (
+        conditions.groupby(columns, dropna=False, sort=False).ngroup().to_numpy()
+        if columns
+        else np.zeros(len(cond), dtype=np.int64)
+    )
+    recordings = pd.factorize(rec)[0] if rec is not None else np.zeros(len(cond), dtype=np.int64)
+    pairs, first, inverse = np.unique(
+        codes * (recordings.max(initial=0) + 1) + recordings, return_index=True, return_inverse=True
+    )
+    exact_of: dict[int, list[tuple]] = {}
+    answers = np.empty((len(pairs), ref_features.shape[1]))
+    rows = conditions.iloc[first].itertuples(index=False, name=None)
+    for n, (i, values) in enumerate(zip(first, rows, strict=True)):
         own = None if rec is None else rec[i]
-        exact = [k for k in groups if all(same(row[c], v) for c, v in zip(columns, k, strict=True))]
+        row = dict(zip(columns, values, strict=True))
+        if codes[i] not in exact_of:
+            exact_of[codes[i]] = [
+                k for k in groups if all(same(row[c], v) for c, v in zip(columns, k, strict=True))
+            ]
+        exact = exact_of[codes[i]]
         if exact:
-            out[i] = mean_at(np.concatenate([groups[k] for k in exact]), own)
-            continue
-        out[i] = _interpolated(row, groups, columns, numeric, same, mean_at, own, tolerance)
-    return out
+            answers[n] = mean_at(np.concatenate([groups[k] for k in exact]), own)
+        else:
+            answers[n] = _interpolated(row, groups, columns, numeric, same, mean_at, own, tolerance)
+    return answers[inverse.ravel()]
 
 
 def _interpolated(row, groups, columns, numeric, same, mean_at, own, tolerance) -> np.ndarray:

@@ -63,7 +63,7 @@ def _svm(random_state):
 
 
 def _random_forest(random_state):
-    return [("clf", RandomForestClassifier(n_estimators=300, n_jobs=1, random_state=random_state))]
+    return [("clf", RandomForestClassifier(n_estimators=100, n_jobs=1, random_state=random_state))]
 
 
 def _knn(random_state):
@@ -97,7 +97,7 @@ _REGISTRY: dict[str, tuple[Callable, str, str]] = {
     "slda": (_slda, "clf", "StandardScaler + LDA with Ledoit-Wolf shrinkage"),
     "logreg": (_logreg, "clf", "StandardScaler + logistic regression (C=1)"),
     "svm": (_svm, "clf__estimator", "StandardScaler + RBF SVC (C=10), Platt-calibrated probabilities"),
-    "random_forest": (_random_forest, "clf", "random forest, 300 trees"),
+    "random_forest": (_random_forest, "clf", "random forest, 100 trees"),
     "knn": (_knn, "clf", "StandardScaler + 5-nearest neighbours"),
     "kpca_lda": (_kpca_lda, "kpca", "StandardScaler + RBF KernelPCA (30 components) + LDA"),
     "kfda": (_kfda, "clf", "StandardScaler + RBF kernel Fisher discriminant (Nyström above 1500 records)"),
@@ -107,11 +107,13 @@ _REGISTRY: dict[str, tuple[Callable, str, str]] = {
 MODEL_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 
 
-def classifier(name: str, random_state=None):
-    """The classifier step (``"clf"``) of the named model, e.g. for a grid over classifiers."""
-    if name not in _REGISTRY:
-        raise ValueError(f"model name must be one of {MODEL_NAMES}, got {name!r}")
-    return dict(_REGISTRY[name][0](random_state))["clf"]
+def classifier(name: str, random_state=None, **params):
+    """The classifier step (``"clf"``) of the named model, e.g. for a grid over classifiers; ``params``
+    are routed like ``make_model``'s plain keywords (``n_estimators=50`` for random_forest)."""
+    steps = dict(make_model(name, random_state=random_state, **params).steps)
+    if any(key.split("__")[0] != "clf" for key in params if "__" in key):
+        raise ValueError(f"classifier {name!r}: parameters must be its own, got {sorted(params)}")
+    return steps["clf"]
 
 
 def describe_models() -> dict[str, str]:
@@ -345,6 +347,18 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
             return self.best_estimator_.predict_proba(X, **kwargs)
 
 
+def _step_candidate(value, random_state):
+    if isinstance(value, str):
+        return classifier(value, random_state)
+    if isinstance(value, Mapping):
+        params = dict(value)
+        name = params.pop("name", None)
+        if not isinstance(name, str):
+            raise ValueError(f"a classifier table needs a registry 'name', got {dict(value)!r}")
+        return classifier(name, random_state, **params)
+    return value
+
+
 def make_tuned_model(
     name: str,
     *,
@@ -371,8 +385,9 @@ def make_tuned_model(
     steps = dict(model.steps)
     grid = {}
     for key, values in param_grid.items():
-        if key in steps:  # a whole step: classifiers by registry name, e.g. clf = ["lda", "random_forest"]
-            grid[key] = [classifier(v, random_state) if isinstance(v, str) else v for v in values]
+        if key in steps:  # a whole step: classifiers by registry name, e.g. clf = ["lda", "random_forest"],
+            # or a table with its parameters, {name = "random_forest", n_estimators = 50}
+            grid[key] = [_step_candidate(v, random_state) for v in values]
         else:
             grid[key if "__" in key else f"{prefix}__{key}"] = list(values)
     valid = model.get_params(deep=True)

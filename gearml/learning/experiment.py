@@ -22,7 +22,8 @@ Config (TOML; relative paths against the repository, the parent of ``experiments
     [[models]]    name (gearml.learning.make_model), run_name, params = {...}, ranking = {...} (replaces
                   [ranking]; {} = none), features = {...} (overrides [features] keys), tune = true |
                   {<param> = [...]} (chosen by an inner CV inside every fit), inner = "recording" | a
-                  condition ("load", ...)
+                  condition ("load", ...), members = [{...}, ...] (a soft vote), schemes = [...] (a
+                  subset of [evaluation] schemes holding the primary; default all)
 """
 
 from __future__ import annotations
@@ -78,7 +79,8 @@ class ModelSpec:
     inner cross-validation ``inner`` inside every fit: "recording", a condition such as "load", a list of
     conditions (the first with 3 or more values left out), or "auto" (the outer scheme's condition first,
     then load and speed). ``members``: feature overrides, one per member of a soft-vote ensemble of the
-    model (each member its own features and, when tuned, its own in-fold choice)."""
+    model (each member its own features and, when tuned, its own in-fold choice). ``schemes``: the
+    experiment's evaluation schemes this model is scored on (empty = all; the primary is always one)."""
 
     name: str
     run_name: str | None = None
@@ -88,6 +90,7 @@ class ModelSpec:
     tune: bool | dict | None = None
     inner: str | tuple[str, ...] = "recording"
     members: tuple[dict, ...] = ()
+    schemes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         from .baselines import MODEL_NAMES, TUNING_GRIDS
@@ -240,6 +243,21 @@ class ExperimentConfig:
             raise ValueError(f"model run names must be unique, got {labels}; set run_name")
         for label in labels:
             check_name(label, "[[models]] run_name")
+        for spec in self.models:
+            unknown = [s for s in spec.schemes if s not in schemes]
+            if (
+                unknown
+                or len(set(spec.schemes)) != len(spec.schemes)
+                or (spec.schemes and self.primary not in spec.schemes)
+            ):
+                raise ValueError(
+                    f"[[models]] {spec.label} schemes {list(spec.schemes)} must be among the [evaluation] "
+                    f"schemes {list(schemes)} and hold the primary {self.primary!r}"
+                )
+
+    def model_schemes(self, spec: ModelSpec) -> tuple[str, ...]:
+        """The schemes ``spec`` is evaluated on, in the [evaluation] order."""
+        return tuple(s for s in self.evaluation.schemes if not spec.schemes or s in spec.schemes)
 
     def resolve(self, path: str | os.PathLike) -> Path:
         """A config path: absolute as given, else relative to the repository (``base_dir``)."""
@@ -754,7 +772,9 @@ def run_experiment(
     if n_processes <= 1:
         data = (X, metadata)
         for spec in specs:
-            with tqdm(total=job.n_fits, desc=spec.label, unit="fit", disable=not progress, leave=True) as bar:
+            with tqdm(
+                total=job.n_fits(spec), desc=spec.label, unit="fit", disable=not progress, leave=True
+            ) as bar:
                 model = job.run(spec, data, bar.update)
             result.models.append(model)
             if on_model_done is not None:
@@ -792,9 +812,8 @@ class _ModelJob:
     tachometer: str | None
     splits: dict[str, list]
 
-    @property
-    def n_fits(self) -> int:
-        return sum(len(v) for v in self.splits.values()) + 1
+    def n_fits(self, spec: ModelSpec) -> int:
+        return sum(len(self.splits[s]) for s in self.config.model_schemes(spec)) + 1
 
     def data(self):
         from gearml.datasets import load
@@ -818,7 +837,8 @@ class _ModelJob:
         mask = reference_mask(metadata, ev.reference_fraction) if fspec.baseline != "none" else None
         t0 = time.perf_counter()
         evaluations, curves = {}, {}
-        for scheme, scheme_splits_ in self.splits.items():
+        for scheme in config.model_schemes(spec):
+            scheme_splits_ = self.splits[scheme]
             set_inner(pipeline, spec, scheme)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)  # ranking k > features, small folds

@@ -199,7 +199,7 @@ class ExperimentTracker:
             "record_length": result.record_length,
             "n_features": sum(len(f.get_feature_names_out()) for f in features_steps),
             "levels": ",".join(result.class_names),
-            "schemes": ",".join(config.evaluation.schemes),
+            "schemes": ",".join(config.model_schemes(model.spec)),
             "cv_folds": config.evaluation.cv_folds,
             "primary_scheme": config.primary,
             "seed": config.seed,
