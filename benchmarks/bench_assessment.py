@@ -3,7 +3,9 @@
 For every data set and scheme of the issue's target table, in one run:
 
 - the method: the ``assessment`` and ``assessment_baseline`` models of the shipped experiments (order-band
-  powers, representation and classifier chosen inside every training fold), no-baseline and baseline mode;
+  powers, representation and classifier chosen inside every training fold), no-baseline and baseline mode
+  (experiments/default.toml holds ``assessment`` only: its baseline mode is the same model with
+  ``features.baseline = "change"``);
 - the baseline: today's models on the paper's 11 indicators (LDA, RBF-SVM, random forest, k-NN, KFDA;
   the best of them per fold is reported, in the same mode: raw indicators, or their change percentage
   against the same healthy reference);
@@ -50,7 +52,14 @@ def _dataset(config, datasets_dir):
 
 
 def _specs(config, labels):
+    """The experiment's models by run name; ``<name>_baseline`` that the experiment does not hold is its
+    ``<name>`` in baseline mode (``features.baseline = "change"``, nothing else changed)."""
     found = {m.label: m for m in config.models}
+    for label in labels:
+        own = label.removesuffix("_baseline")
+        if label not in found and label != own and own in found:
+            spec = found[own]
+            found[label] = replace(spec, run_name=label, features={**spec.features, "baseline": "change"})
     missing = [label for label in labels if label not in found]
     if missing:
         raise SystemExit(f"{config.source}: models {missing} not in the experiment")
