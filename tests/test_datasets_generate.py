@@ -270,7 +270,8 @@ def test_zero_workers_and_an_unreachable_scheduler_are_clear_errors(tmp_path):
 
 
 def test_ctrl_c_prints_one_line_and_keeps_the_resumable_work_folder(tmp_path):
-    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000], "repeats": 4}}
+    # 64 units in 8 batches: work is left when the first unit lands, even with the kernels cached
+    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000], "repeats": 8}}
     config_path = write_toml(tmp_path / "intr.toml", cfg_dict)
     root = tmp_path / "datasets"
     cmd = [sys.executable, "-m", "gearml", "dataset", "generate", str(config_path)]
@@ -278,12 +279,15 @@ def test_ctrl_c_prints_one_line_and_keeps_the_resumable_work_folder(tmp_path):
     # a terminal's Ctrl-C: SIGINT to the whole process group (the command and its workers)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.monotonic() + 90
+    interrupted = False
     while time.monotonic() < deadline and proc.poll() is None:
         if list(root.glob(".small.partial-*/units/[0-9]*.npz")):
             os.killpg(proc.pid, signal.SIGINT)
+            interrupted = True
             break
         time.sleep(0.01)
     _, stderr = proc.communicate(timeout=60)
+    assert interrupted, "the generation finished before a unit was seen (a machine too loaded to poll)"
     lines = [line for line in stderr.decode().splitlines() if line.strip()]
     assert proc.returncode == 130, stderr.decode()
     assert lines == ["gearml dataset: interrupted"], lines  # no worker tracebacks
