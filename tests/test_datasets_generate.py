@@ -270,14 +270,21 @@ def test_zero_workers_and_an_unreachable_scheduler_are_clear_errors(tmp_path):
 
 
 def test_ctrl_c_prints_one_line_and_keeps_the_resumable_work_folder(tmp_path):
-    # 64 units in 8 batches: work is left when the first unit lands, even with the kernels cached
-    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000], "repeats": 8}}
+    cfg_dict = {**SMALL, "grid": {**SMALL["grid"], "loads_nm": [0, 200, 600, 1000], "repeats": 4}}
     config_path = write_toml(tmp_path / "intr.toml", cfg_dict)
     root = tmp_path / "datasets"
     cmd = [sys.executable, "-m", "gearml", "dataset", "generate", str(config_path)]
     cmd += ["--datasets-dir", str(root), "--workers", "2", "--no-progress"]
     # a terminal's Ctrl-C: SIGINT to the whole process group (the command and its workers)
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    # SIGINT back to its default in the child: a shell's background job (`pytest &`, CI wrappers) starts
+    # with SIGINT ignored, and a process that inherits SIG_IGN never sees Ctrl-C
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 90
     interrupted = False
     while time.monotonic() < deadline and proc.poll() is None:
@@ -287,7 +294,7 @@ def test_ctrl_c_prints_one_line_and_keeps_the_resumable_work_folder(tmp_path):
             break
         time.sleep(0.01)
     _, stderr = proc.communicate(timeout=60)
-    assert interrupted, "the generation finished before a unit was seen (a machine too loaded to poll)"
+    assert interrupted, "the generation finished before its first unit was seen"
     lines = [line for line in stderr.decode().splitlines() if line.strip()]
     assert proc.returncode == 130, stderr.decode()
     assert lines == ["gearml dataset: interrupted"], lines  # no worker tracebacks
