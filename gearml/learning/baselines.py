@@ -110,10 +110,9 @@ MODEL_NAMES: tuple[str, ...] = tuple(_REGISTRY)
 def classifier(name: str, random_state=None, **params):
     """The classifier step (``"clf"``) of the named model, e.g. for a grid over classifiers; ``params``
     are routed like ``make_model``'s plain keywords (``n_estimators=50`` for random_forest)."""
-    steps = dict(make_model(name, random_state=random_state, **params).steps)
     if any(key.split("__")[0] != "clf" for key in params if "__" in key):
         raise ValueError(f"classifier {name!r}: parameters must be its own, got {sorted(params)}")
-    return steps["clf"]
+    return dict(make_model(name, random_state=random_state, **params).steps)["clf"]
 
 
 def describe_models() -> dict[str, str]:
