@@ -203,6 +203,22 @@ def test_per_model_ranking_and_feature_overrides():
             {"dataset": {"name": "x"}, "models": [{"name": "lda", "schemes": ["leave_one_speed_out"]}]},
             "must be among the \\[evaluation\\] schemes",
         ),
+        # a classifier candidate of a grid is checked when the config is read, not after the dataset
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda", "tune": {"clf": ["lda", "random_frest"]}}]},
+            "tune.clf candidate 'random_frest': model name must be one of",
+        ),
+        (
+            {
+                "dataset": {"name": "x"},
+                "models": [{"name": "lda", "tune": {"clf": [{"name": "random_forest", "n_trees": 5}]}}],
+            },
+            r"tune.clf candidate .*unknown parameter\(s\) \['clf__n_trees'\]",
+        ),
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda", "tune": {"clf": [{"n_estimators": 5}]}}]},
+            "needs a registry 'name'",
+        ),
     ],
 )
 def test_bad_config_names_the_key(raw, match):

@@ -346,6 +346,20 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
             return self.best_estimator_.predict_proba(X, **kwargs)
 
 
+def check_step_candidates(name: str, param_grid: Mapping[str, Any]) -> None:
+    """``ValueError`` when a whole-step candidate of ``param_grid`` for model ``name`` (a classifier
+    name, or a table with its parameters) cannot be built: checked when a config is read, before any
+    dataset is generated."""
+    steps = dict(make_model(name).steps)
+    for key, values in param_grid.items():
+        if key in steps:
+            for value in values:
+                try:
+                    _step_candidate(value, None)
+                except ValueError as exc:
+                    raise ValueError(f"tune.{key} candidate {value!r}: {exc}") from None
+
+
 def _step_candidate(value, random_state):
     if isinstance(value, str):
         return classifier(value, random_state)

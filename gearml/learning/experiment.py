@@ -93,7 +93,7 @@ class ModelSpec:
     schemes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        from .baselines import MODEL_NAMES, TUNING_GRIDS
+        from .baselines import MODEL_NAMES, TUNING_GRIDS, check_step_candidates
 
         if self.name not in MODEL_NAMES:
             raise ValueError(f"model name must be one of {MODEL_NAMES}, got {self.name!r}")
@@ -106,6 +106,8 @@ class ModelSpec:
             not tune or not all(isinstance(v, list) and v for v in tune.values())
         ):
             raise ValueError(f"tune must be true or a table of non-empty candidate lists, got {tune!r}")
+        if isinstance(self.tune, dict):
+            check_step_candidates(self.name, self.tune)
         if self.inner != "recording" and self.tune is None:
             raise ValueError("inner is only used with tune")
         if any(not isinstance(m, dict) for m in self.members) or len(self.members) == 1:
