@@ -241,14 +241,25 @@ def _walk(s: Session, page, base: str, experiment: str) -> None:
     page.keyboard.press("Escape")
     for metric in (METRIC, *EXTRA_COLUMNS):  # double-click on the header's edge: fit the full numbers
         runs_table_column(page, metric).first.locator(".ag-header-cell-resize").dblclick()
-    cells = page.locator(f".ag-row [col-id='metrics.`{METRIC}`']")
-    values = [cells.nth(i).inner_text().strip() for i in range(cells.count())]
+    # rows by their row-index (the grid's display order), not by DOM order
+    n_rows = page.locator(".ag-row").evaluate_all(
+        "rs => new Set(rs.map(r => r.getAttribute('row-index'))).size"
+    )
+
+    def cell(i: int, col_id: str):
+        return page.locator(f".ag-row[row-index='{i}'] [col-id='{col_id}']").first
+
+    values = [cell(i, f"metrics.`{METRIC}`").inner_text().strip() for i in range(n_rows)]
     if not values or not all(v.replace(".", "", 1).isdigit() for v in values):
         raise StepFailed(f"the {METRIC} column shows {values!r}")
+    if [float(v) for v in values] != sorted((float(v) for v in values), reverse=True):
+        raise StepFailed(f"the runs are not sorted by {METRIC}, best first: {values!r}")
     page.mouse.move(5, height_of(page) - 5)
     s.shot("02_runs_table.png")
-    names = page.locator(".ag-row [col-id='attributes.`Run Name`'] a")
-    best = [names.nth(i).inner_text().strip() for i in range(min(2, names.count()))]
+    best = [
+        cell(i, "attributes.`Run Name`").locator("a").first.inner_text().strip()
+        for i in range(min(2, n_rows))
+    ]
     print(f"  {METRIC}: {values}; best two runs {best}")
 
     step = s.step = "3 compare"
