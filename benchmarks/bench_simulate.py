@@ -8,6 +8,9 @@
 - the profile: time per right-hand-side evaluation and its parts, for both kernels;
 - accuracy: relative RMS error of every sensor against LSODA (compiled RHS, rtol 1e-8) for the four
   corner cases (healthy / 70 % crack, 0 / 1000 N·m), full records;
+- the floor: which bound sets the step (stability from the highest mode, accuracy in the output band,
+  steps per mesh cycle), where the highest modes come from (support springs alone, with mean and with
+  peak mesh stiffness), and the worst corner error at fewer substeps than the chosen ones;
 - the one-off compile time (empty numba cache, in a subprocess).
 
     python benchmarks/bench_simulate.py               # everything (about 15 min: the baseline takes 8)
@@ -19,6 +22,7 @@ Prints tables and writes benchmarks/results/simulate.json.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import json
 import os
@@ -209,6 +213,41 @@ def profile_old(old, gs, load_nm, n_calls=100_000):
     }, (model, kin, q0, v0)
 
 
+def step_floor(gs, condition, options) -> dict:
+    """What sets the RK4 step: the three bounds of ``choose_substeps`` and the natural frequencies that
+    make the stability bound, with the support springs alone (the constant linear part) and with every
+    mesh at its mean and at its peak stiffness."""
+    import math
+
+    import scipy.linalg
+
+    from gearml.physics.simulate import choose_substeps, highest_angular_frequency, highest_mesh_frequency_hz
+
+    def top_hz(k_mesh):
+        eig = scipy.linalg.eigvalsh(gs.stiffness_matrix(k_mesh), gs.mass_matrix())
+        f = np.sqrt(np.clip(eig, 0.0, None)) / (2 * np.pi)
+        return float(f.max()), int(np.sum(f > options.fs_hz / 2))
+
+    tables = [np.asarray(m.stiffness.stiffness_n_per_m, dtype=float) for m in gs.meshes]
+    support_hz, support_above = top_hz(np.zeros(len(tables)))
+    mean_hz, mean_above = top_hz(np.array([t.mean() for t in tables]))
+    peak_hz, peak_above = top_hz(np.array([t.max() for t in tables]))
+    f_mesh = highest_mesh_frequency_hz(gs, condition)
+    return {
+        "by_stability": math.ceil(highest_angular_frequency(gs) / (options.fs_hz * options.max_omega_dt)),
+        "by_accuracy": math.ceil(math.pi / options.band_omega_dt),
+        "by_mesh_cycle": math.ceil(100 * f_mesh / options.fs_hz),
+        "chosen": choose_substeps(gs, condition, options),
+        "highest_mode_hz": {"support_only": support_hz, "mean_mesh": mean_hz, "peak_mesh": peak_hz},
+        "modes_above_nyquist": {
+            "support_only": support_above,
+            "mean_mesh": mean_above,
+            "peak_mesh": peak_above,
+        },
+        "fastest_mesh_hz": f_mesh,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-s", type=float, default=2.0)
@@ -278,6 +317,8 @@ def main(argv: list[str] | None = None) -> int:
     new_profile = profile_new(setup)
 
     # accuracy: the four corner cases against LSODA (compiled RHS, analytic Jacobian, rtol 1e-8)
+    floor = step_floor(gs, condition, options)
+    floor_substeps = sorted({floor["by_stability"], 12, 14, 15, 16} - {floor["chosen"]})
     corners = []
     for crack in (0.0, 0.7):
         for load in (0.0, 1000.0):
@@ -285,11 +326,16 @@ def main(argv: list[str] | None = None) -> int:
             c = OperatingCondition(speed_rpm=700.0, load_nm=load)
             f = simulate(g, c, options)
             r = simulate_reference(g, c, options, method="LSODA", rtol=1e-8)
+            fewer = {}  # the worst sensor's error with fewer substeps than chosen, same reference
+            for sub in floor_substeps:
+                coarse = simulate(g, c, dataclasses.replace(options, substeps=sub))
+                fewer[str(sub)] = max(relative_rms_error(coarse.sensors[s], r.sensors[s]) for s in f.sensors)
             corners.append(
                 {
                     "crack_level": crack,
                     "load_nm": load,
                     "errors": {s: relative_rms_error(f.sensors[s], r.sensors[s]) for s in f.sensors},
+                    "worst_error_by_substeps": fewer,
                     "reference_wall_s": r.stats["wall_time_s"],
                     "reference_rhs_evaluations": r.stats["rhs_evaluations"],
                 }
@@ -346,6 +392,7 @@ def main(argv: list[str] | None = None) -> int:
         "profile_previous_kernel": old_profile,
         "profile_new_kernel": new_profile,
         "accuracy_corner_cases": corners,
+        "step_floor": floor,
         "compile_s": compile_s,
         "runs_s": {"single": single_runs, "batch_per_record": batch_times, "previous": old_runs},
         "cpu_count": os.cpu_count(),
@@ -380,6 +427,17 @@ def main(argv: list[str] | None = None) -> int:
     print("accuracy vs LSODA rtol 1e-8 (relative RMS, %):")
     for c in corners:
         errs = ", ".join(f"{k} {100 * v:.3f}" for k, v in c["errors"].items())
+        print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
+    print(f"step bounds (substeps per sample): stability {floor['by_stability']}, band accuracy "
+          f"{floor['by_accuracy']}, mesh cycle {floor['by_mesh_cycle']}; "
+          f"chosen {floor['chosen']}")  # fmt: skip
+    hm, na = floor["highest_mode_hz"], floor["modes_above_nyquist"]
+    print(f"highest mode (Hz; modes above fs/2): support springs only {hm['support_only']:.0f} "
+          f"({na['support_only']}), mean mesh stiffness {hm['mean_mesh']:.0f} ({na['mean_mesh']}), "
+          f"peak {hm['peak_mesh']:.0f} ({na['peak_mesh']})")  # fmt: skip
+    print("worst sensor error (%) with fewer substeps:")
+    for c in corners:
+        errs = ", ".join(f"{k}: {100 * v:.3f}" for k, v in c["worst_error_by_substeps"].items())
         print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
     print(f"one-off compile {compile_s:.1f} s")
     args.out.parent.mkdir(parents=True, exist_ok=True)
