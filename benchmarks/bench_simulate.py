@@ -248,6 +248,13 @@ def step_floor(gs, condition, options) -> dict:
     }
 
 
+def print_corners(corners: list[dict], key: str) -> None:
+    """One line per corner case: its ``key`` mapping (name -> relative error) in %."""
+    for c in corners:
+        errs = ", ".join(f"{k}: {100 * v:.3f}" for k, v in c[key].items())
+        print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration-s", type=float, default=2.0)
@@ -425,9 +432,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{p['stiffness_15_meshes_ns_per_record']:.0f}, sensors {p['sensors_ns_per_record']:.0f}; "
               f"per step {p['per_step_ns_per_record']:.0f}")  # fmt: skip
     print("accuracy vs LSODA rtol 1e-8 (relative RMS, %):")
-    for c in corners:
-        errs = ", ".join(f"{k} {100 * v:.3f}" for k, v in c["errors"].items())
-        print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
+    print_corners(corners, "errors")
     print(f"step bounds (substeps per sample): stability {floor['by_stability']}, band accuracy "
           f"{floor['by_accuracy']}, mesh cycle {floor['by_mesh_cycle']}; "
           f"chosen {floor['chosen']}")  # fmt: skip
@@ -435,10 +440,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"highest mode (Hz; modes above fs/2): support springs only {hm['support_only']:.0f} "
           f"({na['support_only']}), mean mesh stiffness {hm['mean_mesh']:.0f} ({na['mean_mesh']}), "
           f"peak {hm['peak_mesh']:.0f} ({na['peak_mesh']})")  # fmt: skip
-    print("worst sensor error (%) with fewer substeps:")
-    for c in corners:
-        errs = ", ".join(f"{k}: {100 * v:.3f}" for k, v in c["worst_error_by_substeps"].items())
-        print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
+    print("worst sensor error (%) by substeps per sample:")
+    print_corners(corners, "worst_error_by_substeps")
     print(f"one-off compile {compile_s:.1f} s")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, default=float))
