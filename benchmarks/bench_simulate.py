@@ -217,11 +217,9 @@ def step_floor(gs, condition, options) -> dict:
     """What sets the RK4 step: the three bounds of ``choose_substeps`` and the natural frequencies that
     make the stability bound, with the support springs alone (the constant linear part) and with every
     mesh at its mean and at its peak stiffness."""
-    import math
-
     import scipy.linalg
 
-    from gearml.physics.simulate import choose_substeps, highest_angular_frequency, highest_mesh_frequency_hz
+    from gearml.physics.simulate import choose_substeps, highest_mesh_frequency_hz, substep_bounds
 
     def top_hz(k_mesh):
         eig = scipy.linalg.eigvalsh(gs.stiffness_matrix(k_mesh), gs.mass_matrix())
@@ -232,11 +230,11 @@ def step_floor(gs, condition, options) -> dict:
     support_hz, support_above = top_hz(np.zeros(len(tables)))
     mean_hz, mean_above = top_hz(np.array([t.mean() for t in tables]))
     peak_hz, peak_above = top_hz(np.array([t.max() for t in tables]))
-    f_mesh = highest_mesh_frequency_hz(gs, condition)
+    bounds = substep_bounds(gs, condition, options)
     return {
-        "by_stability": math.ceil(highest_angular_frequency(gs) / (options.fs_hz * options.max_omega_dt)),
-        "by_accuracy": math.ceil(math.pi / options.band_omega_dt),
-        "by_mesh_cycle": math.ceil(100 * f_mesh / options.fs_hz),
+        "by_stability": bounds["stability"],
+        "by_accuracy": bounds["accuracy"],
+        "by_mesh_cycle": bounds["mesh_cycle"],
         "chosen": choose_substeps(gs, condition, options),
         "highest_mode_hz": {"support_only": support_hz, "mean_mesh": mean_hz, "peak_mesh": peak_hz},
         "modes_above_nyquist": {
@@ -244,7 +242,7 @@ def step_floor(gs, condition, options) -> dict:
             "mean_mesh": mean_above,
             "peak_mesh": peak_above,
         },
-        "fastest_mesh_hz": f_mesh,
+        "fastest_mesh_hz": highest_mesh_frequency_hz(gs, condition),
     }
 
 

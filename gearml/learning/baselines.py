@@ -350,14 +350,25 @@ def check_step_candidates(name: str, param_grid: Mapping[str, Any]) -> None:
     """``ValueError`` when a whole-step candidate of ``param_grid`` for model ``name`` (a classifier
     name, or a table with its parameters) cannot be built: checked when a config is read, before any
     dataset is generated."""
-    steps = dict(make_model(name).steps)
+    try:
+        _step_candidates(dict(make_model(name).steps), param_grid, None)
+    except ValueError as exc:
+        raise ValueError(f"tune.{exc}") from None
+
+
+def _step_candidates(steps: dict, param_grid: Mapping[str, Any], random_state) -> dict[str, list]:
+    """The candidates of the grid keys that name a whole step of the pipeline (``steps``), built;
+    ``ValueError`` naming the key and candidate that cannot be."""
+    grid = {}
     for key, values in param_grid.items():
         if key in steps:
+            grid[key] = []
             for value in values:
                 try:
-                    _step_candidate(value, None)
+                    grid[key].append(_step_candidate(value, random_state))
                 except ValueError as exc:
-                    raise ValueError(f"tune.{key} candidate {value!r}: {exc}") from None
+                    raise ValueError(f"{key} candidate {value!r}: {exc}") from None
+    return grid
 
 
 def _step_candidate(value, random_state):
@@ -395,12 +406,13 @@ def make_tuned_model(
         param_grid = TUNING_GRIDS[name]
     model = make_model(name, features=features, selector=selector, random_state=random_state, **params)
     prefix = _REGISTRY[name][1]
-    steps = dict(model.steps)
+    # a whole step: classifiers by registry name, e.g. clf = ["lda", "random_forest"], or a table
+    # with its parameters, {name = "random_forest", n_estimators = 50}
+    whole_steps = _step_candidates(dict(model.steps), param_grid, random_state)
     grid = {}
     for key, values in param_grid.items():
-        if key in steps:  # a whole step: classifiers by registry name, e.g. clf = ["lda", "random_forest"],
-            # or a table with its parameters, {name = "random_forest", n_estimators = 50}
-            grid[key] = [_step_candidate(v, random_state) for v in values]
+        if key in whole_steps:
+            grid[key] = whole_steps[key]
         else:
             grid[key if "__" in key else f"{prefix}__{key}"] = list(values)
     valid = model.get_params(deep=True)

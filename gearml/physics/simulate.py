@@ -291,6 +291,21 @@ def check_sampling(gearset: GearSet, condition: OperatingCondition, options: Sim
     )
 
 
+def substep_bounds(
+    gearset: GearSet, condition: OperatingCondition, options: SimulationOptions
+) -> dict[str, int]:
+    """RK4 steps per output sample each bound of :func:`choose_substeps` asks for: ``stability``
+    (ω_max·dt <= ``max_omega_dt``), ``accuracy`` (π·fs_hz·dt <= ``band_omega_dt``) and ``mesh_cycle``
+    (``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh)."""
+    omega_max = highest_angular_frequency(gearset)
+    f_mesh = highest_mesh_frequency_hz(gearset, condition)
+    return {
+        "stability": math.ceil(omega_max / (options.fs_hz * options.max_omega_dt)),
+        "accuracy": math.ceil(math.pi / options.band_omega_dt),
+        "mesh_cycle": int(math.ceil(MIN_STEPS_PER_MESH_CYCLE * f_mesh / options.fs_hz)),
+    }
+
+
 def choose_substeps(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> int:
     """RK4 steps per output sample: the largest step with ω_max·dt <= ``max_omega_dt`` (highest mode,
     stability), π·fs_hz·dt <= ``band_omega_dt`` (accuracy up to the output band's edge) and at least
@@ -299,11 +314,10 @@ def choose_substeps(gearset: GearSet, condition: OperatingCondition, options: Si
     ``options.substeps`` are used as they are (no bounds)."""
     if options.substeps is not None:
         return int(options.substeps)
-    by_stability = math.ceil(highest_angular_frequency(gearset) / (options.fs_hz * options.max_omega_dt))
-    by_accuracy = math.ceil(math.pi / options.band_omega_dt)
-    by_mode = max(4, by_stability, by_accuracy)
+    bounds = substep_bounds(gearset, condition, options)
+    by_mode = max(4, bounds["stability"], bounds["accuracy"])
+    by_mesh = bounds["mesh_cycle"]
     f_mesh = highest_mesh_frequency_hz(gearset, condition)
-    by_mesh = int(math.ceil(MIN_STEPS_PER_MESH_CYCLE * f_mesh / options.fs_hz))
     substeps = max(by_mode, by_mesh)
     steps = substeps * (options.duration_s + options.transient_s) * options.fs_hz
     per_cycle = MIN_STEPS_PER_MESH_CYCLE
