@@ -11,6 +11,7 @@ from sklearn.dummy import DummyClassifier
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
+from gearml.errors import InputError
 from gearml.features import FeatureExtractor
 from gearml.features.conditioned import ConditionAwareFeatures
 from gearml.learning.evaluation import (
@@ -217,6 +218,23 @@ def test_baseline_mode_references_are_never_scored_and_damaged_test_records_neve
     assert res.mean_accuracy > 0.9
     with pytest.raises(ValueError, match="boolean mask"):
         evaluate(lda(baseline="change"), X, y, splits, scheme="x", reference=mask)
+
+
+def test_baseline_split_without_a_train_reference_names_the_split_and_the_way_out(problem):
+    """A split that holds out every healthy recording at the lowest load while damaged records at that
+    load stay in training cannot be fitted in baseline mode: the error names the split and the cause."""
+    X, meta = problem
+    y = meta["damage_level"].to_numpy()
+    lowest = meta["load_percent"].to_numpy() == meta["load_percent"].min()
+    held = np.flatnonzero(lowest & (y == 0))
+    split = Split("healthy-at-lowest-load-out", np.setdiff1d(np.arange(len(y)), held), held)
+    with pytest.raises(InputError) as err:
+        evaluate(
+            lda(baseline="change"), X, y, [split], scheme="x", conditions=meta, reference=reference_mask(meta)
+        )
+    message = str(err.value)
+    assert message.startswith("split 'healthy-at-lowest-load-out', fit: no healthy reference for condition")
+    assert "load_percent=0.0" in message and 'schemes = ["leave_one_load_out"]' in message
 
 
 def test_accuracy_by_noise():

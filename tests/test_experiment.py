@@ -184,6 +184,19 @@ def test_per_model_ranking_and_feature_overrides():
             "baseline",
         ),
         ({"dataset": {"name": "x"}, "ranking": {"methd": "fisher"}, "models": [{"name": "lda"}]}, "methd"),
+        # ranking values are checked when the config is read, not when the first fold is fitted
+        (
+            {"dataset": {"name": "x"}, "ranking": {"k": "eight"}, "models": [{"name": "lda"}]},
+            r"\[ranking\] k must be a positive integer or 'all', got 'eight'",
+        ),
+        (
+            {"dataset": {"name": "x"}, "ranking": {"method": "fishr"}, "models": [{"name": "lda"}]},
+            r"\[ranking\] method must be one of",
+        ),
+        (
+            {"dataset": {"name": "x"}, "models": [{"name": "lda", "ranking": {"k": 0}}]},
+            r"\[models\[0\].ranking\] k must be a positive integer or 'all', got 0",
+        ),
         ({"dataset": {"name": "x"}, "evaluation": {"cv_folds": 1}, "models": [{"name": "lda"}]}, "cv_folds"),
         ({"experiment": {"seed": "0"}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]}, "integer"),
         (

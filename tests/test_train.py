@@ -208,19 +208,59 @@ def test_champion_is_the_best_run_and_predicts(runs):
     assert np.allclose(pred.filter(like="proba_").sum(axis=1), 1.0)
 
 
+def _rank(line):
+    lolo = line["metrics"]["leave_one_load_out"]
+    return lolo["accuracy"], -lolo["mae_levels"]
+
+
+def test_partial_rerun_keeps_a_better_champion(runs, trained, capsys):
+    """A rerun of fewer models on the same data registers its best but leaves the alias on a better
+    champion; a model at least as good takes the alias."""
+    from mlflow.tracking import MlflowClient
+
+    _, uri, lines = runs
+    _, _, argv, main = trained
+    base = [a for a in argv if a != "--json"]
+    client = MlflowClient(tracking_uri=uri)
+    before = client.get_model_version_by_alias("gearml-example", "champion")
+    champion = next(line for line in lines if line["run_id"] == before.run_id)
+    weaker = [line["model"] for line in lines if _rank(line) < _rank(champion)]
+    assert weaker, "the example experiment must have a model below its champion"
+    assert main([*base, "--models", weaker[0]]) == 0
+    out = capsys.readouterr().out
+    assert f"best of this run: {weaker[0]}" in out
+    assert f"the champion stays version {before.version} ({champion['model']}" in out
+    after = client.get_model_version_by_alias("gearml-example", "champion")
+    assert after.version == before.version
+    newest = max(int(v.version) for v in client.search_model_versions("name='gearml-example'"))
+    assert newest > int(before.version), "the rerun's best is still registered as a version"
+    assert main([*base, "--models", champion["model"]]) == 0  # the same model again: as good, so it moves
+    out = capsys.readouterr().out
+    assert f"champion: {champion['model']}" in out
+    moved = client.get_model_version_by_alias("gearml-example", "champion")
+    assert int(moved.version) > int(before.version)
+
+
 def test_summary_table_and_exit_codes(trained, capsys, tmp_path):
     _, uri, argv, main = trained
     base = [a for a in argv if a != "--json"]
-    assert main([*base, "--models", "lda"]) == 0
+    fresh_store = tmp_path / "mlruns"
+    fresh_uri = ["--tracking-uri", f"sqlite:///{fresh_store / 'mlflow.db'}"]
+    assert main([*base, *fresh_uri, "--models", "lda"]) == 0  # an empty store: the best takes the alias
     out = capsys.readouterr().out
-    assert "champion: lda" in out and "models:/gearml-example@champion" in out
+    assert "champion: lda" in out and "models:/gearml-example@champion (version 1)" in out
     assert main([*base, "--models", "nope"]) == 1
     assert "gearml.train: error: --models ['nope'] not in the experiment" in capsys.readouterr().err
     assert main(["--config", "/does/not/exist.toml"]) == 1
-    fresh_store = tmp_path / "mlruns"
-    fresh = [*base, "--tracking-uri", f"sqlite:///{fresh_store / 'mlflow.db'}", "--models", "nope"]
-    assert main(fresh) == 1
-    assert not fresh_store.exists(), "a misspelt --models must fail before a store is created"
+    for bad, message in (
+        (["--models", "nope"], "not in the experiment"),
+        (["--workers", "0"], "workers must be >= 1"),
+        (["--datasets-dir", str(tmp_path / "no-datasets")], "example"),
+    ):
+        other = tmp_path / "other-mlruns"
+        assert main([*base, "--tracking-uri", f"sqlite:///{other / 'mlflow.db'}", *bad]) == 1
+        assert message in capsys.readouterr().err
+        assert not other.exists(), f"{bad} must fail before a store is created"
     with pytest.raises(SystemExit) as usage:
         main(["--no-such-option"])
     assert usage.value.code == 2

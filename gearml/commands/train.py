@@ -3,8 +3,10 @@
 With no arguments runs ``experiments/default.toml`` on the default simulated dataset (generated into
 ``datasets/default/`` on first use, reused afterwards), one MLflow run per model in
 ``mlruns/mlflow.db`` (``--tracking-uri`` or ``MLFLOW_TRACKING_URI`` to change it); the best run's model
-is registered with the alias ``champion``. Prints one line per model and the champion, or with
-``--json`` one JSON object per run (model, run id, mode, metrics by scheme, champion flag).
+is registered and given the alias ``champion``, unless the current champion was trained on the same
+data and is better on the primary scheme (a partial rerun with ``--models`` keeps it). Prints one line
+per model and the champion, or with ``--json`` one JSON object per run (model, run id, mode, metrics
+by scheme, champion flag).
 """
 
 from __future__ import annotations
@@ -109,14 +111,28 @@ def print_summary(result, tracked, file=None) -> None:
     file = file or sys.stdout
     frame = result.to_dataframe()
     frame.insert(1, "run_id", [tracked.run_of(m).run_id for m in frame["model"]])
+    if tracked.kept_champion is not None:  # the alias stayed on an earlier run
+        frame = frame.rename(columns={"champion": "best"})
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(frame.to_string(index=False, float_format=lambda v: f"{v:.3f}"), file=file)
-    champion = result.champion
-    accuracy = champion.metrics().get(f"{result.primary}_accuracy", float("nan"))
+    best = result.champion
+    accuracy = best.metrics().get(f"{result.primary}_accuracy", float("nan"))
+    kept = tracked.kept_champion
+    if kept is None:
+        verdict = (
+            f"\nchampion: {best.label} (run {tracked.champion.run_id}), {result.primary} accuracy "
+            f"{accuracy:.3f}; registered as models:/{tracked.registered_model}@champion "
+            f"(version {tracked.registered_version})"
+        )
+    else:
+        verdict = (
+            f"\nbest of this run: {best.label} (run {tracked.best.run_id}), {result.primary} accuracy "
+            f"{accuracy:.3f}, registered as version {tracked.registered_version}; the champion stays "
+            f"version {kept['version']} ({kept['model']}, run {kept['run_id']}, accuracy "
+            f"{kept['accuracy']:.3f} on the same data): models:/{tracked.registered_model}@champion"
+        )
     print(
-        f"\nchampion: {champion.label} (run {tracked.champion.run_id}), {result.primary} accuracy "
-        f"{accuracy:.3f}; "
-        f"registered as models:/{tracked.registered_model}@champion (version {tracked.registered_version})\n"
+        f"{verdict}\n"
         f"experiment {result.config.name!r} in {tracked.tracking_uri}; {result.seconds:.0f} s\n"
         f"compare the runs: mlflow ui --backend-store-uri {tracked.tracking_uri}\n"
         f"  then open {ui_link(tracked)}",

@@ -36,6 +36,7 @@ from sklearn.base import clone
 from sklearn.model_selection import StratifiedGroupKFold
 
 from gearml.datasets.metadata import LOAD_COLUMNS, condition_column
+from gearml.errors import InputError
 
 from .baselines import routed_kwargs
 
@@ -532,7 +533,18 @@ def evaluate(
         model = clone(estimator)
         start = time.perf_counter()
         with config_context(enable_metadata_routing=True):
-            model.fit(rows(train), y[train], **metadata(train, train_ref, model, "fit"))
+            try:
+                model.fit(rows(train), y[train], **metadata(train, train_ref, model, "fit"))
+            except InputError as exc:
+                hint = ""
+                if ref is not None and "no healthy reference" in str(exc):
+                    hint = (
+                        " (in baseline mode the fit sees only the train part's healthy references, and "
+                        "this split leaves training records at a condition without one: evaluate the "
+                        "model on schemes that hold out whole conditions, e.g. schemes = "
+                        '["leave_one_load_out"])'
+                    )
+                raise InputError(f"split {split.name!r}, fit: {exc}{hint}") from exc
             fit_seconds = time.perf_counter() - start
             kwargs = metadata(test, test_ref, model, "predict")
             y_pred = np.asarray(model.predict(rows(test), **kwargs))
@@ -589,21 +601,30 @@ class NoiseCurve:
     def plot(self, ax=None):
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(5, 3.5)) if ax is None else (ax.figure, ax)
+        fig, ax = plt.subplots(figsize=(6, 3.8)) if ax is None else (ax.figure, ax)
         t = self.table[np.isfinite(self.table["snr_db"])]
-        ax.plot(t["snr_db"], t["accuracy"], "o-", label="accuracy")
+        accuracy_color, mae_color = "tab:blue", "tab:red"
+        ax.plot(t["snr_db"], t["accuracy"], "o-", color=accuracy_color, label="accuracy")
         clean = self.table[~np.isfinite(self.table["snr_db"])]
         if len(clean):
             ax.axhline(
-                float(clean["accuracy"].iloc[0]), color="tab:blue", ls=":", lw=1, label="no added noise"
-            )
-        ax.set_xlabel("SNR (dB)")
-        ax.set_ylabel("accuracy")
+                float(clean["accuracy"].iloc[0]), color=accuracy_color, ls=":", lw=1,
+                label="accuracy, no added noise",
+            )  # fmt: skip
+        ax.set_xlabel("signal-to-noise ratio of the test records (dB)")
+        ax.set_ylabel("accuracy", color=accuracy_color)
+        ax.tick_params(axis="y", colors=accuracy_color)
         ax.set_ylim(0, 1.02)
         ax2 = ax.twinx()
-        ax2.plot(t["snr_db"], t["mae_levels"], "s--", color="tab:red", label="MAE (levels)")
-        ax2.set_ylabel("MAE (levels)")
-        ax.set_title(f"{self.scheme}: accuracy against noise")
+        ax2.plot(t["snr_db"], t["mae_levels"], "s--", color=mae_color, label="MAE (damage levels)")
+        ax2.set_ylabel("MAE (damage levels)", color=mae_color)
+        ax2.tick_params(axis="y", colors=mae_color)
+        ax2.set_ylim(bottom=0)
+        lines = ax.get_lines() + ax2.get_lines()
+        ax.legend(lines, [line.get_label() for line in lines], fontsize=8, loc="center right")
+        scheme = self.scheme.removesuffix("_added_noise").replace("_", "-")
+        what = "white noise added to the test records" if self.scheme.endswith("_added_noise") else "by SNR"
+        ax.set_title(f"{scheme}: accuracy and MAE, {what}", fontsize=10)
         fig.tight_layout()
         return fig
 

@@ -28,6 +28,7 @@ Config (TOML; relative paths against the repository, the parent of ``experiments
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import math
 import os
@@ -132,7 +133,7 @@ class DatasetSpec:
     def __post_init__(self) -> None:
         from gearml.paths import check_name
 
-        check_name(self.name, "[dataset] name")
+        check_name(self.name, "name")  # read_table names the [dataset] table
         if self.generate is not None and self.import_ is not None:
             raise ValueError("give at most one of 'generate' and 'import'")
 
@@ -351,10 +352,15 @@ def config_from_dict(
 
 
 def _check_ranking(ranking: dict, where: str, source: str) -> None:
-    from .ranking import RankingSelector
+    from .ranking import RankingSelector, check_ranking_values
 
-    allowed = set(inspect.signature(RankingSelector).parameters)
-    check_keys(ranking, allowed, where, source)
+    parameters = inspect.signature(RankingSelector).parameters
+    check_keys(ranking, set(parameters), where, source)
+    values = {name: ranking.get(name, parameters[name].default) for name in ("method", "k")}
+    try:
+        check_ranking_values(**values)
+    except ValueError as exc:
+        raise InputError(f"{source}: [{where}] {exc}") from exc
 
 
 def _base_dir(path: Path) -> Path:
@@ -727,6 +733,7 @@ def run_experiment(
 
     start = time.perf_counter()
     specs = select_models(config, models)
+    n_processes = _model_processes(workers, len(specs))
     dataset = provide_dataset(
         config, datasets_dir=datasets_dir, data_dir=data_dir, workers=workers, progress=progress
     )
@@ -770,7 +777,6 @@ def run_experiment(
         result.sensitivity = sensitivity_analysis(frame, level_column="damage_level")
     result.feature_table = frame
     job = _ModelJob(config, Path(dataset.path), float(dataset.fs_hz), record_channels, tachometer, splits)
-    n_processes = _model_processes(workers, len(specs))
     if n_processes <= 1:
         data = (X, metadata)
         for spec in specs:
@@ -792,6 +798,15 @@ def run_experiment(
         result.models.sort(key=lambda m: order[m.label])
     result.seconds = time.perf_counter() - start
     return result
+
+
+@contextlib.contextmanager
+def _naming(where: str):
+    """An :class:`InputError` raised inside names ``where`` (the model and scheme) first."""
+    try:
+        yield
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from exc
 
 
 def _model_processes(workers: int | None, n_models: int) -> int:
@@ -842,7 +857,7 @@ class _ModelJob:
         for scheme in config.model_schemes(spec):
             scheme_splits_ = self.splits[scheme]
             set_inner(pipeline, spec, scheme)
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), _naming(f"[[models]] {spec.label}, {scheme}"):
                 warnings.simplefilter("ignore", UserWarning)  # ranking k > features, small folds
                 evaluations[scheme] = evaluate(
                     pipeline,

@@ -29,6 +29,17 @@ from gearml.features.sensitivity import change_percentage
 METHODS = ("fisher", "mutual_info", "change_percentage", "wrapper")
 
 
+def check_ranking_values(method, k) -> None:
+    """``ValueError`` unless ``method`` is one of :data:`METHODS` and ``k`` a positive integer or
+    ``"all"`` (what :class:`RankingSelector` checks in ``fit``; experiment configs check it when read)."""
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if isinstance(k, str) and k == "all":
+        return
+    if not (isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1):
+        raise ValueError(f"k must be a positive integer or 'all', got {k!r}")
+
+
 def fisher_score(X, y) -> np.ndarray:
     """Fisher score per feature: ``sum_c n_c (mu_c - mu)^2 / sum_c sum_{i in c} (x_i - mu_c)^2``.
 
@@ -146,12 +157,9 @@ class RankingSelector(SelectorMixin, BaseEstimator):
         return tags
 
     def _check_k(self, n_features):
-        if isinstance(self.k, str):
-            if self.k != "all":
-                raise ValueError(f"k must be a positive integer or 'all', got {self.k!r}")
+        check_ranking_values(self.method, self.k)
+        if self.k == "all":
             return n_features
-        if not (isinstance(self.k, numbers.Integral) and self.k >= 1):
-            raise ValueError(f"k must be a positive integer or 'all', got {self.k!r}")
         if self.k > n_features:
             warnings.warn(
                 f"k={self.k} is greater than n_features={n_features}; all features are kept",
@@ -165,8 +173,7 @@ class RankingSelector(SelectorMixin, BaseEstimator):
         """Score and rank the features; returns self."""
         X, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        check_ranking_values(self.method, self.k)
         n_classes = len(np.unique(y))
         if n_classes < 2:
             raise ValueError(f"RankingSelector needs at least 2 classes in y, got {n_classes} class")

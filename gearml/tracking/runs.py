@@ -47,6 +47,11 @@ class TrackedExperiment:
     experiment_id: str
     runs: list[TrackedRun] = field(default_factory=list)
     champion: TrackedRun | None = None
+    """The run of this invocation that holds the alias champion (None when ``kept_champion``)."""
+    best: TrackedRun | None = None
+    """The best run of this invocation (registered as ``registered_version``)."""
+    kept_champion: dict | None = None
+    """The earlier champion that kept the alias: same data, better on the primary scheme."""
     registered_model: str = ""
     registered_version: str = ""
 
@@ -76,7 +81,7 @@ class ExperimentTracker:
 
         from gearml.tracking.store import ensure_store, get_or_create_experiment
 
-        self.store = ensure_store(tracking_uri)  # once, in this process, before any parallel work
+        self.store = ensure_store(tracking_uri)  # once, in this process (model processes: forkserver)
         mlflow.set_tracking_uri(self.store.uri)
         mlflow.set_registry_uri(self.store.uri)
         self.experiment_id = get_or_create_experiment(self.store, experiment_name)
@@ -241,22 +246,69 @@ class ExperimentTracker:
 
     # -- champion --------------------------------------------------------------------------------
     def register_champion(self, result) -> TrackedExperiment:
-        """Register the champion's model under ``[experiment] registered_model`` with the alias champion."""
+        """Register the best model of this run under ``[experiment] registered_model`` and give it the
+        alias champion, unless the version holding the alias was trained on the same data (same
+        dataset, records, classes, channels, primary scheme and dataset digest) and ranks better on the
+        primary scheme (higher accuracy, then lower MAE): then the alias stays (``kept_champion``)."""
         import mlflow
 
-        champion = result.champion
-        run = self.tracked.run_of(champion.label)
+        best = result.champion
+        run = self.tracked.run_of(best.label)
+        name = result.config.registered_model
+        kept = self._better_champion(name, result, best)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            version = mlflow.register_model(run.model_uri, result.config.registered_model)
-        self.client.set_registered_model_alias(
-            result.config.registered_model, CHAMPION_ALIAS, version.version
-        )
-        self.client.set_tag(run.run_id, "gearml.champion", "true")
-        self.tracked.champion = run
-        self.tracked.registered_model = result.config.registered_model
+            version = mlflow.register_model(run.model_uri, name)
+        if kept is None:
+            self.client.set_registered_model_alias(name, CHAMPION_ALIAS, version.version)
+            self.client.set_tag(run.run_id, "gearml.champion", "true")
+            self.tracked.champion = run
+        self.tracked.best = run
+        self.tracked.kept_champion = kept
+        self.tracked.registered_model = name
         self.tracked.registered_version = str(version.version)
         return self.tracked
+
+    def _comparable(self, result) -> dict[str, str]:
+        """What must match for two runs' primary metrics to be compared (MLflow params are strings)."""
+        return {
+            "dataset": str(result.dataset_name),
+            "n_records": str(result.n_records),
+            "levels": ",".join(result.class_names),
+            "channels": ",".join(result.channels),
+            "primary_scheme": str(result.primary),
+        }
+
+    def _better_champion(self, name: str, result, best) -> dict | None:
+        """The current champion (version, run id, model, primary accuracy and MAE) when it was trained on
+        the same data as ``result`` and ranks above ``best``; None otherwise (no champion yet, other
+        data, or ``best`` is at least as good)."""
+        from mlflow.exceptions import MlflowException
+
+        try:
+            current = self.client.get_model_version_by_alias(name, CHAMPION_ALIAS)
+            old = self.client.get_run(current.run_id)
+        except MlflowException:
+            return None
+        if any(old.data.params.get(k) != v for k, v in self._comparable(result).items()):
+            return None
+        digests = {d.dataset.digest for d in old.inputs.dataset_inputs}
+        if digests and self._dataset(result).digest not in digests:
+            return None
+        primary = result.primary
+        old_acc = old.data.metrics.get(f"{primary}_accuracy")
+        old_mae = old.data.metrics.get(f"{primary}_mae_levels", np.inf)
+        new = best.metrics()
+        new_acc, new_mae = new.get(f"{primary}_accuracy", -np.inf), new.get(f"{primary}_mae_levels", np.inf)
+        if old_acc is None or (old_acc, -old_mae) <= (new_acc, -new_mae):
+            return None
+        return {
+            "version": str(current.version),
+            "run_id": current.run_id,
+            "model": old.data.tags.get("mlflow.runName", ""),
+            "accuracy": float(old_acc),
+            "mae_levels": float(old_mae),
+        }
 
 
 def _self_sufficient_example(exported, example):
@@ -333,12 +385,16 @@ def train(
     and register the champion; returns ``(ExperimentResult, TrackedExperiment)``. ``on_run(model, run)``
     is called after each model is logged."""
     from gearml.learning.experiment import run_experiment, select_models
+    from gearml.tracking.store import check_store
 
-    select_models(config, models)  # a misspelt model fails before any store is created
-    tracker = ExperimentTracker(config.name, tracking_uri)
+    select_models(config, models)  # a misspelt model or a bad store fails before anything is made
+    check_store(tracking_uri)
+    trackers: list[ExperimentTracker] = []
 
     def on_model_done(result, model):
-        run = tracker.log_model(result, model)
+        if not trackers:  # the store and experiment are made when there is a first run to log
+            trackers.append(ExperimentTracker(config.name, tracking_uri))
+        run = trackers[0].log_model(result, model)
         if on_run is not None:
             on_run(model, run)
 
@@ -351,4 +407,4 @@ def train(
         progress=progress,
         on_model_done=on_model_done,
     )
-    return result, tracker.register_champion(result)
+    return result, trackers[0].register_champion(result)

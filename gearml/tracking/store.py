@@ -244,6 +244,23 @@ def _open_with_mlflow(uri: str, where: str) -> None:
         raise StoreError(f"tracking store {where} cannot be opened: {first}; {_ELSEWHERE}") from exc
 
 
+def check_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> str:
+    """The checks of :func:`ensure_store` that need no change on disk (legacy file store, a file that is
+    not an MLflow store, an existing store's schema, permissions); returns the resolved URI. Training
+    calls it before the dataset is made and creates the store when its first model is done (the model
+    processes are started by a forkserver, so they never inherit the store's connections)."""
+    uri = resolve_tracking_uri(uri, cwd)
+    check_not_legacy(uri)
+    db = sqlite_path(uri)
+    if db is None:
+        _open_with_mlflow(uri, uri)  # a server or another database: reachable, right schema
+        return uri
+    if _sqlite_kind(db) == "mlflow":
+        _open_with_mlflow(uri, str(db))  # an existing store: its schema (opening it changes nothing)
+    _check_writable(db, db.parent / ARTIFACTS_DIR)
+    return uri
+
+
 def ensure_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> TrackingStore:
     """The store training writes to: resolve the URI, refuse legacy file stores and unusable files, create
     a missing or empty SQLite store (folders, schema, artifact folder).
