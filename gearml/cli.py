@@ -8,7 +8,9 @@ that turns failures into what a user sees, the same for every command:
   :class:`~gearml.errors.UsageError`: options that do not go together), usage and one error line;
 - exit 1: an expected failure (bad value, missing or unreadable file, unusable store): one line
   ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises);
-- exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``.
+- exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``;
+- stdout closed by its reader (``| head``): exit 1 quietly;
+- warnings: one line each, ``gearml <command>: warning: <message>`` (no source line).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import importlib
 import os
 import sqlite3
 import sys
+import warnings
 from typing import NoReturn
 
 from gearml.errors import GearmlError, UsageError
@@ -67,14 +70,35 @@ def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # a bar per model download
     module = importlib.import_module(f"gearml.commands.{name}")
-    parser = argparse.ArgumentParser(prog=prog, description=COMMANDS[name])
+    description = COMMANDS[name]
+    if prog.startswith("python -m"):  # the module form: "same as" names the other spelling
+        description = description.replace(f"(same as {prog})", f"(same as gearml {name})")
+    parser = argparse.ArgumentParser(prog=prog, description=description)
     module.configure_parser(parser)
     args = parser.parse_args(argv)  # exits 2 on a usage error
+    plain_format = warnings.formatwarning
+    warnings.formatwarning = lambda message, category, *_, **__: (  # one line, no source line
+        f"{prog}: warning: {message}\n" if issubclass(category, RuntimeWarning | UserWarning)
+        else f"{prog}: {category.__name__}: {message}\n"
+    )  # fmt: skip
+    try:
+        return _run(module, args, parser, prog)
+    finally:
+        warnings.formatwarning = plain_format
+
+
+def _run(module, args: argparse.Namespace, parser: argparse.ArgumentParser, prog: str) -> int:
     try:
         return int(module.run(args) or 0)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of stdout went away (| head): stop quietly, as Unix tools do
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the final flush is quiet too
+        except (OSError, ValueError):  # a stdout without a file descriptor
+            pass
+        return EXIT_FAILURE
     except UsageError as exc:
         parser.print_usage(sys.stderr)
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -49,3 +49,18 @@ def child_path(root: str | os.PathLike, name: str, what: str = "name") -> Path:
     if path.resolve().parent != resolved_root:
         raise InputError(f"{what} {name!r} resolves outside {root} ({path.resolve()})")
     return path
+
+
+def output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
+    """The folder ``path``, created with its parents; :class:`~gearml.errors.InputError` naming
+    ``option`` when it, or a parent, is a file (or cannot be created)."""
+    folder = Path(path)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"{option} {folder}: a file, not a folder; give a folder to write into") from None
+    except NotADirectoryError:
+        raise InputError(f"{option} {folder}: a parent of it is a file, not a folder") from None
+    except OSError as exc:
+        raise InputError(f"{option} {folder}: cannot create the folder ({exc.strerror or exc})") from exc
+    return folder

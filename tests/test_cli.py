@@ -82,3 +82,45 @@ def test_a_bug_is_not_hidden(monkeypatch):
     monkeypatch.setattr(stiffness, "run", fail)
     with pytest.raises(ZeroDivisionError):
         cli.main(["stiffness"])
+
+
+def test_warnings_are_one_line_and_restored_after_the_command(monkeypatch, capsys):
+    import warnings
+
+    import gearml.commands.stiffness as stiffness
+
+    shown = []
+
+    def warn(args):  # what the command's warnings look like on stderr while it runs
+        shown.append(warnings.formatwarning("separation on ['m']", RuntimeWarning, "x.py", 3, "src line"))
+        shown.append(warnings.formatwarning("old", DeprecationWarning, "x.py", 3, "src line"))
+        return 0
+
+    plain = warnings.formatwarning
+    monkeypatch.setattr(stiffness, "run", warn)
+    code, _, _ = _run(capsys, "stiffness")
+    assert code == 0
+    assert shown == [
+        "gearml stiffness: warning: separation on ['m']\n",
+        "gearml stiffness: DeprecationWarning: old\n",
+    ]
+    assert warnings.formatwarning is plain
+
+
+def test_a_closed_stdout_ends_quietly(monkeypatch, capsys):
+    import gearml.commands.stiffness as stiffness
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(stiffness, "run", closed)
+    code, _, err = _run(capsys, "stiffness")
+    assert code == 1 and err == ""
+
+
+def test_out_onto_a_file_is_one_line(tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    code, out, err = _run(capsys, "simulate", "--duration-s", "0.05", "--out", tmp_path / "afile")
+    assert code == 1 and out == ""
+    expected = f"--out {tmp_path / 'afile'}: a file, not a folder; give a folder to write into"
+    assert err.strip() == f"gearml simulate: error: {expected}"

@@ -266,6 +266,18 @@ def test_bad_recordings_give_one_line_and_write_nothing(tmp_path, capsys, case, 
     assert not root.exists() or not any(root.iterdir())  # nothing written, no temporary folder
 
 
+def test_import_without_labels_or_source_names_the_options(tmp_path, capsys):
+    src = recordings(tmp_path / "recs")
+    root = tmp_path / "datasets"
+    fs = ["--fs-hz", "1000"]
+    code, err = run_cli(capsys, tmp_path / "nowhere", "--name", "x", "--datasets-dir", root, *fs)
+    assert code == 1 and f"{tmp_path / 'nowhere'}: no such file or folder" in err, err
+    code, err = run_cli(capsys, src, "--name", "x", "--datasets-dir", root, *fs)
+    assert code == 1 and "exactly one of --pattern" in err and "--manifest" in err, err
+    assert "label_pattern" not in err  # the API's parameter names are not the command line's
+    assert not root.exists() or not any(root.iterdir())
+
+
 def test_old_option_spellings_are_hidden_aliases(tmp_path, capsys):
     src = tmp_path / "recs"
     src.mkdir()

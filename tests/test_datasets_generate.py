@@ -242,7 +242,7 @@ def test_crack_level_the_physics_refuses_fails_the_config_check_before_any_work(
 
     deep = small_config(grid={"crack_levels": [0.0, 0.9]})
     with pytest.raises(
-        ValueError, match=r"crack level 0\.9 is refused by the physics: crack depth_m=0\.008478 m"
+        ValueError, match=r"config grid.crack_levels: crack_level 0\.9 is a crack 8\.48 mm deep"
     ):
         run_generation(deep, datasets_dir=tmp_path, workers=1, progress=False)
     assert not list(tmp_path.iterdir())  # no .partial folder, nothing simulated

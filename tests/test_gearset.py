@@ -109,6 +109,24 @@ def test_crack_on_body_without_teeth_is_rejected():
         paper_gearset(0.3, cracked_body="ring")
 
 
+def test_too_deep_crack_names_the_largest_level_that_builds():
+    """The crack level whose crack reaches the opposite flank is refused with the largest level the
+    design takes (to 0.001), and that level builds while one 0.002 above it does not."""
+    import re
+
+    from gearml.physics.presets import check_crack_level
+
+    with pytest.raises(ValueError) as err:
+        check_crack_level(0.9)
+    message = str(err.value)
+    assert message.startswith("crack_level 0.9 is a crack 8.48 mm deep, which leaves no material")
+    largest = float(re.search(r"takes crack levels up to ([0-9.]+)", message).group(1))
+    assert 0.7 < largest < 0.9  # the paper's levels go to 0.7
+    check_crack_level(largest)
+    with pytest.raises(ValueError, match="leaves no material"):
+        check_crack_level(largest + 0.002)
+
+
 @pytest.mark.parametrize(
     "field,value", [("mass_kg", 0.0), ("mass_kg", -1.0), ("inertia_over_r2_kg", 0.0), ("radius_m", -0.01)]
 )

@@ -126,10 +126,17 @@ def test_channels_by_name_not_by_position(model_dir, recordings, tmp_path, capsy
     assert rc == 1 and "missing ['acc_y']" in err
 
 
-def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys):
+def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys, tmp_path):
     rc, out, err = _run(capsys, recordings[2], "--fs-hz", 2 * FS, "--model", model_dir, "--json")
     assert rc == 1 and out == ""
     assert "2048 Hz" in err and "trained at 1024 Hz" in err
+    timed = pd.read_csv(recordings[2])  # a file that states its own rate, and no --fs-hz
+    timed.insert(0, "time_s", np.arange(len(timed)) / (2 * FS))
+    timed.to_csv(tmp_path / "timed.csv", index=False)
+    rc, out, err = _run(capsys, tmp_path / "timed.csv", "--model", model_dir)
+    assert rc == 1 and out == ""
+    assert "the file says fs = 2048 Hz, and the model takes records at 1024 Hz" in err, err
+    assert "was given" not in err
     clf = load_model(model_dir)
     with pytest.raises(ValueError, match="fs_hz"):
         clf.predict(np.zeros((1, 2 * clf.record_length)), fs_hz=5000.0)
@@ -225,6 +232,7 @@ def test_condition_inputs_come_from_the_options(condition_models, recordings, ca
     model = condition_models["load_input"]
     rc, _, err = _run(capsys, recordings[2], "--model", model)
     assert rc == 1 and "load_percent" in err  # the model needs the load: no prediction without it
+    assert "(on the command line: --load-nm, --load-percent or --load-class)" in err
     rc, out, _ = _run(capsys, recordings[2], "--model", model, "--load-percent", 50, "--json")
     assert rc == 0 and sum(i["label"] == "damage2" for i in _lines(out)) >= 3
     with pytest.raises(SystemExit) as usage:  # one load option at a time

@@ -158,6 +158,15 @@ def _import(args) -> int:
             **kwargs,
         )
     else:
+        is_glob = args.source is not None and any(c in str(args.source) for c in "*?[")
+        if args.source is not None and not is_glob and not Path(args.source).exists():
+            raise InputError(f"{args.source}: no such file or folder")
+        if (args.pattern is None) == (args.manifest is None):
+            raise InputError(
+                "give the labels with exactly one of --pattern (a regular expression on the file names "
+                "with (?P<label>...), e.g. '(?P<label>healthy|broken)') and --manifest (a CSV with "
+                "columns file,label), or use --spectraquest for the SpectraQuest file names"
+            )
         label_map = None
         if args.label_map:
             pairs = [p.split("=", 1) for p in _split(args.label_map)]

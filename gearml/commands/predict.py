@@ -89,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     import pandas as pd
 
+    from gearml.errors import InputError
     from gearml.tracking.apply import assess_recordings, parse_channel_map
     from gearml.tracking.export import load_model
 
@@ -97,15 +98,21 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(uri, tracking_uri=args.tracking_uri)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = assess_recordings(
-            args.recordings,
-            model,
-            fs_hz=args.fs_hz,
-            overlap=args.overlap,
-            conditions=conditions_of(args),
-            baseline=args.baseline,
-            channel_map=channel_map,
-        )
+        try:
+            result = assess_recordings(
+                args.recordings,
+                model,
+                fs_hz=args.fs_hz,
+                overlap=args.overlap,
+                conditions=conditions_of(args),
+                baseline=args.baseline,
+                channel_map=channel_map,
+            )
+        except ValueError as exc:  # InputError included
+            hint = _condition_hint(str(exc), args)
+            if not hint:
+                raise
+            raise InputError(f"{exc}{hint}") from exc
     if args.json:
         for item in result.to_records():
             print(json.dumps(item))
@@ -119,6 +126,18 @@ def run(args: argparse.Namespace) -> int:
         print("\nsummary:")
         print(result.summary().to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def _condition_hint(message: str, args: argparse.Namespace) -> str:
+    """The command-line options for an operating condition the model asked for and was not given."""
+    speed_given = args.speed_rpm is not None or args.speed_hz is not None
+    load_given = any(v is not None for v in (args.load_nm, args.load_percent, args.load_class))
+    hints = []
+    if not speed_given and ("speed_rpm" in message or "shaft speed" in message):
+        hints.append("--speed-rpm or --speed-hz")
+    if not load_given and ("load_nm" in message or "load_percent" in message or "load_class" in message):
+        hints.append("--load-nm, --load-percent or --load-class")
+    return f" (on the command line: {'; '.join(hints)})" if hints else ""
 
 
 def main(argv: list[str] | None = None) -> int:

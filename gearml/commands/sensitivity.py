@@ -50,6 +50,7 @@ def run(args) -> int:
     from gearml.errors import InputError
     from gearml.features import feature_frame
     from gearml.features.sensitivity import FIG11_FEATURES, sensitivity_analysis, short_names
+    from gearml.paths import output_folder
 
     dataset = load(args.dataset, datasets_dir=args.datasets_dir)
     listed = [c.strip() for c in args.channels.split(",") if c.strip()] if args.channels else []
@@ -78,8 +79,7 @@ def run(args) -> int:
         on_invalid="nan",
     )
     result = sensitivity_analysis(frame)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args.out)
     (100.0 * result.to_dataframe()).to_csv(out / "change_percentage.csv")
     mean = 100.0 * result.mean_change()
     mean.to_csv(out / "mean_change_percentage.csv")

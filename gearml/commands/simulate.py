@@ -14,24 +14,36 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         type=float,
         nargs="+",
         default=[0.0],
-        help="sun-2 crack level(s), fractions (e.g. 0 0.3 0.5 0.7)",
+        help="sun-2 crack level(s), fractions (e.g. 0 0.3 0.5 0.7; default 0)",
     )
-    parser.add_argument("--speed-rpm", type=float, default=700.0, help="input (sun 1) speed, rpm")
-    parser.add_argument("--load-nm", type=float, default=500.0, help="load torque on sun 2, N·m")
-    parser.add_argument("--fs-hz", type=float, default=5120.0, help="output sampling rate, Hz")
+    parser.add_argument(
+        "--speed-rpm", type=float, default=700.0, help="input (sun 1) speed, rpm (default 700)"
+    )
+    parser.add_argument(
+        "--load-nm", type=float, default=500.0, help="load torque on sun 2, N·m (default 500)"
+    )
+    parser.add_argument("--fs-hz", type=float, default=5120.0, help="output sampling rate, Hz (default 5120)")
     parser.add_argument("--fs", type=float, dest="fs_hz", help=argparse.SUPPRESS)  # hidden alias, one release
     parser.add_argument(
         "--allow-aliasing",
         action="store_true",
         help="allow --fs-hz below twice the mesh frequency (the mesh content then aliases)",
     )
-    parser.add_argument("--duration-s", type=float, default=2.0)
-    parser.add_argument("--transient-s", type=float, default=0.2)
+    parser.add_argument("--duration-s", type=float, default=2.0, help="record length, s (default 2)")
+    parser.add_argument(
+        "--transient-s", type=float, default=0.2, help="discarded start-up transient, s (default 0.2)"
+    )
     parser.add_argument("--seed", type=int, default=None, help="random mesh phase (default: none)")
-    parser.add_argument("--format", choices=("npz", "csv"), default="npz", help="signal file format")
+    parser.add_argument(
+        "--format", choices=("npz", "csv"), default="npz", help="signal file format (default npz)"
+    )
     parser.add_argument("--dofs", action="store_true", help="also write every DOF (csv: wide table)")
-    parser.add_argument("--max-frequency-hz", type=float, default=1000.0, help="spectrum plot range")
-    parser.add_argument("--out", type=Path, default=Path("simulation"), help="output folder")
+    parser.add_argument(
+        "--max-frequency-hz", type=float, default=1000.0, help="spectrum plot range, Hz (default 1000)"
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("simulation"), help="output folder (default simulation/)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gearml.physics.presets import paper_gearset
+    from gearml.paths import output_folder
+    from gearml.physics.presets import check_crack_level, paper_gearset
     from gearml.physics.simulate import (
         OperatingCondition,
         SimulationOptions,
@@ -57,13 +70,15 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         allow_aliasing=args.allow_aliasing,
     )
+    for level in args.crack_level:  # every level before the first simulation
+        check_crack_level(level)
     gearsets = [(c, paper_gearset(c)) for c in args.crack_level]
     for _, gearset in gearsets:  # every input checked before anything is written (simulate warns itself)
         check_sampling(gearset, condition, options)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             choose_substeps(gearset, condition, options)
-    args.out.mkdir(parents=True, exist_ok=True)
+    output_folder(args.out)
     summary = []
     for crack, gearset in gearsets:
         result = simulate(gearset, condition, options)

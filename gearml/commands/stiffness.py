@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gearml.errors import InputError
+from gearml.paths import output_folder
 
 FIGURE_NAME = "stiffness_vs_sun_angle.png"
 
@@ -76,7 +77,7 @@ def plot_figure(path: Path, points_per_cycle: int = 400) -> Path:
     ax.legend(ncol=3, fontsize=8, title="crack level")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
+    output_folder(path.parent)
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path

@@ -388,9 +388,7 @@ def check_overrides(config: GenerationConfig) -> None:
         try:
             check_crack_level(level, **config.gearset)
         except ValueError as exc:
-            raise InputError(
-                f"config grid.crack_levels: crack level {level:g} is refused by the physics: {exc}"
-            ) from None
+            raise InputError(f"config grid.crack_levels: {exc}") from None
 
 
 @dataclass

@@ -175,9 +175,32 @@ def check_crack_level(crack_level: float, **overrides) -> None:
 
     design_fields = set(_design_fields())
     design = paper_design(**{k: v for k, v in overrides.items() if k in design_fields})
-    crack = design.crack(crack_level)
-    if crack is not None:
-        cracked_tooth_mean_stiffness(design.pairs["sun2_planet"], crack, 1, design.stiffness_options, n=4)
+
+    def builds(level: float) -> bool:
+        crack = design.crack(level)
+        if crack is not None:
+            try:
+                cracked_tooth_mean_stiffness(
+                    design.pairs["sun2_planet"], crack, 1, design.stiffness_options, n=4
+                )
+            except ValueError as exc:
+                if "leaves no material" not in str(exc):
+                    raise
+                return False
+        return True
+
+    if builds(crack_level):
+        return
+    low, high = 0.0, float(crack_level)  # the largest level that builds, to 0.001
+    while high - low > 1e-3:
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if builds(mid) else (low, mid)
+    depth_mm = 1e3 * design.crack(crack_level).depth_m
+    raise ValueError(
+        f"crack_level {crack_level:g} is a crack {depth_mm:.2f} mm deep, which leaves no material in a "
+        f"tooth section of sun 2 (the crack reaches the opposite flank); this design takes crack levels "
+        f"up to {low:.3f}"
+    )
 
 
 def _design_fields() -> tuple[str, ...]:

@@ -170,7 +170,15 @@ def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, cond
 
     fs = model.fs_hz if fs_hz is None else float(fs_hz)
     model.check_fs(fs)  # before reading: a wrong rate is an error, not a prediction
-    recording = read_recording(path, fs_hz=fs)
+    try:
+        recording = read_recording(path, fs_hz=fs)
+    except InputError as exc:
+        if fs_hz is not None or "the file says fs" not in str(exc):
+            raise
+        raise InputError(  # no rate was given: the one compared with the file's is the model's
+            f"{str(exc).split(' but ')[0]}, and the model takes records at {model.fs_hz:g} Hz; resample "
+            "the recording to that rate or use a model trained at the file's rate"
+        ) from exc
     chosen, note = map_channels(recording.signals, model.channel_names, str(path), channel_map)
     cut, starts = segment_channels(chosen, model.record_length, overlap=overlap, name=str(path))
     records = np.concatenate([cut[c] for c in model.channel_names], axis=1)
