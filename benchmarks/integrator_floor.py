@@ -123,8 +123,9 @@ def best_polynomial(stages: int, modes: dict, fs_hz: float, eps: float, margin: 
                 penalty, start, method="Nelder-Mead", options={"maxiter": 3000, "xatol": 1e-14, "fatol": 0.0}
             )
             coef = np.concatenate([base, res.x])
-            if polynomial_substeps(coef, modes, fs_hz, eps, margin, substeps) == substeps:
-                return substeps, coef
+            found = polynomial_substeps(coef, modes, fs_hz, eps, margin, substeps)
+            if found is not None:
+                return found, coef
     return None, None
 
 

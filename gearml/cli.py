@@ -9,7 +9,7 @@ that turns failures into what a user sees, the same for every command:
 - exit 1: an expected failure (bad value, missing or unreadable file, unusable store): one line
   ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises);
 - exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``;
-- stdout closed by its reader (``| head``): exit 1 quietly;
+- stdout closed by its reader (``| head``): exit 1 quietly (another broken pipe is an error line);
 - warnings: one line each, ``gearml <command>: warning: <message>`` (no source line).
 """
 
@@ -93,11 +93,15 @@ def _run(module, args: argparse.Namespace, parser: argparse.ArgumentParser, prog
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:  # the reader of stdout went away (| head): stop quietly, as Unix tools do
+    except BrokenPipeError as exc:
+        if os.environ.get("GEARML_DEBUG"):
+            raise
         try:
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the final flush is quiet too
-        except (OSError, ValueError):  # a stdout without a file descriptor
-            pass
+            sys.stdout.flush()
+        except BrokenPipeError:  # stdout's reader went away (| head): stop quietly, as Unix tools do
+            _silence_stdout()
+            return EXIT_FAILURE
+        print(f"{prog}: error: {_message(exc)}", file=sys.stderr)  # another pipe broke
         return EXIT_FAILURE
     except UsageError as exc:
         parser.print_usage(sys.stderr)
@@ -111,6 +115,21 @@ def _run(module, args: argparse.Namespace, parser: argparse.ArgumentParser, prog
         for line in rest:  # a multi-line message (e.g. a migration command) stays readable
             print(f"  {line}" if line.strip() else "", file=sys.stderr)
         return EXIT_FAILURE
+
+
+def _silence_stdout() -> None:
+    """Point file descriptor 1 at /dev/null, so the interpreter's final flush of the broken stdout is
+    quiet too (its reader is gone: nothing written there can arrive)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+    except OSError:
+        return
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # a stdout without a file descriptor
+        pass
+    finally:
+        os.close(devnull)
 
 
 def main(argv: list[str] | None = None) -> int:

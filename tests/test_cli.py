@@ -107,15 +107,33 @@ def test_warnings_are_one_line_and_restored_after_the_command(monkeypatch, capsy
     assert warnings.formatwarning is plain
 
 
-def test_a_closed_stdout_ends_quietly(monkeypatch, capsys):
+def test_a_closed_stdout_ends_quietly_and_another_broken_pipe_is_an_error(monkeypatch, capsys):
+    import io
+    import sys
+
     import gearml.commands.stiffness as stiffness
 
-    def closed(args):
+    class ClosedPipe(io.TextIOBase):  # stdout whose reader went away (| head)
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    def printing(args):
+        print("a line nobody reads")
+
+    def other_pipe(args):
         raise BrokenPipeError(32, "Broken pipe")
 
-    monkeypatch.setattr(stiffness, "run", closed)
+    monkeypatch.setattr(stiffness, "run", printing)
+    with monkeypatch.context() as m:
+        m.setattr(sys, "stdout", ClosedPipe())
+        code = cli.main(["stiffness"])
+    assert code == 1 and capsys.readouterr().err == ""
+    monkeypatch.setattr(stiffness, "run", other_pipe)  # stdout is fine: the broken pipe is elsewhere
     code, _, err = _run(capsys, "stiffness")
-    assert code == 1 and err == ""
+    assert code == 1 and err.strip() == "gearml stiffness: error: [Errno 32] Broken pipe"
 
 
 def test_out_onto_a_file_is_one_line(tmp_path, capsys):

@@ -232,7 +232,9 @@ def test_condition_inputs_come_from_the_options(condition_models, recordings, ca
     model = condition_models["load_input"]
     rc, _, err = _run(capsys, recordings[2], "--model", model)
     assert rc == 1 and "load_percent" in err  # the model needs the load: no prediction without it
-    assert "(on the command line: --load-nm, --load-percent or --load-class)" in err
+    assert "(on the command line: --load-percent)" in err  # the option of the column the model needs
+    rc, _, err = _run(capsys, recordings[2], "--model", model, "--load-nm", 500)
+    assert rc == 1 and "(on the command line: --load-percent)" in err  # a load in N·m is not converted
     rc, out, _ = _run(capsys, recordings[2], "--model", model, "--load-percent", 50, "--json")
     assert rc == 0 and sum(i["label"] == "damage2" for i in _lines(out)) >= 3
     with pytest.raises(SystemExit) as usage:  # one load option at a time

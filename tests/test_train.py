@@ -239,6 +239,10 @@ def test_partial_rerun_keeps_a_better_champion(runs, trained, capsys):
     assert f"champion: {champion['model']}" in out
     moved = client.get_model_version_by_alias("gearml-example", "champion")
     assert int(moved.version) > int(before.version)
+    client.delete_run(moved.run_id)  # a deleted champion gives way even to a weaker model
+    assert main([*base, "--models", weaker[0]]) == 0
+    assert f"champion: {weaker[0]}" in capsys.readouterr().out
+    assert client.get_model_version_by_alias("gearml-example", "champion").run_id != moved.run_id
 
 
 def test_summary_table_and_exit_codes(trained, capsys, tmp_path):
@@ -255,7 +259,7 @@ def test_summary_table_and_exit_codes(trained, capsys, tmp_path):
     for bad, message in (
         (["--models", "nope"], "not in the experiment"),
         (["--workers", "0"], "workers must be >= 1"),
-        (["--datasets-dir", str(tmp_path / "no-datasets")], "example"),
+        (["--datasets-dir", str(tmp_path / "no-datasets")], "dataset 'example' not found"),
     ):
         other = tmp_path / "other-mlruns"
         assert main([*base, "--tracking-uri", f"sqlite:///{other / 'mlflow.db'}", *bad]) == 1

@@ -129,15 +129,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _condition_hint(message: str, args: argparse.Namespace) -> str:
-    """The command-line options for an operating condition the model asked for and was not given."""
-    speed_given = args.speed_rpm is not None or args.speed_hz is not None
-    load_given = any(v is not None for v in (args.load_nm, args.load_percent, args.load_class))
-    hints = []
-    if not speed_given and ("speed_rpm" in message or "shaft speed" in message):
-        hints.append("--speed-rpm or --speed-hz")
-    if not load_given and ("load_nm" in message or "load_percent" in message or "load_class" in message):
-        hints.append("--load-nm, --load-percent or --load-class")
-    return f" (on the command line: {'; '.join(hints)})" if hints else ""
+    """The command-line options for the operating conditions the model asked for and was not given."""
+    speed = "--speed-rpm or --speed-hz"
+    options = {  # a condition the message names -> (the option giving it, already given?)
+        "speed_rpm": (speed, args.speed_rpm is not None or args.speed_hz is not None),
+        "shaft speed": (speed, args.speed_rpm is not None or args.speed_hz is not None),
+        "load_nm": ("--load-nm", args.load_nm is not None),
+        "load_percent": ("--load-percent", args.load_percent is not None),
+        "load_class": ("--load-class", args.load_class is not None),
+    }
+    hints = [option for key, (option, given) in options.items() if key in message and not given]
+    hints = list(dict.fromkeys(hints))
+    return f" (on the command line: {' or '.join(hints)})" if hints else ""
 
 
 def main(argv: list[str] | None = None) -> int:

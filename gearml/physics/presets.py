@@ -191,10 +191,11 @@ def check_crack_level(crack_level: float, **overrides) -> None:
 
     if builds(crack_level):
         return
-    low, high = 0.0, float(crack_level)  # the largest level that builds, to 0.001
-    while high - low > 1e-3:
+    low, high = 0.0, 1.0  # the largest level that builds (the same answer whatever level was asked)
+    while high - low > 1e-4:
         mid = 0.5 * (low + high)
         low, high = (mid, high) if builds(mid) else (low, mid)
+    low = math.floor(low * 1000.0) / 1000.0  # printed to 0.001, never above the limit
     depth_mm = 1e3 * design.crack(crack_level).depth_m
     raise ValueError(
         f"crack_level {crack_level:g} is a crack {depth_mm:.2f} mm deep, which leaves no material in a "

@@ -176,7 +176,7 @@ def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, cond
         if fs_hz is not None or "the file says fs" not in str(exc):
             raise
         raise InputError(  # no rate was given: the one compared with the file's is the model's
-            f"{str(exc).split(' but ')[0]}, and the model takes records at {model.fs_hz:g} Hz; resample "
+            f"{str(exc).rsplit(' but ', 1)[0]}, and the model takes records at {model.fs_hz:g} Hz; resample "
             "the recording to that rate or use a model trained at the file's rate"
         ) from exc
     chosen, note = map_channels(recording.signals, model.channel_names, str(path), channel_map)

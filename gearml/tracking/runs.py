@@ -247,9 +247,10 @@ class ExperimentTracker:
     # -- champion --------------------------------------------------------------------------------
     def register_champion(self, result) -> TrackedExperiment:
         """Register the best model of this run under ``[experiment] registered_model`` and give it the
-        alias champion, unless the version holding the alias was trained on the same data (same
-        dataset, records, classes, channels, primary scheme and dataset digest) and ranks better on the
-        primary scheme (higher accuracy, then lower MAE): then the alias stays (``kept_champion``)."""
+        alias champion, unless the version holding the alias was trained on the same data and splits
+        (same dataset, records, classes, channels, primary scheme, folds, seed and dataset digest), its
+        run is not deleted, and it ranks better on the primary scheme (higher accuracy, then lower MAE;
+        a tie goes to the new run): then the alias stays (``kept_champion``)."""
         import mlflow
 
         best = result.champion
@@ -270,13 +271,17 @@ class ExperimentTracker:
         return self.tracked
 
     def _comparable(self, result) -> dict[str, str]:
-        """What must match for two runs' primary metrics to be compared (MLflow params are strings)."""
+        """What must match for two runs' primary metrics to be compared: the data and how it was split
+        (MLflow params are strings)."""
+        config = result.config
         return {
             "dataset": str(result.dataset_name),
             "n_records": str(result.n_records),
             "levels": ",".join(result.class_names),
             "channels": ",".join(result.channels),
             "primary_scheme": str(result.primary),
+            "cv_folds": str(config.evaluation.cv_folds),
+            "seed": str(config.seed),
         }
 
     def _better_champion(self, name: str, result, best) -> dict | None:
@@ -289,6 +294,8 @@ class ExperimentTracker:
             current = self.client.get_model_version_by_alias(name, CHAMPION_ALIAS)
             old = self.client.get_run(current.run_id)
         except MlflowException:
+            return None
+        if old.info.lifecycle_stage == "deleted":  # a deleted run gives way
             return None
         if any(old.data.params.get(k) != v for k, v in self._comparable(result).items()):
             return None
