@@ -133,6 +133,8 @@ def print_summary(result, tracked, file=None) -> None:
         )
     print(
         f"{verdict}\n"
+        f"dataset {result.dataset_name!r} ({result.dataset_path}): {result.n_records} records of "
+        f"{result.n_recordings} recordings\n"
         f"experiment {result.config.name!r} in {tracked.tracking_uri}; {result.seconds:.0f} s\n"
         f"compare the runs: mlflow ui --backend-store-uri {tracked.tracking_uri}\n"
         f"  then open {ui_link(tracked)}",

@@ -415,7 +415,8 @@ class EvaluationResult:
             title
             or f"{self.scheme}: accuracy {self.mean_accuracy:.3f}, MAE {self.mean_mae_levels:.3f} levels"
         )
-        fig.colorbar(im, ax=ax, fraction=0.046)
+        bar = fig.colorbar(im, ax=ax, fraction=0.046)
+        bar.set_label("fraction of the true class's records" if normalize else "records", fontsize=8)
         fig.tight_layout()
         return fig
 
