@@ -19,6 +19,7 @@ import argparse
 import gc
 import importlib
 import os
+import select
 import sqlite3
 import sys
 import warnings
@@ -96,9 +97,7 @@ def _run(module, args: argparse.Namespace, parser: argparse.ArgumentParser, prog
     except BrokenPipeError as exc:
         if os.environ.get("GEARML_DEBUG"):
             raise
-        try:
-            sys.stdout.flush()
-        except BrokenPipeError:  # stdout's reader went away (| head): stop quietly, as Unix tools do
+        if _stdout_closed():  # stdout's reader went away (| head): stop quietly, as Unix tools do
             _silence_stdout()
             return EXIT_FAILURE
         print(f"{prog}: error: {_message(exc)}", file=sys.stderr)  # another pipe broke
@@ -115,6 +114,24 @@ def _run(module, args: argparse.Namespace, parser: argparse.ArgumentParser, prog
         for line in rest:  # a multi-line message (e.g. a migration command) stays readable
             print(f"  {line}" if line.strip() else "", file=sys.stderr)
         return EXIT_FAILURE
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout's reader has gone: the pipe reports an error to poll(); a stdout without a file
+    descriptor is asked by flushing it."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None
+    if fd is not None and hasattr(select, "poll"):
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return True
+    return False
 
 
 def _silence_stdout() -> None:

@@ -165,6 +165,11 @@ def test_toml_errors_name_the_key(tmp_path):
         load_gearset(path)
     with pytest.raises(ValueError, match="does not exist"):
         load_gearset(tmp_path / "missing.toml")
+    example = (REPO_ROOT / "experiments/gearsets/lin_parker_1999_3p.toml").read_text()
+    body = next(line for line in example.splitlines() if line.startswith("body_b"))
+    (tmp_path / "typo.toml").write_text(example.replace(body, 'body_b = "nowhere"', 1))
+    with pytest.raises(ValueError, match=r"typo.toml: mesh '.*': body_b='nowhere' is not a body of"):
+        load_gearset(tmp_path / "typo.toml")  # a topology error names the file too
     with pytest.raises(ValueError, match="mass_kg"):
         gearset_from_dict(
             {

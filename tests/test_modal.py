@@ -158,3 +158,11 @@ def test_modal_cli_table_and_file(capsys):
         # the table prints two decimals: allow its rounding on top of the 0.1 Hz
         np.testing.assert_allclose(freqs, _published(kind), rtol=0, atol=LP_ATOL_HZ + 0.005)
     assert main(["modal"]) == 2  # neither preset nor file
+    capsys.readouterr()
+    for argv, unused in (
+        ([str(path), "--planets", "5"], "--planets does not apply to a gear-set file"),
+        (["--preset", "paper", "--planets", "5"], "--planets does not apply to --preset paper"),
+        (["--preset", "lin-parker-1999", "--crack-level", "0.3"], "--crack-level does not apply"),
+    ):
+        assert main(["modal", *argv]) == 2
+        assert unused in capsys.readouterr().err

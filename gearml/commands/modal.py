@@ -9,10 +9,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gearset_file", nargs="?", help="gear-set TOML file (docs/physics.md section 7)")
     parser.add_argument("--preset", choices=("lin-parker-1999", "paper"), help="built-in gear set")
     parser.add_argument(
-        "--planets", type=int, default=3, help="planets of the lin-parker-1999 preset (default 3)"
+        "--planets", type=int, default=None, help="planets of the lin-parker-1999 preset (default 3)"
     )
     parser.add_argument(
-        "--crack-level", type=float, default=0.0, help="paper preset: sun-2 crack level (fraction)"
+        "--crack-level",
+        type=float,
+        default=None,
+        help="paper preset: sun-2 crack level (fraction, default 0)",
     )
     parser.add_argument(
         "--json", action="store_true", help="print only a JSON list (frequency_hz, multiplicity, kind)"
@@ -29,11 +32,17 @@ def build_gearset(args: argparse.Namespace):
 
     if (args.preset is None) == (args.gearset_file is None):
         raise UsageError("give exactly one of --preset or a gear-set TOML file")
+    applies = {"--planets": args.preset == "lin-parker-1999", "--crack-level": args.preset == "paper"}
+    given = {"--planets": args.planets is not None, "--crack-level": args.crack_level is not None}
+    unused = [option for option in applies if given[option] and not applies[option]]
+    if unused:
+        target = f"--preset {args.preset}" if args.preset else "a gear-set file"
+        raise UsageError(f"{', '.join(unused)} does not apply to {target}")
     if args.gearset_file:
         return load_gearset(args.gearset_file)
     if args.preset == "lin-parker-1999":
-        return lin_parker_1999(args.planets)
-    return paper_gearset(args.crack_level)
+        return lin_parker_1999(3 if args.planets is None else args.planets)
+    return paper_gearset(0.0 if args.crack_level is None else args.crack_level)
 
 
 def run(args: argparse.Namespace) -> int:

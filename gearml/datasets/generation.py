@@ -302,14 +302,6 @@ def batches(units: list[WorkUnit], batch_size: int, workers: int = 1) -> list[li
     return [units[i : i + size] for i in range(0, len(units), size)]
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle (one line on the command line), not every
-    worker's (each would print its own KeyboardInterrupt traceback)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _run_local(config, work: list[list[WorkUnit]], workers: int) -> Iterable[tuple[WorkUnit, Any]]:
     if workers == 1 or len(work) <= 1:
         for batch in work:
@@ -317,10 +309,15 @@ def _run_local(config, work: list[list[WorkUnit]], workers: int) -> Iterable[tup
         return
     import multiprocessing
 
+    from gearml.workers import exit_with_parent
+
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["gearml.physics.simulate", "gearml.datasets.generation"])  # import once
     pool = ProcessPoolExecutor(
-        max_workers=min(workers, len(work)), mp_context=context, initializer=_ignore_sigint
+        max_workers=min(workers, len(work)),
+        mp_context=context,
+        initializer=exit_with_parent,
+        initargs=(os.getpid(), True),
     )
     pending = {pool.submit(simulate_units, config, batch): batch for batch in work}
     try:

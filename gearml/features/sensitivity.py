@@ -120,12 +120,19 @@ class SensitivityResult:
             .unstack()[list(self.features)]
         )
 
-    def plot(self, features=None, ax=None):
-        """The paper's Fig. 7: change percentage of each feature against the damage (crack) level."""
+    def plot(self, features=None, ax=None, max_features: int = 12):
+        """The paper's Fig. 7: change percentage of each feature against the damage (crack) level.
+        ``features=None``: every feature, or the ``max_features`` that change most at the highest level
+        when there are more (a band bank: 64 bands), named in the title."""
         import matplotlib.pyplot as plt
 
         table = self.mean_change()
         cols = list(table.columns) if features is None else _feature_columns(table, features)
+        subset = ""
+        if features is None and len(cols) > max_features:
+            at_top = table[cols].iloc[-1].abs().sort_values(ascending=False, na_position="last")
+            subset = f"\nthe {max_features} of {len(cols)} features that change most at the highest level"
+            cols = list(at_top.index[:max_features])
         if ax is None:
             fig, ax = plt.subplots(figsize=(8, 5), constrained_layout=True)
         else:
@@ -144,8 +151,13 @@ class SensitivityResult:
             ax.set_yscale("symlog", linthresh=100.0)  # near-zero healthy skewness explodes Eq. 7
         ax.set_xlabel("crack level (%)" if self.level_column == "crack_level" else self.level_column)
         ax.set_ylabel("change percentage (%)")
-        ax.set_title("Change percentage against the healthy state (paper Eq. 7, Fig. 7)")
-        ax.legend(ncol=2, fontsize="small")
+        ax.set_title(
+            f"Change percentage against the healthy state (paper Eq. 7, Fig. 7){subset}", fontsize=10
+        )
+        if len(cols) > 11:  # beside the axes, not over the curves
+            ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        else:
+            ax.legend(ncol=2, fontsize="small")
         ax.grid(alpha=0.3)
         return fig
 

@@ -916,11 +916,18 @@ def _run_in_processes(job: _ModelJob, specs: list[ModelSpec], n_processes: int, 
 
     from tqdm.auto import tqdm
 
+    from gearml.workers import exit_with_parent
+
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["gearml.learning.experiment", "gearml.features.transformer"])
     ordered = sorted(specs, key=lambda s: (s.tune is None, s.name not in ("mlp", "kfda")))  # long ones first
     with (
-        ProcessPoolExecutor(max_workers=n_processes, mp_context=context) as pool,
+        ProcessPoolExecutor(
+            max_workers=n_processes,
+            mp_context=context,
+            initializer=exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool,
         tqdm(
             total=len(specs), desc=f"models ({n_processes} processes)", unit="model", disable=not progress
         ) as bar,

@@ -572,7 +572,10 @@ def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:
         top = {k: v for k, v in data.items() if k not in ("bodies", "meshes", "supports")}
         if "name" not in top:
             raise ValueError(f"{source}: missing top-level 'name'")
-        return GearSet(bodies=tuple(bodies), meshes=tuple(meshes), supports=tuple(supports), **top)
+        try:  # the topology checks (a mesh naming an unknown body, ...) name the file too
+            return GearSet(bodies=tuple(bodies), meshes=tuple(meshes), supports=tuple(supports), **top)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from exc
     except TypeError as exc:  # missing required field
         raise ValueError(f"{source}: {exc}") from exc
 
