@@ -120,6 +120,32 @@ def test_overwrite_refuses_a_folder_that_is_not_a_dataset(tmp_path, capsys, no_r
     assert tree(tmp_path) == before
 
 
+def test_a_killed_writers_folder_is_removed_by_the_next_write(tmp_path):
+    """A writer killed outright (SIGKILL) leaves ``.<name>.writing-<host>-<pid>-<id>``; the next write
+    of that dataset removes it when that process is gone, and keeps a live writer's and another
+    host's."""
+    import subprocess
+    import sys
+
+    from gearml.datasets import store
+
+    root = tmp_path / "datasets"
+    root.mkdir()
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    dead_pid = int(gone.stdout)
+    prefix = f".rig.writing-{store._HOST}"
+    dead = root / f"{prefix}-{dead_pid}-0badc0de"
+    live = root / f"{prefix}-{os.getpid()}-0000beef"
+    other_host = root / f".rig.writing-elsewhere-{dead_pid}-00000001"
+    for folder in (dead, live, other_host):
+        folder.mkdir()
+        (folder / "signals.h5").write_bytes(b"half written")
+    tiny_dataset(root / "rig")
+    assert not dead.exists()
+    assert live.exists() and other_host.exists()
+    assert load(root / "rig").n_records == 2
+
+
 def test_overwrite_replaces_a_dataset_and_leaves_nothing_behind(tmp_path, capsys):
     src = recordings(tmp_path / "recs")
     root = tmp_path / "datasets"

@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import glob
 import hashlib
 import json
 import os
+import re
 import shutil
+import socket
 import sys
 import uuid
 from collections.abc import Mapping, Sequence
@@ -317,7 +320,8 @@ def write_dataset(
     units = dict(units or {})
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.writing-{uuid.uuid4().hex[:8]}"
+    _remove_dead_writers(path)
+    tmp = path.parent / f"{_writing_prefix(path)}{_HOST}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
     try:
         with h5py.File(tmp / SIGNALS_FILE, "w", track_order=True) as h5:
@@ -359,6 +363,31 @@ def write_dataset(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return load(path)
+
+
+_HOST = re.sub(r"[^A-Za-z0-9.]", "_", socket.gethostname()) or "host"
+
+
+def _writing_prefix(path: Path) -> str:
+    return f".{path.name}.writing-"
+
+
+def _remove_dead_writers(path: Path) -> None:
+    """Remove the temporary folders ``.<name>.writing-<host>-<pid>-<hex>`` of ``path`` that a writer on
+    this host left behind when it was killed outright (its process is gone); a live writer's, another
+    host's and any other folder are kept."""
+    prefix = _writing_prefix(path)
+    for folder in path.parent.glob(f"{glob.escape(prefix)}*"):
+        owner = folder.name[len(prefix) :].rpartition("-")[0]  # <host>-<pid>
+        host, _, pid = owner.rpartition("-")
+        if host != _HOST or not pid.isdigit() or not folder.is_dir() or folder.is_symlink():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except (PermissionError, OverflowError):
+            continue
 
 
 def _json_default(value: Any) -> Any:
