@@ -222,7 +222,9 @@ class Dataset:
         channel = channel or self.channels[0]
         data = self.signals(channel)
         order = self.metadata.drop_duplicates("label").sort_values("damage_level")
-        fig, axes = plt.subplots(len(order), 1, figsize=(8, 1.6 * len(order)), sharex=True, squeeze=False)
+        fig, axes = plt.subplots(
+            len(order), 1, figsize=(8, 1.6 * len(order)), sharex=True, squeeze=False, layout="constrained"
+        )  # constrained: the horizontal row labels stay inside the figure
         t = np.arange(self.n_samples) / self.fs_hz
         for ax, (_, row) in zip(axes[:, 0], order.iterrows(), strict=True):
             rows = self.metadata.index[self.metadata["label"] == row["label"]][:per_label]
