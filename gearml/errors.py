@@ -15,6 +15,15 @@ class InputError(GearmlError, ValueError):
     """A value, name or file given by the user cannot be used; the message names it."""
 
 
+class MissingConditionError(InputError):
+    """The model needs an operating condition of the records that was not given: ``columns`` names the
+    condition columns that would give it (any one of them), so a command line can name its options."""
+
+    def __init__(self, message: str, columns: tuple[str, ...]):
+        super().__init__(message)
+        self.columns = tuple(columns)
+
+
 class UsageError(GearmlError):
     """Options that do not go together (the command line exits 2, as for argparse's usage errors)."""
 

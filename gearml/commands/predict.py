@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     import pandas as pd
 
-    from gearml.errors import InputError
+    from gearml.errors import MissingConditionError
     from gearml.tracking.apply import assess_recordings, parse_channel_map
     from gearml.tracking.export import load_model
 
@@ -108,11 +108,8 @@ def run(args: argparse.Namespace) -> int:
                 baseline=args.baseline,
                 channel_map=channel_map,
             )
-        except ValueError as exc:  # InputError included
-            hint = _condition_hint(str(exc), args)
-            if not hint:
-                raise
-            raise InputError(f"{exc}{hint}") from exc
+        except MissingConditionError as exc:
+            raise MissingConditionError(f"{exc}{_condition_hint(exc.columns, args)}", exc.columns) from exc
     if args.json:
         for item in result.to_records():
             print(json.dumps(item))
@@ -128,18 +125,15 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _condition_hint(message: str, args: argparse.Namespace) -> str:
-    """The command-line options for the operating conditions the model asked for and was not given."""
-    speed = "--speed-rpm or --speed-hz"
-    options = {  # a condition the message names -> (the option giving it, already given?)
-        "speed_rpm": (speed, args.speed_rpm is not None or args.speed_hz is not None),
-        "shaft speed": (speed, args.speed_rpm is not None or args.speed_hz is not None),
-        "load_nm": ("--load-nm", args.load_nm is not None),
-        "load_percent": ("--load-percent", args.load_percent is not None),
-        "load_class": ("--load-class", args.load_class is not None),
+def _condition_hint(columns: tuple[str, ...], args: argparse.Namespace) -> str:
+    """The command-line options giving the condition ``columns`` a model asked for (any one of them)."""
+    options = {
+        "speed_rpm": "--speed-rpm or --speed-hz",
+        "load_nm": "--load-nm",
+        "load_percent": "--load-percent",
+        "load_class": "--load-class",
     }
-    hints = [option for key, (option, given) in options.items() if key in message and not given]
-    hints = list(dict.fromkeys(hints))
+    hints = list(dict.fromkeys(options[c] for c in columns if c in options))
     return f" (on the command line: {' or '.join(hints)})" if hints else ""
 
 

@@ -44,7 +44,7 @@ from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from gearml.datasets.metadata import known
-from gearml.errors import InputError
+from gearml.errors import InputError, MissingConditionError
 
 from .sensitivity import change_percentage
 from .transformer import FeatureExtractor
@@ -198,8 +198,9 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                 if (torque < 0).any():
                     raise InputError(f"{column} must be >= 0 for representation 'per_torque2'")
                 return np.maximum(torque, 1.0)
-        raise InputError(
-            "representation 'per_torque2' needs a numeric load (load_nm or load_percent) per record"
+        raise MissingConditionError(
+            "representation 'per_torque2' needs a numeric load (load_nm or load_percent) per record",
+            ("load_nm", "load_percent"),
         )
 
     def _excess(self, features, conditions, reference, X) -> np.ndarray:

@@ -10,6 +10,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from gearml.datasets.metadata import known
+from gearml.errors import MissingConditionError
 from gearml.physics.gearbox import gearbox_from_dict
 from gearml.signals.bands import (
     THIRD_OCTAVE_HALF_WIDTH,
@@ -271,9 +272,10 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             )
             speeds = np.asarray(estimate.speed_rpm, dtype=float) / 60.0
         else:
-            raise ValueError(
+            raise MissingConditionError(
                 "these features need the shaft speed of every record: a tachometer_channel, speed_rpm in the "
-                "conditions (metadata routing), or a gearbox to estimate it from the spectrum"
+                "conditions (metadata routing), or a gearbox to estimate it from the spectrum",
+                ("speed_rpm",),
             )
         if gearbox is not None:
             gearbox.check_speed(speeds * 60.0)

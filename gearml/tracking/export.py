@@ -32,7 +32,7 @@ from urllib.parse import unquote, urlparse
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError
+from gearml.errors import InputError, MissingConditionError
 
 LOADER_MODULE = "gearml.tracking.export"
 METADATA_KEY = "gearml"
@@ -243,25 +243,28 @@ class AssessmentModel:
         """The metadata handed to the pipeline; :class:`InputError` naming what the model needs and lacks."""
         if self.condition_inputs:
             if conditions is None:
-                raise InputError(
+                raise MissingConditionError(
                     f"conditions: the model needs {list(self.condition_inputs)} per record; pass conditions "
                     "(a DataFrame with these columns, one row per record; with mlflow models predict, the "
-                    "parameters of these names)"
+                    "parameters of these names)",
+                    self.condition_inputs,
                 )
             if not isinstance(conditions, pd.DataFrame):
                 raise InputError(f"conditions must be a pandas DataFrame, got {type(conditions).__name__}")
             missing = [c for c in self.condition_inputs if c not in conditions.columns]
             if missing:
-                raise InputError(
+                raise MissingConditionError(
                     f"conditions: the model needs {missing} per record, conditions has columns "
-                    f"{list(conditions.columns)}"
+                    f"{list(conditions.columns)}",
+                    tuple(missing),
                 )
             if len(conditions) != n_records:
                 raise InputError(f"conditions: {len(conditions)} rows for {n_records} records")
             empty = [c for c in self.condition_inputs if conditions[c].isna().any()]
             if empty:
-                raise InputError(
-                    f"conditions: missing values in {empty}; the model needs them for every record"
+                raise MissingConditionError(
+                    f"conditions: missing values in {empty}; the model needs them for every record",
+                    tuple(empty),
                 )
         if self.baseline == "change" and reference is None:
             raise InputError(
