@@ -24,6 +24,22 @@ class MissingConditionError(InputError):
         self.columns = tuple(columns)
 
 
+class MissingReferenceError(InputError):
+    """Baseline mode: no healthy reference records match a record's operating condition."""
+
+
+class SamplingRateError(InputError):
+    """A file states a sampling rate other than the one asked for: ``file_hz`` and ``asked_hz`` (Hz)."""
+
+    def __init__(self, message: str, file_hz: float, asked_hz: float):
+        super().__init__(message)
+        self.file_hz, self.asked_hz = float(file_hz), float(asked_hz)
+
+
+class CrackTooDeepError(InputError):
+    """A tooth crack so deep that it leaves no material in a tooth section."""
+
+
 class UsageError(GearmlError):
     """Options that do not go together (the command line exits 2, as for argparse's usage errors)."""
 

@@ -35,7 +35,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError
+from gearml.errors import InputError, SamplingRateError
 
 #: Names under which ``.npz`` / ``.mat`` files may store the sampling rate (Hz).
 FS_KEYS = ("fs_hz", "fs", "Fs", "FS", "sampling_rate", "sample_rate", "sr")
@@ -169,7 +169,9 @@ def check_fs_hz(given: float | None) -> float | None:
 
 def _resolve_fs(path: Path, given: float | None, from_file: float | None) -> float:
     if given is not None and from_file is not None and not np.isclose(given, from_file, rtol=1e-6):
-        raise InputError(f"{path}: the file says fs = {from_file:g} Hz but fs_hz={given:g} was given")
+        raise SamplingRateError(
+            f"{path}: the file says fs = {from_file:g} Hz but fs_hz={given:g} was given", from_file, given
+        )
     fs = given if given is not None else from_file
     if fs is None:
         raise InputError(f"{path}: the file holds no sampling rate; pass fs_hz (Hz)")

@@ -44,7 +44,7 @@ from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from gearml.datasets.metadata import known
-from gearml.errors import InputError, MissingConditionError
+from gearml.errors import InputError, MissingConditionError, MissingReferenceError
 
 from .sensitivity import change_percentage
 from .transformer import FeatureExtractor
@@ -381,7 +381,7 @@ def _interpolated(row, groups, columns, numeric, same, mean_at, own, tolerance) 
             if abs(value - x) <= tolerance * max(abs(value), abs(x)):
                 return mean_at(groups[nearest], own)
     known = sorted({tuple(k) for k in groups}, key=str)
-    raise InputError(
+    raise MissingReferenceError(
         f"no healthy reference for condition {_describe(row, columns)}: references at "
         f"{[dict(zip(columns, k, strict=True)) for k in known][:6]}; give reference records at this "
         f"condition, on both sides of it along one numeric condition, or within {tolerance:.0%} of it"

@@ -36,7 +36,7 @@ from sklearn.base import clone
 from sklearn.model_selection import StratifiedGroupKFold
 
 from gearml.datasets.metadata import LOAD_COLUMNS, condition_column
-from gearml.errors import InputError
+from gearml.errors import InputError, MissingReferenceError
 
 from .baselines import routed_kwargs
 
@@ -538,7 +538,7 @@ def evaluate(
                 model.fit(rows(train), y[train], **metadata(train, train_ref, model, "fit"))
             except InputError as exc:
                 hint = ""
-                if ref is not None and "no healthy reference" in str(exc):
+                if ref is not None and isinstance(exc, MissingReferenceError):
                     hint = (
                         " (in baseline mode the fit sees only the train part's healthy references, and "
                         "this split leaves training records at a condition without one: evaluate the "

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gearml.errors import CrackTooDeepError
 from gearml.physics.gearset import Body, GearSet, Mesh, Support
 
 LIN_PARKER_ASSUMPTIONS = {
@@ -183,9 +184,7 @@ def check_crack_level(crack_level: float, **overrides) -> None:
                 cracked_tooth_mean_stiffness(
                     design.pairs["sun2_planet"], crack, 1, design.stiffness_options, n=4
                 )
-            except ValueError as exc:
-                if "leaves no material" not in str(exc):
-                    raise
+            except CrackTooDeepError:
                 return False
         return True
 
@@ -197,7 +196,7 @@ def check_crack_level(crack_level: float, **overrides) -> None:
         low, high = (mid, high) if builds(mid) else (low, mid)
     low = math.floor(low * 1000.0) / 1000.0  # printed to 0.001, never above the limit
     depth_mm = 1e3 * design.crack(crack_level).depth_m
-    raise ValueError(
+    raise CrackTooDeepError(
         f"crack_level {crack_level:g} is a crack {depth_mm:.2f} mm deep, which leaves no material in a "
         f"tooth section of sun 2 (the crack reaches the opposite flank); this design takes crack levels "
         f"up to {low:.3f}"

@@ -41,6 +41,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from gearml.errors import CrackTooDeepError
 from gearml.physics.geometry import GearPair, SpurGear
 
 __all__ = [
@@ -207,7 +208,7 @@ def _effective_height(
     else:  # 'liang' case 2: ligament below the crack tip, loaded half lost above it
         eff = np.where(x <= x_tip, h + h_q, h)
     if np.any(eff <= 0):
-        raise ValueError(
+        raise CrackTooDeepError(
             f"crack depth_m={crack.depth_m:.4g} m leaves no material in a tooth section (the crack "
             "reaches the opposite flank): reduce the depth"
         )

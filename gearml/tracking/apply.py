@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError
+from gearml.errors import InputError, SamplingRateError
 
 #: Condition columns a user may give for the recordings (units in the names).
 CONDITION_FIELDS = ("speed_rpm", "load_nm", "load_percent", "load_class")
@@ -172,12 +172,15 @@ def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, cond
     model.check_fs(fs)  # before reading: a wrong rate is an error, not a prediction
     try:
         recording = read_recording(path, fs_hz=fs)
-    except InputError as exc:
-        if fs_hz is not None or "the file says fs" not in str(exc):
+    except SamplingRateError as exc:
+        if fs_hz is not None:
             raise
-        raise InputError(  # no rate was given: the one compared with the file's is the model's
-            f"{str(exc).rsplit(' but ', 1)[0]}, and the model takes records at {model.fs_hz:g} Hz; resample "
-            "the recording to that rate or use a model trained at the file's rate"
+        raise SamplingRateError(  # no rate was given: the one compared with the file's is the model's
+            f"{path}: the file says fs = {exc.file_hz:g} Hz, and the model takes records at "
+            f"{model.fs_hz:g} Hz; resample the recording to that rate or use a model trained at the "
+            "file's rate",
+            exc.file_hz,
+            exc.asked_hz,
         ) from exc
     chosen, note = map_channels(recording.signals, model.channel_names, str(path), channel_map)
     cut, starts = segment_channels(chosen, model.record_length, overlap=overlap, name=str(path))

@@ -269,15 +269,12 @@ def ensure_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -
     worker processes. Raises :class:`StoreError` (one line, naming the file and what to do) for a file
     that is not an MLflow SQLite store or a store/folder that is not writable.
     """
-    uri = resolve_tracking_uri(uri, cwd)
-    check_not_legacy(uri)
+    uri = check_store(uri, cwd)  # opens an existing store or server once
     db = sqlite_path(uri)
     if db is None:
-        _open_with_mlflow(uri, uri)
         return TrackingStore(uri=uri, artifact_root=None, created=False)
     kind = _sqlite_kind(db)
     artifact_root = db.parent / ARTIFACTS_DIR
-    _check_writable(db, artifact_root)
     try:
         db.parent.mkdir(parents=True, exist_ok=True)
         artifact_root.mkdir(parents=True, exist_ok=True)
@@ -286,7 +283,8 @@ def ensure_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -
         raise StoreError(
             f"tracking store {db}: cannot create {where} ({exc.strerror or exc}); {_ELSEWHERE}"
         ) from exc
-    _open_with_mlflow(uri, str(db))
+    if kind != "mlflow":
+        _open_with_mlflow(uri, str(db))  # creates the schema
     return TrackingStore(uri=uri, artifact_root=artifact_root, created=kind != "mlflow")
 
 
