@@ -24,6 +24,15 @@ class MissingConditionError(InputError):
         self.columns = tuple(columns)
 
 
+class UnreadConditionError(InputError):
+    """Operating conditions were given that no step of the model reads (they would not change the answer):
+    ``columns`` names them, ``read`` the condition columns the model does read."""
+
+    def __init__(self, message: str, columns: tuple[str, ...], read: tuple[str, ...]):
+        super().__init__(message)
+        self.columns, self.read = tuple(columns), tuple(read)
+
+
 class MissingReferenceError(InputError):
     """Baseline mode: no healthy reference records match a record's operating condition."""
 

@@ -145,6 +145,30 @@ def test_per_model_ranking_and_feature_overrides():
     ]
 
 
+def test_which_models_the_change_percentage_analysis_describes():
+    """The experiment's change-percentage figure is of the [features] set: it belongs to the runs of models
+    extracting that set with the same extractor keywords (a soft vote: any member), not to the others."""
+    raw = example_config(models=("lda",))
+    raw["models"] += [
+        {"name": "lda", "run_name": "baseline", "features": {"baseline": "change"}},
+        {"name": "lda", "run_name": "bands", "features": {"set": "order_bands"}},
+        {"name": "lda", "run_name": "shifted", "features": {"set": "paper", "band_offset": 0.5}},
+        {"name": "lda", "run_name": "vote", "members": [{"set": "order_bands"}, {"set": "paper"}]},
+        {"name": "lda", "run_name": "bands_vote", "members": [{"set": "order_bands"}, {"set": "hz_bands"}]},
+    ]
+    config = config_from_dict(raw)
+    reads = {m.label: config.reads_experiment_features(m) for m in config.models}
+    assert reads == {
+        "lda": True,
+        "baseline": True,  # the same features, against the healthy reference
+        "bands": False,
+        "shifted": False,
+        "vote": True,
+        "bands_vote": False,
+    }
+    assert [f.set for f in config.member_features(config.models[-1])] == ["order_bands", "hz_bands"]
+
+
 @pytest.mark.parametrize(
     ("raw", "match"),
     [

@@ -234,7 +234,9 @@ def test_condition_inputs_come_from_the_options(condition_models, recordings, ca
     assert rc == 1 and "load_percent" in err  # the model needs the load: no prediction without it
     assert "(on the command line: --load-percent)" in err  # the option of the column the model needs
     rc, _, err = _run(capsys, recordings[2], "--model", model, "--load-nm", 500)
-    assert rc == 1 and "(on the command line: --load-percent)" in err  # a load in N·m is not converted
+    assert rc == 1  # a load in N·m is not converted, nor silently ignored
+    assert "does not read load_nm (it reads load_percent); leave it out" in err
+    assert "(on the command line: leave out --load-nm)" in err
     rc, out, _ = _run(capsys, recordings[2], "--model", model, "--load-percent", 50, "--json")
     assert rc == 0 and sum(i["label"] == "damage2" for i in _lines(out)) >= 3
     with pytest.raises(SystemExit) as usage:  # one load option at a time
@@ -254,6 +256,53 @@ def test_baseline_mode_needs_healthy_recordings(condition_models, recordings, ca
         capsys, recordings[2], "--model", model_dir_of(condition_models), "--baseline", recordings[0]
     )
     assert rc == 1 and "does not use a baseline" in err
+
+
+def test_a_condition_the_model_does_not_read_is_refused(model_dir, condition_models, recordings, capsys):
+    """A condition no step reads would not change the answer: refused, naming what the model reads."""
+    rc, out, err = _run(
+        capsys, recordings[2], "--model", model_dir, "--speed-rpm", 700, "--load-class", "high"
+    )
+    assert rc == 1 and out == ""
+    assert "does not read speed_rpm, load_class (it reads no operating condition); leave them out" in err
+    assert "(on the command line: leave out --speed-rpm and --load-class)" in err
+    rc, _, err = _run(capsys, recordings[2], "--model", model_dir, "--speed-hz", 11.7)
+    assert rc == 1 and "(on the command line: leave out --speed-hz)" in err  # the option given
+    # baseline mode matches references on the conditions given: every match_on column is read
+    rc, _, err = _run(
+        capsys, recordings[2], "--model", condition_models["baseline"], "--load-percent", 50,
+        "--speed-rpm", 700, "--baseline", recordings[0], "--json",
+    )  # fmt: skip
+    assert rc == 0, err
+
+
+def test_conditions_read_by_each_feature_step():
+    from gearml.features import FeatureExtractor
+    from gearml.features.conditioned import ConditionAwareFeatures
+
+    paper = FeatureExtractor(fs_hz=FS)
+    orders = FeatureExtractor(fs_hz=FS, features=["order_bands"])
+    tach = FeatureExtractor(
+        fs_hz=FS,
+        n_channels=2,
+        channel_names=["acc", "tach"],
+        features=["order_bands"],
+        tachometer_channel="tach",
+    )
+    assert paper.conditions_read() == ()
+    assert orders.conditions_read() == ("speed_rpm",)  # order bands need the speed ...
+    assert tach.conditions_read() == ()  # ... unless a tachometer measures it
+    assert ConditionAwareFeatures(orders, condition_inputs=("load_nm",)).conditions_read() == (
+        "speed_rpm",
+        "load_nm",
+    )
+    assert ConditionAwareFeatures(paper, representation="per_torque2").conditions_read() == (
+        "load_nm",
+        "load_percent",
+    )
+    assert ConditionAwareFeatures(paper, baseline="change", match_on=("load_class",)).conditions_read() == (
+        "load_class",
+    )
 
 
 def model_dir_of(condition_models):

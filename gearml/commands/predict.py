@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     import pandas as pd
 
-    from gearml.errors import MissingConditionError
+    from gearml.errors import MissingConditionError, UnreadConditionError
     from gearml.tracking.apply import assess_recordings, parse_channel_map
     from gearml.tracking.export import load_model
 
@@ -109,7 +109,11 @@ def run(args: argparse.Namespace) -> int:
                 channel_map=channel_map,
             )
         except MissingConditionError as exc:
-            raise MissingConditionError(f"{exc}{_condition_hint(exc.columns, args)}", exc.columns) from exc
+            raise MissingConditionError(f"{exc}{_condition_hint(exc.columns)}", exc.columns) from exc
+        except UnreadConditionError as exc:
+            given = [_given_option(c, args) for c in exc.columns]
+            hint = f" (on the command line: leave out {' and '.join(given)})"
+            raise UnreadConditionError(f"{exc}{hint}", exc.columns, exc.read) from exc
     if args.json:
         for item in result.to_records():
             print(json.dumps(item))
@@ -125,15 +129,31 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _condition_hint(columns: tuple[str, ...], args: argparse.Namespace) -> str:
+#: The command-line options giving each condition column.
+CONDITION_OPTIONS = {
+    "speed_rpm": "--speed-rpm",
+    "load_nm": "--load-nm",
+    "load_percent": "--load-percent",
+    "load_class": "--load-class",
+}
+
+
+def _given_option(column: str, args: argparse.Namespace) -> str:
+    """The option that gave the condition ``column``."""
+    if column == "speed_rpm" and args.speed_hz is not None:
+        return "--speed-hz"
+    return CONDITION_OPTIONS.get(column, column)
+
+
+def _condition_hint(columns: tuple[str, ...]) -> str:
     """The command-line options giving the condition ``columns`` a model asked for (any one of them)."""
-    options = {
-        "speed_rpm": "--speed-rpm or --speed-hz",
-        "load_nm": "--load-nm",
-        "load_percent": "--load-percent",
-        "load_class": "--load-class",
-    }
-    hints = list(dict.fromkeys(options[c] for c in columns if c in options))
+    hints = list(
+        dict.fromkeys(
+            "--speed-rpm or --speed-hz" if c == "speed_rpm" else CONDITION_OPTIONS[c]
+            for c in columns
+            if c in CONDITION_OPTIONS
+        )
+    )
     return f" (on the command line: {' or '.join(hints)})" if hints else ""
 
 

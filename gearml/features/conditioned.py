@@ -113,6 +113,18 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         self.match_on = match_on
         self.reference_tolerance = reference_tolerance
 
+    def conditions_read(self) -> tuple[str, ...]:
+        """The ``conditions`` columns ``transform`` reads: the extractor's (the speed for order bands and
+        angle features without a tachometer), ``condition_inputs``, the load for ``per_torque2`` and, in
+        baseline mode, the ``match_on`` columns a reference is matched on."""
+        extractor = self.extractor if self.extractor is not None else FeatureExtractor()
+        read = list(extractor.conditions_read()) + list(self.condition_inputs)
+        if self.representation == "per_torque2":
+            read += ["load_nm", "load_percent"]
+        if self.baseline == "change":
+            read += list(self.match_on)
+        return tuple(dict.fromkeys(read))
+
     # -- sklearn API --------------------------------------------------------------------------------
     def fit(self, X, y=None, conditions=None, reference=None):
         self._fit(X, y, conditions, reference)

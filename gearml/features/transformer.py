@@ -235,8 +235,11 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         table = getattr(self, "gearbox_table_", None)
         return None if table is None else gearbox_from_dict(table, "gearbox")
 
-    def _needs_speed(self, families) -> bool:
-        return bool(families)
+    def conditions_read(self) -> tuple[str, ...]:
+        """The ``conditions`` columns ``transform`` reads: ``speed_rpm`` for speed-needing features
+        (order bands, angle) without a tachometer channel, else none."""
+        _, _, _, families = self._split_features()
+        return ("speed_rpm",) if families and self.tachometer_channel is None else ()
 
     def _speeds_hz(self, blocks: dict[str, np.ndarray], conditions, gearbox, fingerprints=None) -> np.ndarray:
         """Input-shaft speed (Hz) of every record: tachometer, else conditions, else the spectrum."""

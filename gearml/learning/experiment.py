@@ -270,6 +270,23 @@ class ExperimentConfig:
     def model_features(self, spec: ModelSpec) -> FeatureSpec:
         return self.features.updated(spec.features, f"[[models]] {spec.label} features", self.source)
 
+    def member_features(self, spec: ModelSpec) -> tuple[FeatureSpec, ...]:
+        """The feature spec of every pipeline of ``spec``: its own, or one per soft-vote member."""
+        if not spec.members:
+            return (self.model_features(spec),)
+        return tuple(
+            self.features.updated({**spec.features, **overrides}, f"{spec.label} members[{i}]", self.source)
+            for i, overrides in enumerate(spec.members)
+        )
+
+    def reads_experiment_features(self, spec: ModelSpec) -> bool:
+        """Whether a pipeline of ``spec`` extracts the [features] set with the same extractor keywords (the
+        features the experiment's change-percentage analysis describes)."""
+        return any(
+            f.set == self.features.set and f.extractor == self.features.extractor
+            for f in self.member_features(spec)
+        )
+
     def ranking_of(self, spec: ModelSpec) -> dict | None:
         ranking = self.ranking if spec.ranking is None else spec.ranking
         return dict(ranking) if ranking else None
@@ -508,19 +525,13 @@ def build_pipeline(
     :class:`~gearml.learning.ensemble.SoftVoteClassifier` of such pipelines when it has ``members``."""
     from .ensemble import SoftVoteClassifier
 
+    pipelines = [
+        _member_pipeline(config, spec, fspec, fs_hz, channels, tachometer_channel)
+        for fspec in config.member_features(spec)
+    ]
     if not spec.members:
-        return _member_pipeline(
-            config, spec, config.model_features(spec), fs_hz, channels, tachometer_channel
-        )
-    members = []
-    for i, overrides in enumerate(spec.members):
-        fspec = config.features.updated(
-            {**spec.features, **overrides}, f"{spec.label} members[{i}]", config.source
-        )
-        members.append(
-            (f"member{i}", _member_pipeline(config, spec, fspec, fs_hz, channels, tachometer_channel))
-        )
-    return SoftVoteClassifier(members)
+        return pipelines[0]
+    return SoftVoteClassifier([(f"member{i}", p) for i, p in enumerate(pipelines)])
 
 
 def _member_pipeline(config, spec, fspec, fs_hz, channels, tachometer_channel):

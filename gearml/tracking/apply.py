@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, SamplingRateError
+from gearml.errors import InputError, SamplingRateError, UnreadConditionError
 
 #: Condition columns a user may give for the recordings (units in the names).
 CONDITION_FIELDS = ("speed_rpm", "load_nm", "load_percent", "load_class")
@@ -163,6 +163,22 @@ def condition_table(n: int, recording_id: str, conditions: Mapping[str, object] 
     return pd.DataFrame(table)
 
 
+def check_conditions_read(model, conditions: Mapping[str, object] | None) -> None:
+    """:class:`UnreadConditionError` for a given condition (not None) that no step of ``model`` reads: it
+    would not change the answer, so the user would believe in a dependence the model does not have."""
+    given = [name for name, value in dict(conditions or {}).items() if value is not None]
+    read = model.conditions_read()
+    unread = tuple(name for name in given if name not in read)
+    if unread:
+        reads = f"it reads {', '.join(read)}" if read else "it reads no operating condition"
+        raise UnreadConditionError(
+            f"conditions: the model does not read {', '.join(unread)} ({reads}); leave "
+            f"{'it' if len(unread) == 1 else 'them'} out",
+            unread,
+            read,
+        )
+
+
 def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, conditions=None):
     """Records (n, n_channels * record_length), their start times (s), conditions and the channel note
     of one recording for ``model`` (an :class:`gearml.tracking.export.AssessmentModel`)."""
@@ -207,6 +223,7 @@ def assess_recordings(
     """
     from gearml.features.conditioned import ReferenceRecords
 
+    check_conditions_read(model, conditions)
     files = recording_files(paths)
     reference = None
     if model.baseline != "none":

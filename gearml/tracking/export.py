@@ -180,6 +180,14 @@ class AssessmentModel:
     def n_channels(self) -> int:
         return len(self.channel_names)
 
+    def conditions_read(self) -> tuple[str, ...]:
+        """The ``conditions`` columns some step of the pipeline reads at prediction (``condition_inputs``
+        among them); a condition given beyond these has no effect on the answer."""
+        read = list(self.condition_inputs)
+        for step in _condition_readers(self.pipeline):
+            read += step.conditions_read()
+        return tuple(dict.fromkeys(read))
+
     def info(self) -> dict[str, Any]:
         """What the model was trained on and needs (also stored in the MLmodel file)."""
         return {
@@ -335,14 +343,32 @@ def _feature_extractors(estimator) -> list:
     best estimator)."""
     from gearml.features import FeatureExtractor
 
+    return _steps_of(estimator, (FeatureExtractor,))
+
+
+def _condition_readers(estimator) -> list:
+    """The outermost gearml feature steps in ``estimator`` that read ``conditions`` (ConditionAwareFeatures,
+    a FeatureExtractor outside one)."""
+    from gearml.features import FeatureExtractor
+    from gearml.features.conditioned import ConditionAwareFeatures
+
+    return _steps_of(estimator, (ConditionAwareFeatures, FeatureExtractor))
+
+
+def _steps_of(estimator, types: tuple[type, ...]) -> list:
+    """The estimators of ``types`` in ``estimator`` (itself, its nested parameters, a fitted search's best
+    estimator in place of its candidates, a fitted ensemble's members), not looking inside those found."""
     found, stack = [], [estimator]
     while stack:
         est = stack.pop()
-        if isinstance(est, FeatureExtractor):
+        if isinstance(est, types):
             found.append(est)
             continue
+        if hasattr(est, "best_estimator_"):  # fitted search: what predicts is the refitted best candidate
+            stack.append(est.best_estimator_)
+            continue
         nested = list(est.get_params(deep=True).values()) if hasattr(est, "get_params") else []
-        nested += [getattr(est, a) for a in ("best_estimator_", "extractor_") if hasattr(est, a)]
+        nested += [est.extractor_] if hasattr(est, "extractor_") else []
         nested += list(getattr(est, "estimators_", []))  # a fitted ensemble's members
         for value in list(nested):  # an ensemble's (name, estimator) pairs
             if isinstance(value, list):

@@ -149,7 +149,7 @@ class ExperimentTracker:
                 mlflow.log_figure(curve.plot(), f"figures/noise_{name}.png")
                 mlflow.log_text(curve.to_dataframe().to_csv(index=False), f"tables/noise_{name}.csv")
                 plt.close("all")
-            if result.sensitivity is not None:
+            if result.sensitivity is not None and result.config.reads_experiment_features(model.spec):
                 mlflow.log_figure(result.sensitivity.plot(), "figures/change_percentage.png")
                 mlflow.log_text(
                     (100.0 * result.sensitivity.mean_change()).to_csv(), "tables/change_percentage.csv"
