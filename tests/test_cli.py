@@ -85,26 +85,36 @@ def test_a_bug_is_not_hidden(monkeypatch):
 
 
 def test_warnings_are_one_line_and_restored_after_the_command(monkeypatch, capsys):
+    """Through ``warnings.warn`` in a fresh interpreter (pytest's own warning capture is not in the way):
+    the command's warnings are one line each, prefixed with the command, without a source line."""
+    import subprocess
+    import sys
     import warnings
 
     import gearml.commands.stiffness as stiffness
 
-    shown = []
-
-    def warn(args):  # what the command's warnings look like on stderr while it runs
-        shown.append(warnings.formatwarning("separation on ['m']", RuntimeWarning, "x.py", 3, "src line"))
-        shown.append(warnings.formatwarning("old", DeprecationWarning, "x.py", 3, "src line"))
-        return 0
-
-    plain = warnings.formatwarning
-    monkeypatch.setattr(stiffness, "run", warn)
-    code, _, _ = _run(capsys, "stiffness")
-    assert code == 0
-    assert shown == [
-        "gearml stiffness: warning: separation on ['m']\n",
-        "gearml stiffness: DeprecationWarning: old\n",
+    script = (
+        "import warnings, gearml.commands.stiffness as s\n"
+        "def run(args):\n"
+        "    warnings.warn(\"separation on ['m']\", RuntimeWarning)\n"
+        "    warnings.warn('old', DeprecationWarning)\n"
+        "    return 0\n"
+        "s.run = run\n"
+        "from gearml.cli import main\n"
+        "raise SystemExit(main(['stiffness']))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-W", "always", "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.splitlines() == [
+        "gearml stiffness: warning: separation on ['m']",
+        "gearml stiffness: DeprecationWarning: old",
     ]
-    assert warnings.formatwarning is plain
+    plain = warnings.formatwarning
+    monkeypatch.setattr(stiffness, "run", lambda args: 0)
+    assert _run(capsys, "stiffness")[0] == 0
+    assert warnings.formatwarning is plain  # restored for the rest of the process
 
 
 def test_a_closed_stdout_ends_quietly_and_another_broken_pipe_is_an_error(monkeypatch, capsys):

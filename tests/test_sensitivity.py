@@ -194,11 +194,12 @@ def test_sensitivity_command_table_matches_analytic_changes(tmp_path, capsys):
         part = per.xs(load, level="load_nm").droplevel("speed_rpm")
         np.testing.assert_allclose(part["sun2_accel__rms"], expected_rms_pct, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(part["sun2_accel__crest"], 0.0, atol=1e-7)
-    # ranking (change fractions): RMS slope 2 per unit level everywhere, the scale-invariant ones ~0
+    # ranking (changes in %, as the tables): RMS slope 2 % per % of level everywhere, scale-invariant ~0
     rk = pd.read_csv(out / "ranking.csv", index_col=0)
     for col in ("slope", "early_slope", "severe_slope"):
         assert rk.loc["sun2_accel__rms", col] == pytest.approx(growth, rel=1e-9)
-    assert rk.loc["sun2_accel__rms", "change_at_max"] == pytest.approx(growth * 0.7, rel=1e-9)
+    assert rk.loc["sun2_accel__rms", "change_at_max_percent"] == pytest.approx(100 * growth * 0.7, rel=1e-9)
+    assert rk.loc["sun2_accel__rms", "change_at_early_percent"] == pytest.approx(100 * growth * 0.3, rel=1e-9)
     assert rk.loc["sun2_accel__rms", "rank"] == 1 and abs(rk.loc["sun2_accel__crest", "slope"]) < 1e-9
 
 

@@ -1,7 +1,8 @@
 """``gearml sensitivity <dataset> --out DIR``: change-percentage table, ranking and the paper's figures.
 
 Writes into ``--out``: ``change_percentage.csv`` (per condition and damage level, percent),
-``mean_change_percentage.csv`` (averaged over conditions, percent), ``ranking.csv``,
+``mean_change_percentage.csv`` (averaged over conditions, percent), ``ranking.csv`` (the change columns
+in percent, ``change_at_max_percent`` and ``change_at_early_percent``; slopes are % per % of level),
 ``fig7_change_percentage.png`` and, for recordings (no crack level) or with ``--boxes``,
 ``fig11_boxplots.png``; prints the mean table and the ranking.
 """
@@ -83,7 +84,11 @@ def run(args) -> int:
     (100.0 * result.to_dataframe()).to_csv(out / "change_percentage.csv")
     mean = 100.0 * result.mean_change()
     mean.to_csv(out / "mean_change_percentage.csv")
-    result.ranking.to_csv(out / "ranking.csv")
+    ranking = result.ranking.assign(
+        change_at_max=100.0 * result.ranking["change_at_max"],
+        change_at_early=100.0 * result.ranking["change_at_early"],
+    ).rename(columns={"change_at_max": "change_at_max_percent", "change_at_early": "change_at_early_percent"})
+    ranking.to_csv(out / "ranking.csv")
     written = ["change_percentage.csv", "mean_change_percentage.csv", "ranking.csv"]
     fig = result.plot()
     fig.savefig(out / "fig7_change_percentage.png", dpi=120)
@@ -101,7 +106,7 @@ def run(args) -> int:
         )
         print("\nchange percentage (%) against the healthy state, averaged over conditions:")
         print(mean.rename(columns=short_names(mean.columns)).round(2).to_string())
-        print("\nsensitivity ranking (change fractions; slope per unit level):")
-        print(result.ranking.to_string(float_format=lambda v: f"{v:.3g}"))
+        print("\nsensitivity ranking (changes in %; slopes in % change per % of level):")
+        print(ranking.to_string(float_format=lambda v: f"{v:.3g}"))
     print(f"\nwrote {', '.join(written)} to {out}")
     return 0
