@@ -8,8 +8,10 @@ result really lies in that folder (a symlinked name pointing elsewhere is refuse
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from gearml.errors import InputError
@@ -64,3 +66,39 @@ def output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
     except OSError as exc:
         raise InputError(f"{option} {folder}: cannot create the folder ({exc.strerror or exc})") from exc
     return folder
+
+
+def output_files(
+    folder: str | os.PathLike, names: Sequence[str], *, overwrite: bool = False, option: str = "--out"
+) -> dict[str, Path]:
+    """The paths of the output files ``names`` in ``folder`` (created), checked before anything is
+    written: two outputs of one name are refused, and so is an existing file (a symbolic link counts)
+    unless ``overwrite``. Write each with :func:`written_atomically`, which replaces a link rather than
+    writing through it."""
+    repeated = sorted({n for n in names if list(names).count(n) > 1})
+    if repeated:
+        raise InputError(f"{option}: two outputs would be written to the same file {repeated}")
+    out = output_folder(folder, option)
+    paths = {n: out / check_name(n, "output file name") for n in names}
+    existing = [p.name for p in paths.values() if os.path.lexists(p)]
+    if existing and not overwrite:
+        shown = ", ".join(existing[:3]) + (f" and {len(existing) - 3} more" if len(existing) > 3 else "")
+        raise InputError(
+            f"{option} {out}: {shown} already exist(s); give --overwrite to replace, or another {option}"
+        )
+    return paths
+
+
+@contextlib.contextmanager
+def written_atomically(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path beside ``path`` (same suffix) to write to; on success it replaces ``path`` in one
+    step (a reader never sees half a file; a symbolic link at ``path`` is replaced, its target
+    untouched), on failure it is removed."""
+    path = Path(path)
+    temporary = path.with_name(f".{path.stem}.writing-{os.getpid()}{path.suffix}")
+    try:
+        yield temporary
+        os.replace(temporary, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            temporary.unlink()

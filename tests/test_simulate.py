@@ -242,8 +242,36 @@ def test_simulate_cli_writes_signals_and_plots(tmp_path):
     assert data["sensor_sun2_accel"].shape == (1024,) and data["displacement"].shape == (1024, 39)
     summary = json.loads((out / "summary.json").read_text())
     assert summary[1]["crack_level"] == 0.5
-    assert main(["simulate", "--duration-s", "0.1", "--format", "csv", "--out", str(out)]) == 0
+    assert main(["simulate", "--duration-s", "0.1", "--format", "csv", "--out", str(out), "--overwrite"]) == 0
     assert main(["simulate", "--load-nm", "-5", "--out", str(out)]) == 1
+
+
+def test_simulate_never_overwrites_without_asking(tmp_path, capsys):
+    """An existing output (a user's file, a symbolic link to one outside --out) is refused before anything
+    is simulated; --overwrite replaces the link itself, never its target; two crack levels that would
+    share a file name are refused (0.3 and 0.304 used to write one file)."""
+    out = tmp_path / "sim"
+    out.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (out / "summary.json").symlink_to(victim)
+    (out / "sim_crack00_500nm_700rpm.csv").write_text("notes")
+    short = ["--duration-s", "0.05", "--transient-s", "0", "--format", "csv", "--out", str(out)]
+    assert main(["simulate", *short]) == 1
+    err = capsys.readouterr().err
+    assert "sim_crack00_500nm_700rpm.csv, summary.json already exist(s); give --overwrite" in err
+    assert victim.read_text() == "precious" and (out / "sim_crack00_500nm_700rpm.csv").read_text() == "notes"
+    assert sorted(p.name for p in out.iterdir()) == ["sim_crack00_500nm_700rpm.csv", "summary.json"]
+    assert main(["simulate", *short, "--overwrite"]) == 0
+    assert victim.read_text() == "precious"  # the link was replaced, not written through
+    assert not (out / "summary.json").is_symlink() and json.loads((out / "summary.json").read_text())
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+    assert main(["simulate", "--crack-level", "0.3", "0.3", *short, "--overwrite"]) == 1
+    assert "two outputs would be written to the same file" in capsys.readouterr().err
+    assert main(["simulate", "--crack-level", "0.3", "0.304", *short, "--overwrite"]) == 0
+    assert {"sim_crack30_500nm_700rpm.csv", "sim_crack30.4_500nm_700rpm.csv"} <= {
+        p.name for p in out.iterdir()
+    }
 
 
 def test_simulate_cli_refuses_unresolvable_inputs_in_one_line(tmp_path, capsys):

@@ -38,6 +38,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "--boxes", action="store_true", help="also draw the Fig. 11 box plots for simulations"
     )
     parser.add_argument("--datasets-dir", default=None, help="folder holding the datasets")
+    parser.add_argument("--overwrite", action="store_true", help="replace output files that exist in --out")
 
 
 def run(args) -> int:
@@ -51,7 +52,7 @@ def run(args) -> int:
     from gearml.errors import InputError
     from gearml.features import feature_frame
     from gearml.features.sensitivity import FIG11_FEATURES, sensitivity_analysis, short_names
-    from gearml.paths import output_folder
+    from gearml.paths import output_files, written_atomically
 
     dataset = load(args.dataset, datasets_dir=args.datasets_dir)
     listed = [c.strip() for c in args.channels.split(",") if c.strip()] if args.channels else []
@@ -70,6 +71,16 @@ def run(args) -> int:
                 f"--features {args.features} needs a speed_rpm on every record (TSA of the paper's sun 2)"
             )
         gear = GearSpec.paper_sun2
+    meta = dataset.metadata
+    simulated = "crack_level" in meta and meta["crack_level"].notna().all()  # the analysis' level column
+    written = [
+        "change_percentage.csv",
+        "mean_change_percentage.csv",
+        "ranking.csv",
+        "fig7_change_percentage.png",
+    ]
+    written += ["fig11_boxplots.png"] if not simulated or args.boxes else []
+    paths = output_files(args.out, written, overwrite=args.overwrite)  # before the features are computed
     frame = feature_frame(
         dataset,
         channels,
@@ -80,25 +91,27 @@ def run(args) -> int:
         on_invalid="nan",
     )
     result = sensitivity_analysis(frame)
-    out = output_folder(args.out)
-    (100.0 * result.to_dataframe()).to_csv(out / "change_percentage.csv")
     mean = 100.0 * result.mean_change()
-    mean.to_csv(out / "mean_change_percentage.csv")
     ranking = result.ranking.assign(
         change_at_max=100.0 * result.ranking["change_at_max"],
         change_at_early=100.0 * result.ranking["change_at_early"],
     ).rename(columns={"change_at_max": "change_at_max_percent", "change_at_early": "change_at_early_percent"})
-    ranking.to_csv(out / "ranking.csv")
-    written = ["change_percentage.csv", "mean_change_percentage.csv", "ranking.csv"]
-    fig = result.plot()
-    fig.savefig(out / "fig7_change_percentage.png", dpi=120)
-    plt.close(fig)
-    written.append("fig7_change_percentage.png")
-    if result.level_column != "crack_level" or args.boxes:
-        fig = result.plot_boxes(FIG11_FEATURES)
-        fig.savefig(out / "fig11_boxplots.png", dpi=120)
+    tables = {
+        "change_percentage.csv": 100.0 * result.to_dataframe(),
+        "mean_change_percentage.csv": mean,
+        "ranking.csv": ranking,
+    }
+    for name, table in tables.items():
+        with written_atomically(paths[name]) as path:
+            table.to_csv(path)
+    figures = {"fig7_change_percentage.png": result.plot}
+    if "fig11_boxplots.png" in paths:
+        figures["fig11_boxplots.png"] = lambda: result.plot_boxes(FIG11_FEATURES)
+    for name, draw in figures.items():
+        fig = draw()
+        with written_atomically(paths[name]) as path:
+            fig.savefig(path, dpi=120)
         plt.close(fig)
-        written.append("fig11_boxplots.png")
     with pd.option_context("display.width", 200, "display.max_columns", 50, "display.precision", 1):
         print(
             f"dataset {dataset.name!r}: {len(frame)} records, channels {channels}, "
@@ -108,5 +121,5 @@ def run(args) -> int:
         print(mean.rename(columns=short_names(mean.columns)).round(2).to_string())
         print("\nsensitivity ranking (changes in %; slopes in % change per % of level):")
         print(ranking.to_string(float_format=lambda v: f"{v:.3g}"))
-    print(f"\nwrote {', '.join(written)} to {out}")
+    print(f"\nwrote {', '.join(written)} to {args.out}")
     return 0

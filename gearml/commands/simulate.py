@@ -44,6 +44,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, default=Path("simulation"), help="output folder (default simulation/)"
     )
+    parser.add_argument("--overwrite", action="store_true", help="replace output files that exist in --out")
+
+
+def file_stem(crack_level: float, load_nm: float, speed_rpm: float) -> str:
+    """``sim_crack<percent>_<load>nm_<speed>rpm``: the percentage as two digits when whole, else exact."""
+    percent = crack_level * 100.0
+    shown = f"{round(percent):02d}" if abs(percent - round(percent)) < 1e-9 else f"{percent:g}"
+    return f"sim_crack{shown}_{load_nm:g}nm_{speed_rpm:g}rpm"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gearml.paths import output_folder
+    from gearml.paths import output_files, written_atomically
     from gearml.physics.presets import check_crack_level, paper_gearset
     from gearml.physics.simulate import (
         OperatingCondition,
@@ -78,25 +86,27 @@ def run(args: argparse.Namespace) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             choose_substeps(gearset, condition, options)
-    output_folder(args.out)
+    stems = [file_stem(c, args.load_nm, args.speed_rpm) for c, _ in gearsets]
+    names = [f"{stem}{suffix}" for stem in stems for suffix in (f".{args.format}", ".png")]
+    paths = output_files(args.out, [*names, "summary.json"], overwrite=args.overwrite)
     summary = []
-    for crack, gearset in gearsets:
+    for (crack, gearset), stem in zip(gearsets, stems, strict=True):
         result = simulate(gearset, condition, options)
-        stem = f"sim_crack{round(crack * 100):02d}_{args.load_nm:g}nm_{args.speed_rpm:g}rpm"
-        if args.format == "npz":
-            signal_path = args.out / f"{stem}.npz"
-            result.save_npz(signal_path)
-        else:
-            signal_path = args.out / f"{stem}.csv"
-            result.to_dataframe(dofs=args.dofs).to_csv(signal_path, index=False)
+        signal_path, plot_path = paths[f"{stem}.{args.format}"], paths[f"{stem}.png"]
+        with written_atomically(signal_path) as path:
+            if args.format == "npz":
+                result.save_npz(path)
+            else:
+                result.to_dataframe(dofs=args.dofs).to_csv(path, index=False)
         fig = result.plot(max_frequency_hz=args.max_frequency_hz)
-        fig.savefig(args.out / f"{stem}.png", dpi=120)
+        with written_atomically(plot_path) as path:
+            fig.savefig(path, dpi=120)
         plt.close(fig)
         summary.append(
             {
                 "crack_level": crack,
                 "signal_file": str(signal_path),
-                "plot": str(args.out / f"{stem}.png"),
+                "plot": str(plot_path),
                 "rms_sun2_accel_m_per_s2": float(result.sensors["sun2_accel"].std()),
                 "frequencies_hz": result.frequencies_hz,
                 "stats": {k: v for k, v in result.stats.items() if isinstance(v, (int, float, str))},
@@ -106,5 +116,6 @@ def run(args: argparse.Namespace) -> int:
             f"crack {crack:.0%}: {signal_path} ({result.stats['steps']} steps of "
             f"{result.stats['dt_s'] * 1e6:.2f} µs, {result.stats['wall_time_s']:.2f} s solver wall time)"
         )
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    with written_atomically(paths["summary.json"]) as path:
+        path.write_text(json.dumps(summary, indent=2))
     return 0

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gearml.errors import InputError
-from gearml.paths import output_folder
+from gearml.paths import output_files, written_atomically
 
 FIGURE_NAME = "stiffness_vs_sun_angle.png"
 
@@ -30,6 +30,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         help="folder for the figure (default: results/stiffness)",
     )
     parser.add_argument("--no-plot", action="store_true", help="do not write the figure")
+    parser.add_argument("--overwrite", action="store_true", help="replace the figure if it exists in --out")
     parser.add_argument(
         "--points-per-cycle",
         type=int,
@@ -77,8 +78,8 @@ def plot_figure(path: Path, points_per_cycle: int = 400) -> Path:
     ax.legend(ncol=3, fontsize=8, title="crack level")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    output_folder(path.parent)
-    fig.savefig(path, dpi=130)
+    with written_atomically(path) as temporary:
+        fig.savefig(temporary, dpi=130)
     plt.close(fig)
     return path
 
@@ -86,6 +87,7 @@ def plot_figure(path: Path, points_per_cycle: int = 400) -> Path:
 def run(args: argparse.Namespace) -> int:
     if args.points_per_cycle < 8:
         raise InputError(f"--points-per-cycle must be >= 8, got {args.points_per_cycle}")
+    figure = None if args.no_plot else output_files(args.out, [FIGURE_NAME], overwrite=args.overwrite)
     rows = stiffness_table()
     if args.json:
         print(json.dumps([{k: r[k] for k in ("crack_level", "mean_stiffness", "paper")} for r in rows]))
@@ -101,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"worst relative error: {worst['relative_error']:+.2%} at crack level {worst['crack_level']:.0%}"
         )
-    if not args.no_plot:
-        path = plot_figure(args.out / FIGURE_NAME, args.points_per_cycle)
+    if figure is not None:
+        path = plot_figure(figure[FIGURE_NAME], args.points_per_cycle)
         print(f"figure written to {path}", file=sys.stderr if args.json else sys.stdout)
     return 0
