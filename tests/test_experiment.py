@@ -261,3 +261,78 @@ def test_which_models_the_change_percentage_analysis_describes():
 def test_bad_config_names_the_key(raw, match):
     with pytest.raises(InputError, match=match):
         config_from_dict(raw)
+
+
+def _recordings(folder, seed=0):
+    rng = np.random.default_rng(seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    for cls in "hb":
+        np.savez(folder / f"{cls}_1.npz", fs_hz=1000.0, x=rng.standard_normal(4000))
+    return folder
+
+
+def _import_config(path, **import_options):
+    raw = example_config(dataset="rig")
+    raw["dataset"]["import"] = {
+        "kind": "recordings",
+        "path": str(path),
+        "label_pattern": r"(?P<label>[hb])_",
+        "label_map": {"h": "healthy", "b": "broken"},
+        "record_duration_s": 1.0,
+        **import_options,
+    }
+    return config_from_dict(raw)
+
+
+def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_with(tmp_path, capsys):
+    """A changed import setting, source folder or exclusion is refused, not answered with the stale dataset
+    (the audit swapped label_map and got the old labels back)."""
+    from gearml.learning.experiment import provide_dataset
+
+    root = tmp_path / "datasets"
+    src = _recordings(tmp_path / "rig")
+    first = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    assert sorted(first.metadata["label"].unique()) == ["broken", "healthy"]
+    again = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    assert again.n_records == first.n_records == 8  # the same settings: reused
+    swapped = {"label_map": {"h": "broken", "b": "healthy"}}
+    with pytest.raises(InputError, match="was imported with label_map=.*delete the folder to re-import"):
+        provide_dataset(_import_config(src, **swapped), datasets_dir=root, progress=False)
+    with pytest.raises(InputError, match="was imported with overlap=0.0, the config asks for 0.5"):
+        provide_dataset(_import_config(src, overlap=0.5), datasets_dir=root, progress=False)
+    other = _recordings(tmp_path / "other_rig", seed=1)
+    with pytest.raises(InputError, match=f"was imported from {src.resolve()}, the config imports {other}"):
+        provide_dataset(_import_config(other), datasets_dir=root, progress=False)
+    with pytest.raises(InputError, match=r"holds \['b_1.npz'\], which the config's exclude"):
+        provide_dataset(_import_config(src, exclude=["b_*"]), datasets_dir=root, progress=False)
+
+
+def test_a_training_run_never_replaces_a_dataset_of_another_kind(tmp_path):
+    """A generated dataset of the same name would replace imported recordings (and --data an import would
+    replace a simulation): refused, the folder untouched."""
+    from gearml.datasets import write_dataset
+    from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
+    from gearml.learning.experiment import provide_dataset
+
+    root = tmp_path / "datasets"
+    src = _recordings(tmp_path / "rig")
+    imported = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    before = (imported.path / "manifest.json").read_bytes()
+    generation = tmp_path / "rig_generation.toml"
+    generation.write_text('name = "rig"\n[grid]\ncrack_levels = [0.0, 0.5]\n')
+    raw = example_config(dataset="rig")
+    raw["dataset"]["generate"] = str(generation)
+    with pytest.raises(
+        InputError, match="is of kind 'import', and this experiment would generate it as kind 'simulation'"
+    ):
+        provide_dataset(config_from_dict(raw), datasets_dir=root, progress=False)
+    assert (imported.path / "manifest.json").read_bytes() == before
+    meta = metadata_table([record_metadata(RecordingInfo("r0", "healthy", 0, "simulation"), [0.0, 1.0])])
+    write_dataset(root / "sim", {"x": np.zeros((2, 8))}, meta, 1000.0, extra={"kind": "simulation"})
+    raw = example_config(dataset="sim")
+    raw["dataset"]["import"] = {"kind": "recordings", "path": str(src), "label_pattern": r"(?P<label>[hb])_"}
+    with pytest.raises(
+        InputError,
+        match="is of kind 'simulation', and this experiment would import --data into it as kind 'import'",
+    ):
+        provide_dataset(config_from_dict(raw), datasets_dir=root, data_dir=src, progress=False)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import inspect
+import json
 import math
 import os
 import sys
@@ -420,6 +421,7 @@ def provide_dataset(
                 f"{config.source}: [dataset] name {spec.name!r} differs from {dataset_config.name!r} "
                 f"in {spec.generate}"
             )
+        _refuse_replacing(spec.name, datasets_dir, "simulation", "generate")
         return datasets.generate(
             dataset_config,
             datasets_dir=datasets_dir,
@@ -464,8 +466,10 @@ def provide_dataset(
     except FileNotFoundError:
         dataset = None
     if dataset is not None and data_dir is None:
-        _check_imported(dataset, options)
+        _check_imported(dataset, options, importer, source, exclude)
         return dataset
+    if dataset is not None:  # --data: a new import replaces an imported dataset, never another kind
+        _refuse_replacing(dataset_name, datasets_dir, "import", "import --data into")
     if not source.exists():
         raise FileNotFoundError(f"[dataset.import] path {source} does not exist (give --data DIR)")
     files: Any = source
@@ -482,7 +486,69 @@ def provide_dataset(
     return importer(files, dataset_name, datasets_dir=datasets_dir, overwrite=dataset is not None, **options)
 
 
-def _check_imported(dataset, options: dict) -> None:
+def _refuse_replacing(name: str, datasets_dir, kind: str, action: str) -> None:
+    """``InputError`` when dataset ``name`` exists and is not of ``kind`` (``simulation`` / ``import``): a
+    training run replaces only what it made the same way (never imported recordings by a simulation)."""
+    from gearml.datasets.store import MANIFEST_FILE, dataset_dir
+
+    manifest = dataset_dir(name, datasets_dir) / MANIFEST_FILE
+    if not manifest.is_file():
+        return
+    try:
+        found = json.loads(manifest.read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        found = None
+    if found != kind:
+        raise InputError(
+            f"dataset {name!r} at {manifest.parent} is of kind {found!r}, and this experiment would {action} "
+            f"it as kind {kind!r}; rename [dataset] name, or delete the folder yourself if it may go"
+        )
+
+
+#: Stored import settings compared with the experiment's, with the importer's default for a missing key.
+_IMPORT_SETTINGS = (
+    "label_pattern",
+    "label_map",
+    "label_order",
+    "overlap",
+    "channel_names",
+    "tachometer_channel",
+)
+
+
+def _check_imported(dataset, options: dict, importer, source: Path, exclude: list[str]) -> None:
+    """``InputError`` when the existing imported dataset was made from other settings than the config's
+    (rate, record length, labels, channels, source folder, excluded files): it would be reused stale."""
+    from fnmatch import fnmatch
+
+    stored = (dataset.manifest.get("config") or {}) if isinstance(dataset.manifest, dict) else {}
+    again = "delete the folder to re-import, or rename [dataset] name"
+    defaults = {k: v.default for k, v in inspect.signature(importer).parameters.items()}
+    for key in _IMPORT_SETTINGS:
+        if key not in defaults or key not in stored:
+            continue
+        want = options.get(key, defaults[key])
+        if want is None and key == "label_order":
+            continue  # derived from the labels when not given
+        if json.loads(json.dumps(want)) != stored[key]:
+            raise InputError(
+                f"dataset {dataset.name!r} at {dataset.path} was imported with {key}={stored[key]!r}, the "
+                f"config asks for {want!r}; {again}"
+            )
+    files = [Path(f) for f in stored.get("files") or []]
+    folder = source.resolve() if source.is_dir() else None
+    outside = [f for f in files if folder is not None and folder not in f.resolve().parents]
+    if outside:
+        raise InputError(
+            f"dataset {dataset.name!r} at {dataset.path} was imported from {outside[0].parent}, the config "
+            f"imports {source}; {again}"
+        )
+    excluded = [f.name for f in files if any(fnmatch(f.name, pattern) for pattern in exclude)]
+    if excluded:
+        raise InputError(
+            f"dataset {dataset.name!r} at {dataset.path} holds {excluded[:3]}, which the config's exclude "
+            f"{exclude} leaves out; {again}"
+        )
     want_fs = options.get("fs_hz")
     if want_fs is not None and not np.isclose(float(want_fs), dataset.fs_hz):
         raise InputError(
