@@ -33,8 +33,21 @@ class UnreadConditionError(InputError):
         self.columns, self.read = tuple(columns), tuple(read)
 
 
+class OutOfRangeError(InputError):
+    """Records lie outside the model's training envelope: ``records`` (indices of the records given) and
+    ``reason`` (the first one's feature or condition, its value and the range it may have)."""
+
+    def __init__(self, message: str, records: list[int], reason: str):
+        super().__init__(message)
+        self.records, self.reason = list(records), reason
+
+
 class MissingReferenceError(InputError):
     """Baseline mode: no healthy reference records match a record's operating condition."""
+
+
+class MissingSamplingRateError(InputError):
+    """A recording states no sampling rate and none was given."""
 
 
 class SamplingRateError(InputError):

@@ -324,3 +324,71 @@ def test_old_option_spellings_are_hidden_aliases(tmp_path, capsys):
     helps = capsys.readouterr().out
     assert "--fs-hz" in helps and "--channels" in helps and "--channel-names" in helps
     assert not re.search(r"--fs\b(?!-)", helps) and not re.search(r"--channel\b(?![-s])", helps)
+
+
+def outside_recording(tmp_path):
+    """A recording outside the source folder (what a link or a manifest path must not reach)."""
+    private = tmp_path / "private"
+    private.mkdir()
+    np.savez(private / "secret.npz", fs_hz=FS, x=np.arange(2000.0))
+    return private / "secret.npz"
+
+
+def outside_message(file, real, folder):
+    return (
+        f"{file} resolves to {real}, outside {folder}: recordings must lie inside {folder}; "
+        "copy or link the folder itself"
+    )
+
+
+def test_a_link_out_of_the_source_folder_is_refused_before_reading(tmp_path, capsys, no_reading):
+    src = recordings(tmp_path / "recs")
+    secret = outside_recording(tmp_path)
+    (src / "b_2.npz").symlink_to(secret)
+    root = tmp_path / "datasets"
+    before = tree(tmp_path)
+    message = outside_message(src / "b_2.npz", secret, src)
+    for source in (src, src / "*.npz"):  # the folder, and a glob in it
+        code, err = run_cli(capsys, source, "--name", "rig", "--datasets-dir", root, *PATTERN)
+        assert code == 1 and err == f"gearml dataset: error: {message}\n", err
+        with pytest.raises(InputError) as caught:
+            import_recordings(source, "rig", label_pattern="(?P<label>[hb])_", datasets_dir=root)
+        assert str(caught.value) == message
+    assert tree(tmp_path) == before
+
+
+def test_a_linked_source_folder_and_links_inside_it_are_read(tmp_path, capsys):
+    (tmp_path / "disk").mkdir()
+    real = recordings(tmp_path / "disk" / "recs")
+    (real / "sub").mkdir()
+    np.savez(real / "sub" / "kept.npz", fs_hz=FS, x=np.zeros(2000))
+    (real / "h_2.npz").symlink_to("sub/kept.npz")  # a link that stays inside the folder
+    (tmp_path / "recs").symlink_to(real)  # the folder itself may be a link, and lie anywhere
+    root = tmp_path / "datasets"
+    args = [tmp_path / "recs", "--name", "rig", "--datasets-dir", root, "--record-samples", "1000"]
+    code, err = run_cli(capsys, *args, *PATTERN)
+    assert code == 0, err
+    assert load("rig", datasets_dir=root).metadata.recording_id.nunique() == 3
+
+
+@pytest.mark.parametrize("entry", ["../private/secret.npz", "ABSOLUTE", "link.npz"])
+def test_manifest_paths_outside_its_folder_are_refused_before_reading(tmp_path, no_reading, entry):
+    folder = recordings(tmp_path / "recs")
+    secret = outside_recording(tmp_path)
+    if entry == "ABSOLUTE":
+        entry = str(secret)
+    if entry == "link.npz":
+        (folder / "link.npz").symlink_to(secret)
+    manifest = folder / "labels.csv"
+    manifest.write_text(f"file,label\nh_1.npz,healthy\n{entry},broken\n")
+    root = tmp_path / "datasets"
+    file = secret if entry == str(secret) else folder / entry
+    message = f"{manifest} line 3: " + outside_message(file, secret, folder)
+    with pytest.raises(InputError) as caught:
+        import_recordings(None, "rig", manifest=manifest, datasets_dir=root)
+    assert str(caught.value) == message
+    if entry != "link.npz":  # with the folder as source a link in it is refused as the folder's file
+        with pytest.raises(InputError) as caught:
+            import_recordings(folder, "rig", manifest="labels.csv", datasets_dir=root)
+        assert str(caught.value) == message
+    assert not root.exists()

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import gzip
+import re
+import struct
+import tracemalloc
+import zipfile
+import zlib
 
+import h5py
 import numpy as np
 import pandas as pd
 import pytest
 import scipy.io
 import scipy.io.wavfile
 
+import gearml.datasets.readers as readers
 from gearml.datasets import (
     SPECTRAQUEST_ASSUMED_FS_HZ,
     import_recordings,
@@ -19,6 +26,7 @@ from gearml.datasets import (
     segment,
     segment_starts,
 )
+from gearml.errors import InputError
 
 FS = 1000.0
 
@@ -421,3 +429,242 @@ def test_cli_import_and_info(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("gearml dataset: error: label_pattern") and "matches no file name" in err
     assert err.count("\n") == 1
+
+
+# size limits, MATLAB v7.3 links, repeated header names, echoed tokens --------------------------------
+
+LIMIT_TEXT = re.escape(
+    " (the limit for a text table, gearml.datasets.readers.MAX_TEXT_BYTES); refused: split the recording "
+    "or save it as .npy"
+)
+LIMIT_SAMPLES = re.escape(
+    " (the limit for a recording, gearml.datasets.readers.MAX_SAMPLE_BYTES); refused unread: split the "
+    "recording"
+)
+
+
+def refusal(head: str, limit: str) -> str:
+    """The whole message as a regular expression: ``head`` and the limit's sentence."""
+    return "^" + re.escape(head) + limit + "$"
+
+
+def test_the_limits_leave_the_real_recordings_a_wide_margin(spectraquest_dir, phm09_dir):
+    assert readers.MAX_TEXT_BYTES == 512 * 2**20 and readers.MAX_SAMPLE_BYTES == 2 * 2**30
+    sizes = []
+    for path in spectraquest_dir.glob("*.csv.gz"):  # a gzip's last 4 bytes: its uncompressed size
+        sizes.append(struct.unpack("<I", path.read_bytes()[-4:])[0])
+    for path in phm09_dir.glob("*.zip"):
+        with zipfile.ZipFile(path) as archive:
+            sizes.extend(m.file_size for m in archive.infolist())
+    assert len(sizes) == 40 and max(sizes) == 13_332_800  # 12.7 MiB of PHM 2009 text
+    assert 30 * max(sizes) < readers.MAX_TEXT_BYTES
+
+
+def _gzip(data: bytes) -> bytes:
+    packer = zlib.compressobj(1, zlib.DEFLATED, 31)  # gzip framing, fast
+    return packer.compress(data) + packer.flush()
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".zip"])
+def test_text_beyond_the_limit_is_refused_while_reading(tmp_path, monkeypatch, suffix):
+    monkeypatch.setattr(readers, "MAX_TEXT_BYTES", 2**20)
+    text = b"a,b\n" + b"1,2\n" * (16 * 2**20 // 4)  # 16 MiB: 16 times the (lowered) limit
+    path = tmp_path / f"bomb{suffix}"
+    if suffix == ".csv":
+        path.write_bytes(text)
+        message = f"{path}: more than 1 MiB of text"
+    elif suffix == ".csv.gz":
+        path.write_bytes(_gzip(text))
+        assert path.stat().st_size < 100_000
+        message = f"{path}: more than 1 MiB of text decompressed"
+    else:
+        with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr("a.txt", text)
+        message = f"{path}: member 'a.txt' is 16 MiB of text uncompressed, more than 1 MiB"
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match=refusal(message, LIMIT_TEXT)):
+            read_recording(path, fs_hz=FS)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 * 2**20  # reading stopped near the limit: the 16 MiB were never held
+
+
+def test_npy_header_declaring_too_many_samples_is_refused_unread(tmp_path):
+    path = tmp_path / "huge.npy"
+    with open(path, "wb") as handle:  # 128 bytes: a header for 10**11 float64 and no data
+        np.lib.format.write_array_header_1_0(
+            handle, {"descr": "<f8", "fortran_order": False, "shape": (10**11,)}
+        )
+    assert path.stat().st_size < 200
+    with pytest.raises(
+        InputError,
+        match=refusal(
+            f"{path}: shape (100000000000,) declares 745.058 GiB of samples, more than 2 GiB", LIMIT_SAMPLES
+        ),
+    ):
+        read_recording(path, fs_hz=FS)
+
+
+def test_npz_members_declaring_too_many_samples_are_refused_unread(tmp_path, monkeypatch):
+    # a member header for 2**31 float64 (16 GiB) and no data
+    header = tmp_path / "h.npy"
+    with open(header, "wb") as handle:
+        np.lib.format.write_array_header_1_0(
+            handle, {"descr": "<f8", "fortran_order": False, "shape": (2**31,)}
+        )
+    with zipfile.ZipFile(tmp_path / "huge.npz", "w") as archive:
+        archive.write(header, "a.npy")
+        archive.writestr("fs.npy", b"")  # counted too: not an array header, its size
+    with pytest.raises(
+        InputError,
+        match=refusal(
+            f"{tmp_path / 'huge.npz'}: its arrays declare 16 GiB of samples, more than 2 GiB", LIMIT_SAMPLES
+        ),
+    ):
+        read_recording(tmp_path / "huge.npz", fs_hz=FS)
+    # a compressed member inflating far beyond its file (here 32 MiB of zeros in a few kB)
+    np.savez_compressed(tmp_path / "bomb.npz", fs=FS, a=np.zeros(4 * 2**20))
+    assert (tmp_path / "bomb.npz").stat().st_size < 100_000
+    monkeypatch.setattr(readers, "MAX_SAMPLE_BYTES", 8 * 2**20)
+    with pytest.raises(
+        InputError,
+        match=refusal(
+            f"{tmp_path / 'bomb.npz'}: its arrays declare 32 MiB of samples, more than 8 MiB", LIMIT_SAMPLES
+        ),
+    ):
+        read_recording(tmp_path / "bomb.npz")
+    np.savez_compressed(tmp_path / "fits.npz", fs=FS, a=np.zeros(2**20 - 1))  # 8 MiB with fs: read
+    assert read_recording(tmp_path / "fits.npz").n_samples == 2**20 - 1
+
+
+def test_mat_v5_compressed_variables_are_sized_before_reading(tmp_path, monkeypatch):
+    scipy.io.savemat(tmp_path / "bomb.mat", {"fs": FS, "a": np.zeros(4 * 2**20)}, do_compression=True)
+    assert (tmp_path / "bomb.mat").stat().st_size < 100_000
+    monkeypatch.setattr(readers, "MAX_SAMPLE_BYTES", 8 * 2**20)
+    with pytest.raises(
+        InputError,
+        match=refusal(
+            f"{tmp_path / 'bomb.mat'}: its variables declare 32 MiB of samples, more than 8 MiB",
+            LIMIT_SAMPLES,
+        ),
+    ):
+        read_recording(tmp_path / "bomb.mat")
+
+
+def test_a_memory_error_while_reading_names_the_file(tmp_path, monkeypatch, channels):
+    path = write_csv(tmp_path / "rec.csv", channels)
+
+    def out_of_memory(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(readers.pd, "read_csv", out_of_memory)
+    with pytest.raises(
+        InputError, match=r"rec.csv: not enough memory to read it \(MemoryError\); split the recording"
+    ):
+        read_recording(path, fs_hz=FS)
+
+
+MAT73_TEXT = b"MATLAB 7.3 MAT-file, Platform: GLNXA64, HDF5 schema 1.00 ."
+
+
+def write_mat73(path, build):
+    """A MATLAB v7.3 file: HDF5 after a 512-byte user block that starts with MATLAB's 128-byte header
+    (text, subsystem offset, version 0x0200, endian 'IM'; what scipy detects as v7.3)."""
+    with h5py.File(path, "w", userblock_size=512) as h5:
+        build(h5)
+    with open(path, "r+b") as handle:
+        handle.write(MAT73_TEXT.ljust(116, b" ") + bytes(8) + b"\x00\x02IM")
+    return path
+
+
+def test_mat_v73_reads_its_own_variables(tmp_path, channels):
+    stacked = np.column_stack([channels["a"], channels["b"]])
+
+    def build(h5):
+        h5["Fs"] = np.array([[FS]])
+        h5["accel"] = stacked.T  # MATLAB's column-major order, as h5py sees it
+        h5.create_group("meta")["note"] = np.arange(3.0)  # a struct: not a signal
+
+    rec = read_recording(write_mat73(tmp_path / "v73.mat", build))
+    assert rec.fs_hz == FS and rec.channels == ("accel_0", "accel_1")
+    np.testing.assert_array_equal(rec.signals["accel_1"], channels["b"])
+
+
+@pytest.mark.parametrize(
+    "kind, problem",
+    [
+        ("external_storage", "is stored in external files"),
+        ("virtual", "is a virtual dataset"),
+        ("external_link", "is an external link"),
+        ("soft_link", "is a soft link"),
+    ],
+)
+def test_mat_v73_refuses_data_from_other_files(tmp_path, kind, problem):
+    secret = np.arange(4000.0) + 0.5  # another file's bytes, which must not become samples
+    (tmp_path / "secret.bin").write_bytes(secret.tobytes())
+    with h5py.File(tmp_path / "other.h5", "w") as other:
+        other["data"] = secret
+
+    def build(h5):
+        h5["fs"] = np.array([[FS]])
+        if kind == "external_storage":
+            h5.create_dataset("x", (4000,), "<f8", external=[(str(tmp_path / "secret.bin"), 0, 32000)])
+        elif kind == "virtual":
+            layout = h5py.VirtualLayout((4000,), "<f8")
+            layout[:] = h5py.VirtualSource(str(tmp_path / "other.h5"), "data", shape=(4000,))
+            h5.create_virtual_dataset("x", layout)
+        elif kind == "external_link":
+            h5["x"] = h5py.ExternalLink(str(tmp_path / "other.h5"), "/data")
+        else:
+            h5["real"] = np.zeros(4000)
+            h5["x"] = h5py.SoftLink("/real")
+
+    path = write_mat73(tmp_path / "link.mat", build)
+    with pytest.raises(
+        InputError,
+        match=rf"link.mat: variable 'x' {problem}, not data stored in the file; refused "
+        r"\(a MATLAB file holds its own data\)",
+    ):
+        read_recording(path)
+
+
+def test_mat_v73_declaring_too_many_samples_is_refused_unread(tmp_path):
+    def build(h5):  # (2**33, 1) float64: 64 GiB declared, no chunk written
+        h5.create_dataset("x", (1, 2**33), "<f8", chunks=(1, 2**20))
+
+    path = write_mat73(tmp_path / "huge.mat", build)
+    assert path.stat().st_size < 10_000
+    with pytest.raises(
+        InputError,
+        match=refusal(f"{path}: its variables declare 64 GiB of samples, more than 2 GiB", LIMIT_SAMPLES),
+    ):
+        read_recording(path, fs_hz=FS)
+
+
+@pytest.mark.parametrize(
+    "text, shown",
+    [
+        ("acc_x,acc_y,acc_x\n1,2,3\n", "'acc_x'"),  # pandas would read the second as 'acc_x.1'
+        ("a; b ;a;b\n1;2;3;4\n", "'a', 'b'"),
+        ("t x x\n1 2 3\n", "'x'"),
+    ],
+)
+def test_repeated_header_names_are_refused(tmp_path, text, shown):
+    (tmp_path / "r.csv").write_text(text)
+    with pytest.raises(
+        InputError,
+        match=rf"r.csv: the header repeats the column name\(s\) {shown}; give every column its own name$",
+    ):
+        read_recording(tmp_path / "r.csv", fs_hz=FS)
+
+
+def test_messages_cut_the_tokens_they_echo(tmp_path):
+    path = tmp_path / "r.csv"
+    path.write_text("user,password_of_the_database_admin\n1,hunter2-correct-horse-battery-staple\n")
+    with pytest.raises(InputError) as caught:
+        read_recording(path, fs_hz=FS)
+    assert str(caught.value) == (
+        f"{path}: line 2, column 'password_of_the_d...': 'hunter2-correct-h...' is not a number"
+    )

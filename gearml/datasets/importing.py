@@ -12,6 +12,9 @@ Labels come from a regular expression on the file name (named groups ``label`` a
 | ``run`` | ``run`` | repetition at one condition (integer) |
 | ``damage_level``, ``recording_id`` | same | override the level from ``label_order`` / the file-name id |
 
+The recordings of a folder (or glob) must lie inside that folder, and a manifest's inside the manifest's
+folder, once symbolic links and ``..`` are resolved (the folder itself may be anywhere, or a link).
+
 Everything that can be checked without reading a recording (the dataset name, an existing folder,
 parameters, labels, that every file exists) is checked first; then every file is read and checked, and
 only then is anything written.
@@ -61,14 +64,42 @@ SPECTRAQUEST_LABELS = {"h": "healthy", "b": "broken"}
 SPECTRAQUEST_ASSUMED_FS_HZ = 5120.0
 
 
+def _check_inside(file: Path, folder: Path, where: str | None = None) -> None:
+    """``InputError`` unless ``file`` lies inside ``folder`` once links and ``..`` are resolved."""
+    real, root = file.resolve(), folder.resolve()
+    if not real.is_relative_to(root):
+        raise InputError(
+            f"{where + ': ' if where else ''}{file} resolves to {real}, outside {folder}: recordings must "
+            f"lie inside {folder}; copy or link the folder itself"
+        )
+
+
+def _is_glob(text: str) -> bool:
+    return any(ch in text for ch in "*?[")
+
+
+def _glob_root(pattern: str) -> Path:
+    """The folder a glob searches: its leading components without wildcards."""
+    parts = Path(pattern).parts
+    fixed = parts[: next(i for i, part in enumerate(parts) if _is_glob(part))]
+    return Path(*fixed) if fixed else Path(".")
+
+
 def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> list[Path]:
-    """Files to import: a folder (every supported file in it, sorted), a glob, or a list of files."""
+    """Files to import: a folder (every supported file in it, sorted), a glob, or a list of files.
+
+    A folder's or glob's files must lie inside its folder (:func:`_check_inside`): a symbolic link to a
+    file elsewhere is refused."""
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if path.is_dir():
             files = sorted(p for p in path.iterdir() if p.is_file() and p.name.lower().endswith(SUFFIXES))
-        elif any(ch in str(source) for ch in "*?["):
+            for file in files:
+                _check_inside(file, path)
+        elif _is_glob(str(source)):
             files = sorted(Path(p) for p in glob.glob(str(source)) if Path(p).is_file())
+            for file in files:
+                _check_inside(file, _glob_root(str(source)))
         else:
             files = [path]
     else:
@@ -146,6 +177,8 @@ def labels_from_manifest(manifest: str | os.PathLike) -> pd.DataFrame:
     frame["file"] = [
         Path(p) if Path(p).is_absolute() else manifest.parent / p for p in frame["file"].astype(str)
     ]
+    for file, line in zip(frame["file"], where, strict=True):  # absolute, '..' or a link out: refused
+        _check_inside(file, manifest.parent, line)
     return _typed_labels(frame, where)
 
 

@@ -12,6 +12,12 @@ PHM 2009 gearbox files: 3 whitespace-separated columns in scientific notation, n
 decompressed in memory (nothing is extracted to disk); an archive with a member whose name leaves the
 archive (absolute, ``..``, a drive) or is a symbolic link is refused.
 
+Size limits, checked before the data are held in memory: a text table is read up to
+:data:`MAX_TEXT_BYTES` of text (after decompression), reading stops there and the file is refused; a binary
+recording (``.npy``, ``.npz``, ``.mat``) may declare at most :data:`MAX_SAMPLE_BYTES` of samples, checked
+from its header. A MATLAB v7.3 (HDF5) file is read only from its own bytes: a variable that is a soft or
+external link, a virtual dataset or one with external storage is refused.
+
 Bad input raises :class:`~gearml.errors.InputError` (a ``ValueError``) naming the file (and the line
 for text): unreadable or truncated files, ragged rows, non-numeric tokens, NaN/inf samples, unknown
 channels, a missing or conflicting sampling rate.
@@ -35,7 +41,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, SamplingRateError
+from gearml.errors import InputError, MissingSamplingRateError, SamplingRateError
 
 #: Names under which ``.npz`` / ``.mat`` files may store the sampling rate (Hz).
 FS_KEYS = ("fs_hz", "fs", "Fs", "FS", "sampling_rate", "sample_rate", "sr")
@@ -45,8 +51,16 @@ TEXT_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz")
 SUFFIXES = (*TEXT_SUFFIXES, ".zip", ".npy", ".npz", ".mat", ".wav")
 #: Members of a ``.zip`` archive read as its text table (exactly one per archive).
 ZIP_TEXT_SUFFIXES = (".txt", ".csv", ".dat", ".tsv", ".asc")
-#: Largest uncompressed text member read from an archive (bytes); larger ones are refused unread.
-MAX_TEXT_BYTES = 2**31
+#: Largest text table read (bytes of text after decompression: plain, ``.gz`` or a ``.zip`` member);
+#: reading stops there and the file is refused. The largest real recording (a PHM 2009 member, 12.7 MiB
+#: of text) is 40 times smaller; pandas needs several times the text size to parse it.
+MAX_TEXT_BYTES = 512 * 2**20
+#: Largest signal data a binary recording (``.npy``, ``.npz``, ``.mat``) may declare, counted as the
+#: float64 samples it becomes (bytes, at least the stored size); checked from the header before reading.
+MAX_SAMPLE_BYTES = 2 * 2**30
+#: Longest file token echoed in an error message (longer ones are cut, so a wrong file is not dumped).
+MAX_ECHO_CHARS = 20
+_CHUNK_BYTES = 2**20
 
 
 @dataclass
@@ -113,22 +127,12 @@ def read_recording(
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     given_fs = check_fs_hz(fs_hz)
-    lower = path.name.lower()
-    if lower.endswith(TEXT_SUFFIXES):
-        signals, file_fs, named = _parse_text(_read_text_file(path), str(path), header, delimiter)
-    elif lower.endswith(".zip"):
-        data, where = _read_zip_member(path)
-        signals, file_fs, named = _parse_text(data, where, header, delimiter)
-    elif lower.endswith(".npy"):
-        signals, file_fs, named = _read_npy(path)
-    elif lower.endswith(".npz"):
-        signals, file_fs, named = _read_npz(path)
-    elif lower.endswith(".mat"):
-        signals, file_fs, named = _read_mat(path)
-    elif lower.endswith(".wav"):
-        signals, file_fs, named = _read_wav(path)
-    else:
-        raise InputError(f"{path}: unsupported file type; supported suffixes: {', '.join(SUFFIXES)}")
+    try:
+        signals, file_fs, named = _read_any(path, header, delimiter)
+    except MemoryError as exc:
+        raise InputError(
+            f"{path}: not enough memory to read it (MemoryError); split the recording or free memory"
+        ) from exc
     fs = _resolve_fs(path, given_fs, file_fs)
     if channel_names is not None:
         signals = _name_channels(path, signals, channel_names, named)
@@ -154,6 +158,26 @@ def read_recording(
     )
 
 
+def _read_any(
+    path: Path, header: bool | None, delimiter: str | None
+) -> tuple[dict[str, np.ndarray], float | None, bool]:
+    lower = path.name.lower()
+    if lower.endswith(TEXT_SUFFIXES):
+        return _parse_text(_read_text_file(path), str(path), header, delimiter)
+    if lower.endswith(".zip"):
+        data, where = _read_zip_member(path)
+        return _parse_text(data, where, header, delimiter)
+    if lower.endswith(".npy"):
+        return _read_npy(path)
+    if lower.endswith(".npz"):
+        return _read_npz(path)
+    if lower.endswith(".mat"):
+        return _read_mat(path)
+    if lower.endswith(".wav"):
+        return _read_wav(path)
+    raise InputError(f"{path}: unsupported file type; supported suffixes: {', '.join(SUFFIXES)}")
+
+
 def check_fs_hz(given: float | None) -> float | None:
     """``given`` as a float (None stays None), or ``InputError`` unless it is a positive finite rate."""
     if given is None:
@@ -174,7 +198,7 @@ def _resolve_fs(path: Path, given: float | None, from_file: float | None) -> flo
         )
     fs = given if given is not None else from_file
     if fs is None:
-        raise InputError(f"{path}: the file holds no sampling rate; pass fs_hz (Hz)")
+        raise MissingSamplingRateError(f"{path}: the file holds no sampling rate; pass fs_hz (Hz)")
     if not math.isfinite(fs) or fs <= 0:
         raise InputError(f"{path}: the file's sampling rate {fs!r} Hz is not a positive rate; pass fs_hz")
     return float(fs)
@@ -227,12 +251,32 @@ def select_channels(path, signals: dict[str, np.ndarray], channels: Sequence[str
 # text tables -------------------------------------------------------------------------------------
 
 
+def _size(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:g} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:g} MiB"
+
+
+def _read_limited(handle, where: str, decompressed: bool) -> bytes:
+    """All of ``handle``, read in chunks; ``InputError`` once more than :data:`MAX_TEXT_BYTES` came."""
+    chunks, size = [], 0
+    while chunk := handle.read(_CHUNK_BYTES):
+        chunks.append(chunk)
+        size += len(chunk)
+        if size > MAX_TEXT_BYTES:
+            raise InputError(
+                f"{where}: more than {_size(MAX_TEXT_BYTES)} of text{' decompressed' if decompressed else ''}"
+                " (the limit for a text table, gearml.datasets.readers.MAX_TEXT_BYTES); refused: split "
+                "the recording or save it as .npy"
+            )
+    return b"".join(chunks)
+
+
 def _read_text_file(path: Path) -> bytes:
     try:
         if path.name.lower().endswith(".gz"):
             with gzip.open(path, "rb") as handle:
-                return handle.read()
-        return path.read_bytes()
+                return _read_limited(handle, str(path), decompressed=True)
+        with open(path, "rb") as handle:
+            return _read_limited(handle, str(path), decompressed=False)
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise InputError(f"{path}: unreadable or truncated file ({type(exc).__name__}: {exc})") from exc
 
@@ -285,10 +329,12 @@ def _read_zip_member(path: Path) -> tuple[bytes, str]:
                 raise InputError(f"{where} is encrypted")
             if member.file_size > MAX_TEXT_BYTES:
                 raise InputError(
-                    f"{where} is {member.file_size} bytes uncompressed, more than {MAX_TEXT_BYTES}; refused"
+                    f"{where} is {_size(member.file_size)} of text uncompressed, more than "
+                    f"{_size(MAX_TEXT_BYTES)} (the limit for a text table, "
+                    "gearml.datasets.readers.MAX_TEXT_BYTES); refused: split the recording or save it as .npy"
                 )
-            with archive.open(member) as handle:
-                return handle.read(), where
+            with archive.open(member) as handle:  # and the limit again while reading
+                return _read_limited(handle, where, decompressed=True), where
     except InputError:
         raise
     except (PermissionError, FileNotFoundError):
@@ -332,6 +378,13 @@ def _parse_text(
     tokens = _split_line(first, delimiter)
     if header is None:
         header = not any(_is_number(t) for t in tokens if t)
+    if header:
+        repeated = list(dict.fromkeys(t for t in tokens if t and tokens.count(t) > 1))
+        if repeated:
+            shown = ", ".join(_echo(t) for t in repeated[:5])
+            raise InputError(
+                f"{where}: the header repeats the column name(s) {shown}; give every column its own name"
+            )
     try:
         frame = pd.read_csv(
             io.BytesIO(data), sep=delimiter, header=0 if header else None, engine="c", encoding="utf-8-sig"
@@ -378,6 +431,14 @@ def _decode(data: bytes, where: str) -> str:
         ) from exc
 
 
+def _echo(token: str) -> str:
+    """``repr(token)``, cut to :data:`MAX_ECHO_CHARS` characters with ``...`` (a file's content is
+    named in messages, not dumped)."""
+    if len(token) <= MAX_ECHO_CHARS:
+        return repr(token)
+    return repr(token[: MAX_ECHO_CHARS - 3] + "...")
+
+
 def _first_bad_line(
     text: str, delimiter: str, header: bool, n_fields: int, columns: list[str] | None
 ) -> str | None:
@@ -397,13 +458,13 @@ def _first_bad_line(
             hint = " (the file is truncated?)" if i == last and len(fields) < n_fields else ""
             return f"line {i + 1}: {len(fields)} fields, expected {n_fields}{hint}"
         for j, token in enumerate(fields):
-            column = repr(columns[j]) if columns else str(j + 1)
+            column = _echo(columns[j]) if columns else str(j + 1)
             try:
                 value = float(token)
             except ValueError:
-                return f"line {i + 1}, column {column}: {token!r} is not a number"
+                return f"line {i + 1}, column {column}: {_echo(token)} is not a number"
             if not math.isfinite(value):
-                return f"line {i + 1}, column {column}: {token!r} is not a finite number"
+                return f"line {i + 1}, column {column}: {_echo(token)} is not a finite number"
     return None
 
 
@@ -424,9 +485,39 @@ def _columns_of(path: Path, array: np.ndarray, prefix: str = "ch") -> dict[str, 
     return {f"{prefix}{i}": array[:, i].astype(np.float64) for i in range(array.shape[1])}
 
 
+def _sample_bytes(shape: Sequence[int], itemsize: int) -> int:
+    """Bytes of an array of ``shape`` as the float64 samples it becomes (at least its stored size)."""
+    return math.prod(int(n) for n in shape) * max(int(itemsize), 8)
+
+
+def _check_sample_bytes(where: str, n_bytes: int, what: str) -> None:
+    if n_bytes > MAX_SAMPLE_BYTES:
+        raise InputError(
+            f"{where}: {what} {_size(n_bytes)} of samples, more than {_size(MAX_SAMPLE_BYTES)} (the limit "
+            "for a recording, gearml.datasets.readers.MAX_SAMPLE_BYTES); refused unread: split the recording"
+        )
+
+
+def _npy_header(handle) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype from a ``.npy`` header (``ValueError`` for a bad or unsupported one)."""
+    version = np.lib.format.read_magic(handle)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
+    elif version == (2, 0):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
+    else:
+        raise ValueError(f".npy format version {version[0]}.{version[1]} is not supported (1.0, 2.0)")
+    return shape, dtype
+
+
 def _read_npy(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     try:
+        with open(path, "rb") as handle:
+            shape, dtype = _npy_header(handle)
+        _check_sample_bytes(str(path), _sample_bytes(shape, dtype.itemsize), f"shape {shape} declares")
         array = np.load(path, allow_pickle=False)
+    except InputError:
+        raise
     except (ValueError, OSError, EOFError) as exc:
         raise InputError(f"{path}: unreadable or truncated .npy file ({exc})") from exc
     return _columns_of(path, array), None, False
@@ -461,10 +552,29 @@ def _named_arrays(path: Path, mapping, names: list[str]) -> dict[str, np.ndarray
     return signals
 
 
+def _check_npz_sizes(path: Path) -> None:
+    """Refuse an ``.npz`` whose members together declare more than :data:`MAX_SAMPLE_BYTES` (their
+    ``.npy`` headers; a member that is not ``.npy`` counts its uncompressed size)."""
+    total = 0
+    with zipfile.ZipFile(path) as archive:
+        for member in archive.infolist():
+            with archive.open(member) as handle:
+                if handle.read(6) == np.lib.format.MAGIC_PREFIX:
+                    handle.seek(0)
+                    shape, dtype = _npy_header(handle)
+                    total += _sample_bytes(shape, dtype.itemsize)
+                else:
+                    total += member.file_size
+    _check_sample_bytes(str(path), total, "its arrays declare")
+
+
 def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     try:
+        _check_npz_sizes(path)
         with np.load(path, allow_pickle=False) as npz:
             mapping = {k: npz[k] for k in npz.files}
+    except InputError:
+        raise
     except (ValueError, OSError, EOFError, zlib.error) as exc:
         raise InputError(f"{path}: unreadable or truncated .npz file ({exc})") from exc
     except Exception as exc:  # zipfile.BadZipFile and friends
@@ -474,23 +584,62 @@ def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     return _named_arrays(path, mapping, names), fs, True
 
 
+#: MATLAB classes of numeric (signal) variables in a v4/v5 ``.mat`` file; others are not read.
+_MAT_NUMERIC = ("double", "single", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64")
+
+
 def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     import scipy.io
 
     try:
-        mapping = scipy.io.loadmat(path)
+        # the sizes first (whosmat reads headers only): compressed variables could inflate without end
+        numeric = [(name, shape) for name, shape, cls in scipy.io.whosmat(path) if cls in _MAT_NUMERIC]
+        _check_sample_bytes(str(path), sum(_sample_bytes(s, 8) for _, s in numeric), "its variables declare")
+        mapping = scipy.io.loadmat(path, variable_names=[name for name, _ in numeric])
     except NotImplementedError:  # MATLAB v7.3 files are HDF5
-        import h5py
-
-        try:
-            with h5py.File(path, "r") as h5:
-                mapping = {k: np.asarray(v[...]).T for k, v in h5.items() if isinstance(v, h5py.Dataset)}
-        except OSError as exc:
-            raise InputError(f"{path}: unreadable MATLAB v7.3 file ({exc})") from exc
+        mapping = _read_mat_hdf5(path)
+    except InputError:
+        raise
     except Exception as exc:  # scipy raises ValueError/TypeError/OSError on corrupt files
         raise InputError(f"{path}: unreadable or truncated .mat file ({type(exc).__name__}: {exc})") from exc
     names = [k for k in mapping if not k.startswith("__") and k not in FS_KEYS]
     return _named_arrays(path, mapping, names), _fs_from_mapping(path, mapping), True
+
+
+def _read_mat_hdf5(path: Path) -> dict[str, np.ndarray]:
+    """The numeric top-level variables of a MATLAB v7.3 (HDF5) file, read only from the file itself: a
+    soft or external link, a virtual dataset or external storage (other files' bytes) is refused, and the
+    sizes are checked against :data:`MAX_SAMPLE_BYTES` before anything is read."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as h5:
+            datasets = {}
+            for name in h5:
+                link = h5.get(name, getlink=True)
+                if not isinstance(link, h5py.HardLink):
+                    kind = "an external link" if isinstance(link, h5py.ExternalLink) else "a soft link"
+                    raise InputError(
+                        f"{path}: variable {_echo(name)} is {kind}, not data stored in the file; refused "
+                        "(a MATLAB file holds its own data)"
+                    )
+                item = h5[name]
+                if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "iufc":
+                    continue  # groups (structs, #refs#), references, strings: not signals
+                if item.is_virtual or item.external:
+                    kind = "a virtual dataset" if item.is_virtual else "stored in external files"
+                    raise InputError(
+                        f"{path}: variable {_echo(name)} is {kind}, not data stored in the file; refused "
+                        "(a MATLAB file holds its own data)"
+                    )
+                datasets[name] = item
+            total = sum(_sample_bytes(d.shape, d.dtype.itemsize) for d in datasets.values())
+            _check_sample_bytes(str(path), total, "its variables declare")
+            return {name: np.asarray(d[...]).T for name, d in datasets.items()}
+    except InputError:
+        raise
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"{path}: unreadable MATLAB v7.3 file ({exc})") from exc
 
 
 def _read_wav(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
