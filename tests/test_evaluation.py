@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import rankdata, spearmanr
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.dummy import DummyClassifier
+from sklearn.feature_selection import f_classif
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
@@ -300,8 +302,29 @@ def test_ranking_scores_and_stability(problem):
         "ch0__crest",
         "ch0__mean_frequency",
     ]  # named by the step before
+    # each fold's ranks: the Fisher score on that fold's training records, 1 = highest; the Fisher score
+    # is F·(C − 1)/(n − C) with F the one-way ANOVA statistic (f_classif), so it ranks alike
+    extractor = FeatureExtractor(fs_hz=FS, features=["kurtosis", "crest", "mean_frequency"])
+    assert list(ranks.index) == [s.name for s in splits]
+    for split in splits:
+        train = np.asarray(split.train_index)
+        F, _ = f_classif(extractor.fit_transform(X[train]), y[train])
+        expected = rankdata(-F)
+        np.testing.assert_array_equal(ranks.loc[split.name].to_numpy(), expected, err_msg=split.name)
+        c, n = len(np.unique(y[train])), len(train)
+        np.testing.assert_allclose(res.feature_scores().loc[split.name], F * (c - 1) / (n - c), rtol=1e-9)
     stability = res.ranking_stability()
     assert 0.0 < stability["kendall_w"] <= 1.0
+    # Kendall's W of m untied rankings of n items, from its definition 12 S / (m² (n³ − n)), and the mean
+    # pairwise Spearman correlation it fixes: (m W − 1) / (m − 1)
+    r = ranks.to_numpy(dtype=float)
+    m, n_items = r.shape
+    s_dev = ((r.sum(axis=0) - m * (n_items + 1) / 2) ** 2).sum()
+    w = 12 * s_dev / (m**2 * (n_items**3 - n_items))
+    assert stability["kendall_w"] == pytest.approx(w, rel=1e-12)
+    pairs = [spearmanr(r[a], r[b]).statistic for a in range(m) for b in range(a + 1, m)]
+    assert stability["spearman"] == pytest.approx(np.mean(pairs), rel=1e-12)
+    assert stability["spearman"] == pytest.approx((m * w - 1) / (m - 1), rel=1e-12)
     assert res.plot_ranking() is not None
 
 

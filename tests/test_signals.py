@@ -249,7 +249,21 @@ def test_line_levels_peak_and_power():
     t = np.arange(4096) / FS
     x = 0.8 * np.sin(2 * np.pi * 1000.3 * t)[None]  # between bins
     f, amp = one_sided_spectrum(x, FS, window="hann")
-    assert line_levels(f, amp, [1000.3], 3.0)[0, 0] == pytest.approx(0.8, rel=0.16)
+    # 1.25 Hz bins: the line is 0.24 bin above bin 800. The amplitude spectrum (periodic Hann, |X|·2/Σw)
+    # of a sine δ bins off a bin reads A·W(δ)/W(0) = A·sinc(δ)/(1 − δ²) there (the Hann kernel
+    # ½D(δ) − ¼D(δ−1) − ¼D(δ+1) of Dirichlet kernels D; exact to ~1e-12 at n = 4096, the rest is the
+    # negative-frequency image), the peak of the band
+    delta = 1000.3 / (FS / 4096) - 800
+    assert delta == pytest.approx(0.24, abs=1e-12)
+    hann_peak = 0.8 * np.sinc(delta) / (1 - delta**2)
+    assert hann_peak == pytest.approx(0.77072054, abs=1e-8)
+    assert line_levels(f, amp, [1000.3], 3.0)[0, 0] == pytest.approx(hann_peak, rel=1e-9)
+    # a Hann window loses at most 15 % between bins (δ = 1/2: sinc(1/2)/(3/4) = 0.849)
+    half = 0.8 * np.sin(2 * np.pi * (800.5 * FS / 4096) * t)[None]
+    _, amp_half = one_sided_spectrum(half, FS, window="hann")
+    assert line_levels(f, amp_half, [800.5 * FS / 4096], 3.0)[0, 0] == pytest.approx(
+        0.8 * np.sinc(0.5) / 0.75, rel=1e-9
+    )
     _, power = one_sided_spectrum(x, FS, window="hann", spectrum="power")
     assert line_levels(f, power, [1000.3], 6.0, how="sum", enbw_bins=1.5)[0, 0] == pytest.approx(
         0.32, rel=0.02

@@ -140,6 +140,62 @@ def test_rms_and_housing_signal(runs):
     assert housing.shape == (10240,) and 0 < housing.std() < runs[0.0].sensors["sun2_accel"].std() * 10
 
 
+def _fixed_frame(result, body, direction_rad, t):
+    """Acceleration of ``body`` in the fixed frame along ``direction_rad``, rebuilt from the result's
+    carrier-frame DOFs: R(θ)(a + 2ΩJv − Ω²d), θ = 2π f_c τ(t), Ω = 2π f_c dτ/dt, f_c = 0.2 f_in."""
+    c = result.condition
+    a_, f_, p_ = c.speed_fluctuation, c.speed_fluctuation_hz, c.speed_fluctuation_phase_rad
+    w = 2 * np.pi * f_
+    tau = t + a_ / w * (np.sin(w * t + p_) - np.sin(p_))
+    dtau = 1 + a_ * np.cos(w * t + p_)
+    f_c = 0.2 * c.speed_hz
+    theta, omega = 2 * np.pi * f_c * tau, 2 * np.pi * f_c * dtau
+    d = [result.dof(f"{body}.{k}") for k in "xy"]
+    v = [result.dof(f"{body}.{k}", "velocity") for k in "xy"]
+    a = [result.dof(f"{body}.{k}", "acceleration") for k in "xy"]
+    ax = a[0] - 2 * omega * v[1] - omega**2 * d[0]
+    ay = a[1] + 2 * omega * v[0] - omega**2 * d[1]
+    fx = np.cos(theta) * ax - np.sin(theta) * ay
+    fy = np.sin(theta) * ax + np.cos(theta) * ay
+    return fx * np.cos(direction_rad) + fy * np.sin(direction_rad)
+
+
+@pytest.mark.parametrize("direction", [np.pi / 2, 0.3], ids=["y (default)", "0.3 rad"])
+def test_housing_signal_is_the_ring_acceleration_in_the_fixed_frame(direction):
+    """``housing_accel`` is the ring's acceleration in the fixed frame along the sensor direction. With
+    one RK4 step per output sample the sensor is not decimated (resample_poly by 1 is the identity) and
+    the stored DOFs are the states of the very steps the sensor was computed at, so the two agree to
+    rounding (a few float64 operations: 1e-12 of the signal's peak; the Coriolis and centripetal terms
+    alone are ~1e-3 of it, another body's motion O(1)). fs = 102.4 kHz keeps ω_max·dt = 1.2 < 2.8."""
+    fs, transient = 102_400.0, 0.01
+    condition = OperatingCondition(
+        speed_rpm=700.0, load_nm=500.0, speed_fluctuation=0.05, speed_fluctuation_hz=30.0
+    )
+    options = SimulationOptions(
+        fs_hz=fs, duration_s=0.02, transient_s=transient, substeps=1, sensor_direction_rad=direction
+    )
+    r = simulate(paper_gearset(0.0), condition, options)
+    x = r.sensors["housing_accel"]
+    assert np.array_equal(scipy.signal.resample_poly(x, 1, 1), x)
+    t = (round(transient * fs) + np.arange(len(x))) * (1.0 / fs)  # kernel time counts the transient
+    ring = _fixed_frame(r, "ring", direction, t)
+    peak = np.abs(x).max()
+    np.testing.assert_allclose(x, ring, rtol=1e-12, atol=1e-12 * peak)
+    # the frame terms matter at this tolerance, and other bodies are far off
+    plain = r.dof("ring.x", "acceleration") * np.cos(direction) + r.dof("ring.y", "acceleration") * np.sin(
+        direction
+    )
+    assert np.abs(x - plain).max() > 1e-6 * peak
+    for other in ("carrier", "sun2", "sun1"):
+        assert np.abs(x - _fixed_frame(r, other, direction, t)).max() > 0.1 * peak, other
+    # the sun-2 sensor is sun 2's, the torsional one its rotational acceleration
+    sun2 = r.sensors["sun2_accel"]
+    np.testing.assert_allclose(
+        sun2, _fixed_frame(r, "sun2", direction, t), rtol=1e-12, atol=1e-12 * np.abs(sun2).max()
+    )
+    np.testing.assert_array_equal(r.sensors["sun2_torsional_accel"], r.dof("sun2.u", "acceleration"))
+
+
 def test_result_object(runs, tmp_path):
     r = runs[0.3]
     df = r.to_dataframe()

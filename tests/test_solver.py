@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.integrate
 
 from gearml.errors import InputError
 from gearml.physics import kernels
@@ -65,21 +66,74 @@ def test_fast_solver_matches_solve_ivp_within_half_a_percent(crack, load):
     assert fast.stats["steps"] == (1536 + 102 + 16) * fast.stats["substeps"]
 
 
-def _model(crack=0.7, load=500.0):
-    gs = paper_gearset(crack)
+def _model(crack=0.7, load=500.0, fluctuation=None, **overrides):
+    gs = paper_gearset(crack, **overrides)
     model = compile_model(gs, load, _sensors(gs, SimulationOptions()))
-    return gs, model, kinematic_parameters(gs, OperatingCondition(speed_rpm=700.0, load_nm=load))
+    condition = OperatingCondition(speed_rpm=700.0, load_nm=load, **(fluctuation or {}))
+    return gs, model, kinematic_parameters(gs, condition)
 
 
-def test_python_rhs_is_the_same_model_as_the_compiled_one():
-    gs, model, kin = _model()
+FLUCTUATION = {"speed_fluctuation": 0.002, "speed_fluctuation_hz": 0.5, "speed_fluctuation_phase_rad": 0.7}
+
+
+@pytest.mark.parametrize(
+    "fluctuation,overrides",
+    [(None, {}), (FLUCTUATION, {"transmission_error_m": 2e-6})],
+    ids=["steady", "speed-fluctuation"],
+)
+def test_python_rhs_is_the_same_model_as_the_compiled_one(fluctuation, overrides):
+    gs, model, kin = _model(fluctuation=fluctuation, **overrides)
     python = python_rhs(model, kin)
     packed = pack_batch([model], [kin])
     q0, _ = initial_state(model, kin)
     rng = np.random.default_rng(3)
-    for t in rng.uniform(0, 2, 5):
+    times = rng.uniform(0, 2, 5)
+    if fluctuation:  # the fluctuation really moves the mesh phases at these times (> 0.05 mesh cycles)
+        tau, _ = kin.kinematic_time(times)
+        assert np.max(np.abs(tau - times)) * np.max(kin.mesh_rate_hz) > 0.05
+    for t in times:
         y = np.concatenate([q0 * (1 + 0.3 * rng.normal(size=q0.size)), rng.normal(scale=1e-3, size=q0.size)])
         np.testing.assert_allclose(python(t, y), kernels.rhs_state(t, y, packed), rtol=1e-9, atol=1e-6)
+
+
+def _speed_ratio(s, a, w, phase):
+    return 1 + a * np.cos(w * s + phase)
+
+
+def test_kinematic_time_of_the_kernel_is_the_integral_of_the_speed():
+    """speed / nominal = 1 + a·cos(ωt + φ) (OperatingCondition), so the kinematic time is
+    τ(t) = ∫₀ᵗ (1 + a cos(ωs + φ)) ds = t + a/ω·(sin(ωt + φ) − sin φ) and dτ/dt = 1 + a cos(ωt + φ),
+    per recording of a batch (time_params: carrier rate, amplitude, frequency, phase, batch index last)."""
+    gs, model, _ = _model(crack=0.0)
+    lanes = [(0.0, 0.0, 0.0), (0.002, 0.5, 0.7), (0.3, 7.0, -1.1), (0.0, 3.0, 0.4)]
+    kins = [
+        kinematic_parameters(
+            gs,
+            OperatingCondition(
+                speed_rpm=700.0, speed_fluctuation=a, speed_fluctuation_hz=f, speed_fluctuation_phase_rad=p
+            ),
+        )
+        for a, f, p in lanes
+    ]
+    time_params = pack_batch([model] * len(kins), kins)[18]
+    n = len(lanes)
+    for b, (a, f, phase) in enumerate(lanes):
+        w = 2 * np.pi * f
+        for t in (0.0, 0.013, 0.37, 1.0, 1.9, 7.3):
+            tau, dtau = kernels.kinematic_time(t, time_params, b, n)
+            integral, _ = scipy.integrate.quad(_speed_ratio, 0.0, t, args=(a, w, phase), epsabs=1e-14)
+            assert tau == pytest.approx(integral, rel=1e-12, abs=1e-14), (b, t)
+            assert dtau == pytest.approx(1 + a * np.cos(w * t + phase), rel=1e-14), (b, t)
+            if a:
+                closed = t + a / w * (np.sin(w * t + phase) - np.sin(phase))
+                assert tau == pytest.approx(closed, rel=1e-14, abs=1e-16), (b, t)
+            else:
+                assert (tau, dtau) == (t, 1.0)
+            # the plain-Python model's kinematic time is the same function
+            py_tau, py_dtau = kins[b].kinematic_time(np.array([t]))
+            assert (py_tau[0], py_dtau[0]) == pytest.approx((tau, dtau), rel=1e-14, abs=1e-16)
+    # a 30 % fluctuation at 7 Hz: τ − t is as large as a/ω·2 ≈ 13.6 ms
+    assert abs(kernels.kinematic_time(0.05, time_params, 2, n)[0] - 0.05) > 5e-3
 
 
 def test_analytic_jacobian_matches_finite_differences():
@@ -224,3 +278,96 @@ def test_divergence_is_detected_and_names_the_parameter_set():
     ]
     out = simulate_batch(runs, return_exceptions=True)
     assert all(isinstance(r, SimulationDivergedError) for r in out)
+
+
+def _frame_model(fluctuation=None):
+    """The paper set with sensors on the ring along x, y and 0.4 rad, and its rotational one."""
+    gs = paper_gearset(0.0)
+    sensors = {"x": ("ring", 0.0), "y": ("ring", np.pi / 2), "d": ("ring", 0.4), "u": ("ring", "u")}
+    model = compile_model(gs, 0.0, sensors)
+    kin = kinematic_parameters(gs, OperatingCondition(speed_rpm=700.0, **(fluctuation or {})))
+    return gs, pack_batch([model], [kin]), kin
+
+
+def _sensor_values(packed, t, q, v, a):
+    out = np.full((1, 4, 1), np.nan)
+    kernels.sensor_values(t, q, v, a, packed, out, 0, (0,))
+    return out[0, :, 0]
+
+
+def _rotation(theta):
+    return np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+
+
+def test_sensor_is_the_fixed_frame_acceleration_of_a_point_of_the_carrier_frame():
+    """The DOFs are in the carrier frame turning at Ω = 2π f_c: a body at rest there at offset d moves on
+    a circle in the fixed frame (centripetal acceleration Ω²|d| towards the axis), one moving at constant
+    velocity v there has the Coriolis acceleration 2Ω|v| perpendicular to it."""
+    gs, packed, kin = _frame_model()
+    omega = 2 * np.pi * kin.carrier_rate_hz
+    assert omega == pytest.approx(2 * np.pi * 700 / 60 * 0.2, rel=1e-12)  # carrier at 0.2 x input speed
+    ix, iy = gs.dof("ring", "x"), gs.dof("ring", "y")
+    n = gs.n_dof
+    zero = np.zeros(n)
+    t = 0.123
+    rot = _rotation(omega * t)
+    d = np.array([3e-6, -4e-6])  # |d| = 5 µm
+    q = zero.copy()
+    q[[ix, iy]] = d
+    x, y, along, u = _sensor_values(packed, t, q, zero, zero)
+    assert np.hypot(x, y) == pytest.approx(omega**2 * 5e-6, rel=1e-12)
+    np.testing.assert_allclose([x, y], -(omega**2) * rot @ d, rtol=1e-12)  # towards the axis
+    assert along == pytest.approx(x * np.cos(0.4) + y * np.sin(0.4), rel=1e-12) and u == 0.0
+    v = zero.copy()
+    v[[ix, iy]] = [6e-4, 8e-4]  # |v| = 1 mm/s
+    x, y, along, u = _sensor_values(packed, t, zero, v, zero)
+    assert np.hypot(x, y) == pytest.approx(2 * omega * 1e-3, rel=1e-12)
+    np.testing.assert_allclose([x, y], 2 * omega * rot @ np.array([-8e-4, 6e-4]), rtol=1e-12)
+    assert np.dot([x, y], rot @ [6e-4, 8e-4]) == pytest.approx(0.0, abs=1e-15)  # perpendicular to v
+    # a body accelerating in the carrier frame: that acceleration, turned into the fixed frame
+    a = zero.copy()
+    a[[ix, iy, gs.dof("ring", "u")]] = [2.0, -1.0, 0.5]
+    x, y, along, u = _sensor_values(packed, t, zero, zero, a)
+    np.testing.assert_allclose([x, y], rot @ [2.0, -1.0], rtol=1e-14)
+    assert u == 0.5
+
+
+def test_sensor_matches_the_second_derivative_of_the_fixed_frame_position():
+    """Independent of the formula: r(t) = R(Ω t)(d + v s + a s²/2) (s = t − t0) differentiated twice by
+    central differences (h = 0.1 ms: truncation (Ωh)²/12 ~ 2e-8, rounding ~1e-10 relative)."""
+    gs, packed, kin = _frame_model()
+    omega = 2 * np.pi * kin.carrier_rate_hz
+    ix, iy = gs.dof("ring", "x"), gs.dof("ring", "y")
+    d, v, a = np.array([3e-6, -4e-6]), np.array([2e-4, 5e-4]), np.array([1e-3, 3e-3])
+    t0, h = 0.37, 1e-4
+
+    def position(t):
+        s = t - t0
+        return _rotation(omega * t) @ (d + v * s + 0.5 * a * s**2)
+
+    second = (position(t0 + h) - 2 * position(t0) + position(t0 - h)) / h**2
+    q, qd, qdd = (np.zeros(gs.n_dof) for _ in range(3))
+    q[[ix, iy]], qd[[ix, iy]], qdd[[ix, iy]] = d, v, a
+    x, y, _, _ = _sensor_values(packed, t0, q, qd, qdd)
+    np.testing.assert_allclose([x, y], second, rtol=1e-6)
+
+
+def test_sensors_from_states_turn_the_model_accelerations_into_the_fixed_frame():
+    """kernels.sensors_from_states: the accelerations of the model at each state, seen from the fixed
+    frame (carrier angle θ = 2π f_c τ(t), rate Ω = 2π f_c dτ/dt, the fluctuation's own angular
+    acceleration neglected by design)."""
+    gs, packed, kin = _frame_model(FLUCTUATION)
+    ix, iy, iu = gs.dof("ring", "x"), gs.dof("ring", "y"), gs.dof("ring", "u")
+    rng = np.random.default_rng(5)
+    times = np.array([0.0, 0.4, 1.3])
+    ys = rng.normal(scale=[1e-6] * gs.n_dof + [1e-3] * gs.n_dof, size=(3, 2 * gs.n_dof)).T
+    sensors, accs, _ = kernels.sensors_from_states(times, np.ascontiguousarray(ys), packed)
+    python = python_rhs(compile_model(gs, 0.0, {"x": ("ring", 0.0)}), kin)
+    for c, t in enumerate(times):
+        np.testing.assert_allclose(accs[c], python(t, ys[:, c])[gs.n_dof :], rtol=1e-9, atol=1e-6)
+        tau, dtau = kin.kinematic_time(t)
+        theta, omega = 2 * np.pi * kin.carrier_rate_hz * tau, 2 * np.pi * kin.carrier_rate_hz * dtau
+        q, v, a = ys[[ix, iy], c], ys[gs.n_dof + np.array([ix, iy]), c], accs[c, [ix, iy]]
+        fixed = _rotation(theta) @ (a + 2 * omega * np.array([-v[1], v[0]]) - omega**2 * q)
+        expected = [fixed[0], fixed[1], fixed @ [np.cos(0.4), np.sin(0.4)], accs[c, iu]]
+        np.testing.assert_allclose(sensors[:, c], expected, rtol=1e-12, atol=1e-12 * np.abs(fixed).max())

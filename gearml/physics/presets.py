@@ -100,8 +100,10 @@ class PaperDynamics:
     input_shaft_damping_ratio: float = 0.1
     """Modal damping ratio of the drive-line (coupling) mode (assumed)."""
     mesh_damping_s: float = 3e-6
-    """Mesh damping c = μ·k (the paper's form), μ in s (assumed: damping ratio 1-5 % for the
-    0.5-3 kHz mesh modes, within the 0.03-0.17 range of Kahraman & Singh 1991 for higher modes)."""
+    """Mesh damping c = μ·k (the paper's form), μ in s (assumed). It gives the 15 mesh-dominated modes
+    (6.1-17.4 kHz) damping ratios of 5.5-16.4 %, within the 0.03-0.17 of Kahraman & Singh 1991; the
+    0.5-3 kHz modes hold under 1.5 % of their strain energy in the meshes (bearing modes), so their
+    1.8-6.8 % come almost all from the bearings (``tests/test_damping.py``)."""
     bearing_damping_s: float = 1e-5
     """Bearing damping c_b = μ_b·k_b, μ_b in s (assumed, ~2-5 % for the bearing modes)."""
     backlash_m: float | None = 1e-4

@@ -90,7 +90,7 @@ class SimulationOptions:
     see :func:`choose_substeps`): stability, ω_max·dt <= ``max_omega_dt`` (ω_max the highest natural
     frequency at the stiffest mesh state; RK4's limit is 2.8); accuracy, ω_N·dt <= ``band_omega_dt``
     (ω_N = π·fs_hz, the top of the band the anti-alias filter keeps: RK4's error on the mesh harmonics
-    up to fs/2, amplified by the lightly damped 1-3 kHz mesh modes, scales as (ω_N·dt)⁴; 0.19 keeps
+    up to fs/2, amplified by the lightly damped 1-3 kHz bearing modes, scales as (ω_N·dt)⁴; 0.19 keeps
     every sensor within 0.5 % of LSODA at rtol 1e-8, 0.23 does not); and at least
     ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh.
     ``mesh_harmonics``: the highest mesh harmonic of interest; ``fs_hz`` below twice that harmonic of

@@ -32,8 +32,9 @@ def third_octave_bands(low: float, high: float, reference: float = 1.0, offset: 
     k_hi = int(np.floor(3.0 * np.log2(high / THIRD_OCTAVE_HALF_WIDTH / reference) - offset + 1e-9))
     if k_hi < k_lo:
         raise InputError(f"no 1/3-octave band fits between {low:g} and {high:g}")
-    centres = reference * 2.0 ** ((np.arange(k_lo, k_hi + 1) + offset) / 3.0)
-    return np.column_stack([centres / THIRD_OCTAVE_HALF_WIDTH, centres * THIRD_OCTAVE_HALF_WIDTH])
+    # every edge computed once, so that neighbours share it exactly (a line on an edge falls in one band)
+    edges = reference * 2.0 ** ((np.arange(k_lo, k_hi + 2) + offset - 0.5) / 3.0)
+    return np.column_stack([edges[:-1], edges[1:]])
 
 
 def third_octave_order_bands(max_order: float, offset: float = 0.0) -> np.ndarray:
