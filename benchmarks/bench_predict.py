@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         folder, uri = _model(root)
         files = _recordings(root, 100)
         env = {**os.environ, "MLFLOW_TRACKING_URI": uri}
-        predict = [sys.executable, "-m", "gearml.predict"]
+        predict = [sys.executable, "-m", "gearml.predict", "--fs-hz", f"{FS:g}"]  # CSVs state no rate
         cases = [
             (
                 "interpreter + gearml imports (floor)",

@@ -14,9 +14,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import pickle
+import re
 import shutil
 import subprocess
 import sys
@@ -52,7 +52,6 @@ from gearml.tracking.store import registered_model_folder
 
 FS = 1024.0
 CLASS_NAMES = ("healthy", "damage1", "damage2")
-HAS_CONDITIONED = importlib.util.find_spec("gearml.features.conditioned") is not None
 
 
 @pytest.fixture(scope="module")
@@ -88,26 +87,23 @@ def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
         param_grid={"gamma": [0.1, 1.0]},
     )
     out["kfda_tuned"] = (Pipeline([("features", _extractor(channels)), ("model", tuned)]), (), "none")
-    if HAS_CONDITIONED:
-        from gearml.features.conditioned import ConditionAwareFeatures
+    from gearml.features.conditioned import ConditionAwareFeatures
 
-        features = ConditionAwareFeatures(_extractor(channels), condition_inputs=("speed_rpm",))
-        pipeline = Pipeline([("features", features), ("model", make_model("lda"))])
-        out["lda_conditions"] = (pipeline, ("speed_rpm",), "none")
-        features = ConditionAwareFeatures(_extractor(channels), baseline="change")
-        out["lda_change"] = (Pipeline([("features", features), ("model", make_model("lda"))]), (), "change")
-        from gearml.learning.ensemble import SoftVoteClassifier
+    features = ConditionAwareFeatures(_extractor(channels), condition_inputs=("speed_rpm",))
+    pipeline = Pipeline([("features", features), ("model", make_model("lda"))])
+    out["lda_conditions"] = (pipeline, ("speed_rpm",), "none")
+    features = ConditionAwareFeatures(_extractor(channels), baseline="change")
+    out["lda_change"] = (Pipeline([("features", features), ("model", make_model("lda"))]), (), "change")
+    from gearml.learning.ensemble import SoftVoteClassifier
 
-        members = [
-            (
-                f"m{i}",
-                Pipeline(
-                    [("features", ConditionAwareFeatures(_extractor(channels))), ("model", make_model(n))]
-                ),
-            )
-            for i, n in enumerate(("lda", "knn"))
-        ]
-        out["ensemble"] = (SoftVoteClassifier(members), (), "none")
+    members = [
+        (
+            f"m{i}",
+            Pipeline([("features", ConditionAwareFeatures(_extractor(channels))), ("model", make_model(n))]),
+        )
+        for i, n in enumerate(("lda", "knn"))
+    ]
+    out["ensemble"] = (SoftVoteClassifier(members), (), "none")
     return out
 
 
@@ -142,8 +138,6 @@ def _pipeline_file(folder):
 
 @pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change", "ensemble"])
 def test_every_model_round_trips_with_identical_predictions(saved, data, name):
-    if name not in saved:
-        pytest.skip("gearml.features.conditioned is not there")
     model, folder, before, routed = saved[name]
     loaded = load_model(folder)
     assert loaded.info() == model.info()
@@ -168,8 +162,6 @@ def test_trusted_types_are_exactly_what_the_models_need(saved):
         ]
         needed |= set(public)
     expected = set(TRUSTED_TYPES)
-    if not HAS_CONDITIONED:
-        expected.discard("gearml.features.conditioned.ConditionAwareFeatures")
     assert needed == expected
 
 
@@ -397,6 +389,170 @@ def test_missing_folder(tmp_path):
         load_model(tmp_path / "nothing")
 
 
+@pytest.mark.parametrize("name", ["MLmodel", "data/gearml/pipeline.skops", "data/gearml/model.json"])
+def test_files_linked_out_of_the_folder_are_refused(saved, tmp_path, name):
+    folder = shutil.copytree(saved["lda"][1], tmp_path / "model")
+    outside = tmp_path / "elsewhere" / Path(name).name
+    outside.parent.mkdir()
+    (folder / name).rename(outside)  # a valid file: only its place is wrong
+    (folder / name).symlink_to(outside)
+    with pytest.raises(
+        InputError,
+        match=rf"not a gearml model folder \({re.escape(f'{name} is a symbolic link to {outside}')}, outside "
+        rf"{'the model' if name == 'MLmodel' else 'its data'} folder\)$",
+    ):
+        load_model(folder)
+    if name != "MLmodel":  # MLflow's entry point, given the data folder, refuses it too
+        with pytest.raises(InputError, match=re.escape(f"{Path(name).name} is a symbolic link to {outside}")):
+            export._load_pyfunc(str(folder / "data" / "gearml"))
+    (folder / name).unlink()
+    kept = (folder / name).parent / "kept" / outside.name
+    kept.parent.mkdir()
+    outside.rename(kept)
+    (folder / name).symlink_to(kept)  # a link inside the folder is fine
+    assert load_model(folder).info() == saved["lda"][0].info()
+
+
+def _alias_bomb(levels: int) -> str:
+    """YAML whose last anchor expands to 9**levels strings (a few hundred bytes of text)."""
+    lines = ['b0: &a0 ["xxxx", "xxxx", "xxxx", "xxxx", "xxxx", "xxxx", "xxxx", "xxxx", "xxxx"]']
+    lines += [f"b{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize(
+    ("flavour", "match"),
+    [
+        (
+            "loader_module: *a6",
+            r"its python_function flavour's loader_module is a list, not gearml\.tracking\.export\)$",
+        ),
+        (
+            "loader_module: gearml.tracking.export\n    code: *a6",
+            re.escape("ships code ([[...], [...], [...], [...], ...]) that MLflow would import)") + "$",
+        ),
+        (
+            "loader_module: mlflow.pyfunc.model\n    python_model: *a6",
+            r"loads with 'mlflow\.pyfunc\.model', a pickled python_model \[\[\.\.\.\], .*\], not gearml",
+        ),
+    ],
+)
+def test_yaml_alias_bomb_is_refused_with_a_short_message(tmp_path, flavour, match):
+    # nested aliases load fast (shared lists) but their repr has 9**7 strings: 40 MB of message
+    folder = tmp_path / "model"
+    folder.mkdir()
+    (folder / "MLmodel").write_text(_alias_bomb(7) + f"flavors:\n  python_function:\n    {flavour}\n")
+    with pytest.raises(InputError, match=match) as caught:
+        load_model(folder)
+    assert len(str(caught.value)) < 250
+
+
+def test_oversized_mlmodel_or_model_json_is_refused_unparsed(saved, tmp_path):
+    folder = shutil.copytree(saved["lda"][1], tmp_path / "model")
+    text = (folder / "MLmodel").read_text()
+    padded = text + "#" * (1 << 20) + "\n"  # still valid YAML: a comment
+    (folder / "MLmodel").write_text(padded)
+    with pytest.raises(InputError, match=r"not a gearml model folder \(MLmodel is larger than 1 MiB"):
+        load_model(folder)
+    (folder / "MLmodel").write_text(text)
+    attributes = folder / "data" / "gearml" / "model.json"
+    attributes.write_text(attributes.read_text() + " " * (1 << 20))  # still valid JSON
+    with pytest.raises(InputError, match=r"model\.json is larger than 1 MiB \(MAX_ATTRIBUTES_BYTES\)"):
+        load_model(folder)
+
+
+def _padded_skops(path, schema_padding: int = 0, extra: int = 0):
+    """Rewrite the skops file ``path`` deflated, with ``schema_padding`` spaces in front of schema.json
+    (still valid JSON) and an extra member of ``extra`` zero bytes: small on disk, large unpacked."""
+    with zipfile.ZipFile(path) as archive:
+        files = {n: archive.read(n) for n in archive.namelist()}
+    files["schema.json"] = b" " * schema_padding + files["schema.json"]
+    if extra:
+        files["padding.bin"] = bytes(extra)
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+        for name, content in files.items():
+            archive.writestr(name, content)
+    return path
+
+
+def test_oversized_pipeline_file_is_refused_before_skops_reads_it(saved, tmp_path, monkeypatch):
+    skops_io = export._skops_io()
+
+    def never(*args, **kwargs):
+        raise AssertionError("skops read the file")
+
+    folder = shutil.copytree(saved["lda"][1], tmp_path / "model")
+    pipeline = _padded_skops(_pipeline_file(folder), schema_padding=64 << 20)
+    assert pipeline.stat().st_size < 1 << 20  # 64 MiB of padding packs to almost nothing
+    monkeypatch.setattr(skops_io, "get_untrusted_types", never)
+    monkeypatch.setattr(skops_io, "load", never)
+    with pytest.raises(
+        InputError,
+        match=r"pipeline\.skops has a schema\.json of 64\.\d MiB, more than a gearml model may have "
+        r"\(64 MiB, gearml\.tracking\.export\.MAX_SCHEMA_BYTES\); refusing to read it$",
+    ):
+        load_model(folder)
+    shutil.rmtree(folder)
+    _padded_skops(_pipeline_file(shutil.copytree(saved["lda"][1], folder)), extra=1 << 20)
+    limit = export.MAX_PIPELINE_BYTES
+    monkeypatch.setattr(export, "MAX_PIPELINE_BYTES", 1 << 20)  # a smaller limit: no 256 MiB file needed
+    with pytest.raises(
+        InputError, match=r"pipeline\.skops unpacks to \d+\.\d MiB, .* \(1 MiB, gearml\.tracking"
+    ):
+        load_model(folder)
+    monkeypatch.setattr(export, "MAX_PIPELINE_BYTES", limit)
+    many = _pipeline_file(folder)
+    with zipfile.ZipFile(many, "w") as archive:  # 90,000 empty members: 4.5 MB of zip directory
+        for i in range(90_000):
+            archive.writestr(f"{i:05x}.npy", b"")
+    with pytest.raises(
+        InputError, match=r"pipeline\.skops has a zip directory of 4\.\d MiB, more than .* \(4 MiB, gearml"
+    ):
+        load_model(folder)
+    many.write_bytes(b"not a zip")
+    with pytest.raises(InputError, match=r"pipeline\.skops is not a readable skops file \(File is not a zip"):
+        load_model(folder)
+
+
+@pytest.mark.parametrize(
+    "uri",
+    [
+        "http://127.0.0.1:9/x",
+        "s3://b/x",
+        "gs://b/x",
+        "hdfs://h/x",
+        "ftp://127.0.0.1/x",
+        "mlflow-artifacts:/x",
+    ],
+)
+def test_only_folders_file_runs_and_models_uris_are_taken(uri, capsys, recording):
+    scheme = urlparse(uri).scheme
+    with pytest.raises(
+        InputError,
+        match=rf"model {re.escape(uri)}: not a model folder, and gearml does not load models from {scheme}: "
+        r"URIs; pass a model folder, file:<folder>, runs:/<run id>/<model name>, models:/<name>@<alias>",
+    ):
+        load_model(uri)
+    rc = run_command("predict", [str(recording), "--model", uri, "--fs-hz", str(FS)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "gearml does not load models from" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("uri", ["runs:/0123abc/../../x", "runs:/0123abc/model/%2e%2e/x", "models:/m/../x"])
+def test_dot_dot_in_a_uri_path_is_refused(uri):
+    with pytest.raises(InputError, match=rf"model {re.escape(uri)}: '\.\.' in the URI's path"):
+        load_model(uri)
+
+
+def test_file_uris_of_local_folders(saved, tmp_path):
+    folder = saved["lda"][1]
+    assert load_model(folder.as_uri()).info() == saved["lda"][0].info()
+    with pytest.raises(InputError, match=r"a file: URI on another host \(elsewhere\)"):
+        load_model(f"file://elsewhere{folder}")
+    with pytest.raises(FileNotFoundError, match="no such model folder"):
+        load_model((tmp_path / "nothing").as_uri())
+
+
 # ----------------------------------------------------------------------------------------------------------
 # input checks, conditions and reference
 
@@ -417,6 +573,39 @@ def test_input_checks_name_the_problem(saved, data):
     bad[1, 5] = np.nan
     with pytest.raises(InputError, match=r"non-finite values \(NaN or inf\) in record\(s\) \[1\]"):
         model.predict(bad)
+
+
+@pytest.mark.parametrize("name", ["lda", "random_forest"])
+def test_constant_or_all_zero_records_are_refused_naming_them(saved, data, name):
+    model = saved[name][0]
+    n = model.record_length
+    records = data[0][:4].copy()
+    records[1, n:] = 0.0  # acc_y of record 1: a disconnected channel
+    records[3, n:] = 0.0
+    with pytest.raises(
+        InputError,
+        match=r"^records: channel 'acc_y' of record\(s\) \[1, 3\] is all zero: the vibration indicators are "
+        r"undefined on it; check the sensor",
+    ):
+        model.predict(records)
+    records = data[0][:4].copy()
+    records[2, :n] = 3.5  # acc_x of record 2: stuck at a constant value
+    with pytest.raises(
+        InputError, match=r"^records: channel 'acc_x' of record\(s\) \[2\] is constant \(σ = 0\)"
+    ):
+        model.predict(records)
+    with pytest.raises(InputError, match=r"channel 'acc_x' of record\(s\) \[0, 1\] is all zero"):
+        _PyfuncModel(model).predict(np.zeros((2, 2, n)))  # mlflow models predict
+
+
+def test_an_all_zero_recording_is_refused_on_the_command_line(saved, tmp_path, capsys):
+    n = saved["lda"][0].record_length
+    path = tmp_path / "zeros.csv"
+    pd.DataFrame({"acc_x": np.zeros(2 * n), "acc_y": np.zeros(2 * n)}).to_csv(path, index=False)
+    rc = run_command("predict", [str(path), "--model", str(saved["lda"][1]), "--fs-hz", str(FS)])
+    err = capsys.readouterr().err
+    assert rc == 1 and len(err.strip().splitlines()) == 1
+    assert "channel 'acc_x' of record(s) [0, 1] is all zero: the vibration indicators are undefined" in err
 
 
 class _Probe(ClassifierMixin, BaseEstimator):

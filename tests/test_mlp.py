@@ -166,3 +166,36 @@ def test_bad_parameters_raise_naming_them(circles, params, name):
     X_train, _, y_train, _ = circles
     with pytest.raises(ValueError, match=name):
         TorchMLPClassifier(**params).fit(X_train, y_train)
+
+
+@pytest.mark.parametrize(("sizes", "dropout"), [((16,), 0.0), ((8, 4, 3), 0.2), ((5, 7), 0.0)])
+def test_weight_shapes_are_those_of_the_built_network(sizes, dropout):
+    mlp = TorchMLPClassifier(hidden_layer_sizes=sizes, dropout=dropout)
+    built = {name: tuple(v.shape) for name, v in mlp._build(6, 3, sizes).state_dict().items()}
+    assert mlp._weight_shapes(6, 3, sizes) == built
+
+
+def test_stated_sizes_are_checked_before_the_network_is_built(circles, monkeypatch):
+    # a file stating hidden_layer_sizes (20000, 20000) with small weights once cost 17 s and 5 GB to build
+    # the network before its shapes were compared; now the shapes are compared first
+    X_train, _, y_train, _ = circles
+    mlp = TorchMLPClassifier(**{**SMALL, "max_epochs": 2}, random_state=0).fit(X_train, y_train)
+    state = dict(mlp.__getstate__(), hidden_layer_sizes=(20000, 20000))
+
+    def build(*args):
+        raise AssertionError("the network was built before the weights were checked")
+
+    monkeypatch.setattr(TorchMLPClassifier, "_build", build)
+    with pytest.raises(
+        ValueError,
+        match=r"do not fit the network of its parameters \(hidden_layer_sizes=\(20000, 20000\), 2 features, "
+        r"2 classes\): '0\.weight' is \(16, 2\), the network needs \(20000, 2\)$",
+    ):
+        TorchMLPClassifier.__new__(TorchMLPClassifier).__setstate__(state)
+    weights = state["module_weights_"]
+    missing = dict(state, hidden_layer_sizes=(16,), module_weights_={"0.weight": weights["0.weight"]})
+    with pytest.raises(ValueError, match=r"'0\.bias' is missing \(the network needs \(16,\)\)$"):
+        TorchMLPClassifier.__new__(TorchMLPClassifier).__setstate__(missing)
+    extra = dict(state, hidden_layer_sizes=(16,), module_weights_={**weights, "9.weight": np.zeros((2, 2))})
+    with pytest.raises(ValueError, match=r"'9\.weight' is not a weight of that network$"):
+        TorchMLPClassifier.__new__(TorchMLPClassifier).__setstate__(extra)

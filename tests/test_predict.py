@@ -10,6 +10,7 @@ the tenth (skipped where the recordings are absent).
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 
 import numpy as np
@@ -64,8 +65,11 @@ def recordings(tmp_path_factory):
     return out
 
 
-def _run(capsys, *argv):
-    rc = predict.main([str(a) for a in argv])
+def _run(capsys, *argv, fs_hz=FS):
+    """``python -m gearml.predict ARGV`` with ``--fs-hz fs_hz`` unless ARGV gives it or ``fs_hz`` is None
+    (the test recordings are CSV files without a time column: they state no rate)."""
+    given = "--fs-hz" in map(str, argv) or fs_hz is None
+    rc = predict.main([str(a) for a in argv] + ([] if given else ["--fs-hz", str(fs_hz)]))
     captured = capsys.readouterr()
     return rc, captured.out, captured.err
 
@@ -124,6 +128,12 @@ def test_channels_by_name_not_by_position(model_dir, recordings, tmp_path, capsy
     assert rc == 0 and "channels mapped by --channel-map (acc_x<-c1, acc_y<-1)" in out
     rc, _, err = _run(capsys, three, "--model", model_dir, "--channel-map", "acc_x=c1")
     assert rc == 1 and "missing ['acc_y']" in err
+    rc, _, err = _run(
+        capsys, three, "--model", model_dir, "--channel-map", "acc_x=c1,acc_y=0"
+    )  # c1: column 0
+    assert rc == 1 and "column(s) ['c1'] of" in err and "mapped to two model channels" in err
+    rc, _, err = _run(capsys, three, "--model", model_dir, "--channel-map", "acc_x=1,acc_x=0,acc_y=2")
+    assert rc == 1 and "--channel-map: 'acc_x' is given twice" in err
 
 
 def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys, tmp_path):
@@ -133,10 +143,20 @@ def test_wrong_sampling_rate_is_an_error(model_dir, recordings, capsys, tmp_path
     timed = pd.read_csv(recordings[2])  # a file that states its own rate, and no --fs-hz
     timed.insert(0, "time_s", np.arange(len(timed)) / (2 * FS))
     timed.to_csv(tmp_path / "timed.csv", index=False)
-    rc, out, err = _run(capsys, tmp_path / "timed.csv", "--model", model_dir)
+    rc, out, err = _run(capsys, tmp_path / "timed.csv", "--model", model_dir, fs_hz=None)
     assert rc == 1 and out == ""
     assert "the file says fs = 2048 Hz, and the model takes records at 1024 Hz" in err, err
     assert "was given" not in err
+    timed["time_s"] *= 2  # now at the model's rate: its own rate is enough
+    timed.to_csv(tmp_path / "timed.csv", index=False)
+    rc, out, err = _run(capsys, tmp_path / "timed.csv", "--model", model_dir, "--json", fs_hz=None)
+    assert rc == 0, err
+    # a file that states no rate is never taken to be at the model's: a decimated healthy recording
+    # used to be called damaged with probability 1
+    rc, out, err = _run(capsys, recordings[0], "--model", model_dir, fs_hz=None)
+    assert rc == 1 and out == ""
+    assert "level0.csv: the file states no sampling rate; give it with --fs-hz" in err
+    assert "the model takes records at 1024 Hz" in err
     clf = load_model(model_dir)
     with pytest.raises(ValueError, match="fs_hz"):
         clf.predict(np.zeros((1, 2 * clf.record_length)), fs_hz=5000.0)
@@ -305,6 +325,49 @@ def test_conditions_read_by_each_feature_step():
     )
 
 
+@pytest.fixture(scope="module")
+def enveloped_model(tmp_path_factory):
+    """The LDA model of ``model_dir`` with the training envelope of its records and loads."""
+    from sklearn.pipeline import Pipeline
+
+    from gearml.features import FeatureExtractor
+    from gearml.features.envelope import TrainingEnvelope
+    from gearml.learning import make_model
+
+    signals, meta = example_signals(fs_hz=FS, seed=1)
+    channels = tuple(signals)
+    X = np.concatenate([signals[c] for c in channels], axis=1)
+    y = meta["damage_level"].to_numpy()
+    fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
+    pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, y)
+    envelope = TrainingEnvelope.fit(X, FS, channels, conditions=meta)
+    names = ["healthy", "damage1", "damage2"]
+    model = AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], names, envelope=envelope)
+    return save_model(model, tmp_path_factory.mktemp("enveloped") / "model")
+
+
+def test_records_unlike_the_training_data_are_refused(enveloped_model, recordings, tmp_path, capsys):
+    """A recording in another unit (x 1000) got a confident damage label; now it is refused naming the
+    file, the record and the indicator, unless --allow-out-of-range, which marks it."""
+    rc, out, err = _run(capsys, recordings[0], "--model", enveloped_model, "--json")
+    assert rc == 0, err
+    assert all("in_training_range" not in i for i in _lines(out))  # inside: the usual output
+    scaled = pd.read_csv(recordings[0]) * 1000.0
+    scaled.to_csv(tmp_path / "in_mm.csv", index=False)
+    rc, out, err = _run(capsys, tmp_path / "in_mm.csv", "--model", enveloped_model, "--json")
+    assert rc == 1 and out == ""
+    assert "in_mm.csv record 0; " in err and "where the training data allow [" in err
+    assert re.search(r"acc_[xy]__(rms|std) = \d", err)  # the level indicators: 1000 x the training ones
+    assert "(wrong unit, offset, other machine or a broken sensor?)" in err and "--allow-out-of-range" in err
+    both = [recordings[0], tmp_path / "in_mm.csv"]
+    rc, out, err = _run(capsys, *both, "--model", enveloped_model, "--json", "--allow-out-of-range")
+    assert rc == 0, err
+    marks = {(i["file"].endswith("in_mm.csv"), i["in_training_range"]) for i in _lines(out)}
+    assert marks == {(False, True), (True, False)}
+    envelope = load_model(enveloped_model).envelope  # kept in the model folder (model.json)
+    assert envelope is not None and envelope.conditions["load_percent"] == (0.0, 100.0)
+
+
 def model_dir_of(condition_models):
     return condition_models["load_input"]
 
@@ -335,7 +398,9 @@ def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, mon
     )
     assert result.champion.metrics["leave_one_load_out_accuracy"] >= 0.98
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
-    rc, out, _ = _run(capsys, spectraquest_dir / held_out, "--model-name", "sq-holdout", "--json")
-    assert rc == 0
+    rc, out, err = _run(
+        capsys, spectraquest_dir / held_out, "--model-name", "sq-holdout", "--json", fs_hz=5120.0
+    )  # the rate the import assumed: the files state none
+    assert rc == 0, err
     labels = [i["label"] for i in _lines(out)]
     assert len(labels) >= 15 and np.mean(np.array(labels) == "broken") >= 0.8

@@ -27,7 +27,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "--fs-hz",
         type=float,
         default=None,
-        help="sampling rate of the recordings in Hz (default: the model's)",
+        help="sampling rate of the recordings in Hz (needed unless every file states its own: a time "
+        "column, WAV, .npz/.mat with fs_hz; never assumed to be the model's)",
     )
     parser.add_argument("--fs", type=float, dest="fs_hz", default=None, help=argparse.SUPPRESS)
     parser.add_argument(
@@ -65,6 +66,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="model_channel=column pairs (a column name or 0-based index), comma separated, e.g. "
         "input_accel=0,output_accel=1,tach=2",
+    )
+    parser.add_argument(
+        "--allow-out-of-range",
+        action="store_true",
+        help="assess records unlike the training data too (marked in_training_range false) instead of "
+        "refusing them",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object per record on stdout")
 
@@ -107,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
                 conditions=conditions_of(args),
                 baseline=args.baseline,
                 channel_map=channel_map,
+                allow_out_of_range=args.allow_out_of_range,
             )
         except MissingConditionError as exc:
             raise MissingConditionError(f"{exc}{_condition_hint(exc.columns)}", exc.columns) from exc

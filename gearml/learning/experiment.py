@@ -716,6 +716,7 @@ class ExperimentResult:
     sensitivity: Any = None
     feature_table: pd.DataFrame | None = None
     input_example: np.ndarray | None = None
+    envelope: Any = None
     seconds: float = 0.0
 
     @property
@@ -805,6 +806,7 @@ def run_experiment(
     """
     from tqdm.auto import tqdm
 
+    from gearml.features.envelope import TrainingEnvelope
     from gearml.features.sensitivity import sensitivity_analysis
     from gearml.features.transformer import feature_frame
 
@@ -853,6 +855,7 @@ def run_experiment(
         frame = feature_frame(dataset, channels, config.features.set, **extra)
         result.sensitivity = sensitivity_analysis(frame, level_column="damage_level")
     result.feature_table = frame
+    result.envelope = TrainingEnvelope.fit(X, float(dataset.fs_hz), record_channels, tachometer, metadata)
     job = _ModelJob(config, Path(dataset.path), float(dataset.fs_hz), record_channels, tachometer, splits)
     if n_processes <= 1:
         data = (X, metadata)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import numbers
+import reprlib
 
 import numpy as np
 import torch
@@ -26,6 +27,9 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "gelu": nn.GELU}
+_REPR = reprlib.Repr()  # reprs of stored values in messages: a few dozen characters
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxtuple, _REPR.maxdict = 1, 40, 40, 8, 4
+_short = _REPR.repr
 _WEIGHTS_KEY = "module_weights_"  # the persisted form of module_ (see __getstate__)
 
 
@@ -154,6 +158,15 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
             raise ValueError(f"n_threads must be None or an integer > 0, got {self.n_threads!r}")
         return sizes
 
+    def _weight_shapes(self, n_features, n_classes, sizes) -> dict[str, tuple[int, ...]]:
+        """The ``state_dict`` shapes of :meth:`_build`'s network, without building it."""
+        shapes, index, width = {}, 0, n_features
+        per_layer = 3 if self.dropout > 0 else 2  # Linear, activation[, Dropout]
+        for size in (*sizes, n_classes):
+            shapes[f"{index}.weight"], shapes[f"{index}.bias"] = (int(size), width), (int(size),)
+            index, width = index + per_layer, int(size)
+        return shapes
+
     def _build(self, n_features, n_classes, sizes):
         layers, width = [], n_features
         for size in sizes:
@@ -188,14 +201,27 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
         ``weights``; ``ValueError`` when they do not fit that architecture."""
         if not isinstance(weights, dict) or not all(isinstance(v, np.ndarray) for v in weights.values()):
             raise ValueError("TorchMLPClassifier state: module weights must be a dict of numpy arrays")
-        module = self._build(int(self.n_features_in_), len(self.classes_), self._check_params())
-        expected = {name: tuple(v.shape) for name, v in module.state_dict().items()}
+        sizes = self._check_params()
+        n_features, n_classes = int(self.n_features_in_), len(self.classes_)
+        # shapes first, from the parameters alone: the network is built only for weights that fit it
+        expected = self._weight_shapes(n_features, n_classes, sizes)
         given = {str(name): tuple(np.shape(v)) for name, v in weights.items()}
         if given != expected:
+            wrong = [n for n in expected if given.get(n) != expected[n]] + [
+                n for n in given if n not in expected
+            ]
+            name = wrong[0]
+            if name not in given:
+                detail = f"{_short(name)} is missing (the network needs {expected[name]})"
+            elif name not in expected:
+                detail = f"{_short(name)} is not a weight of that network"
+            else:
+                detail = f"{_short(name)} is {_short(given[name])}, the network needs {expected[name]}"
             raise ValueError(
-                f"TorchMLPClassifier state: weights {given} do not fit the network of its parameters "
-                f"{expected}"
+                "TorchMLPClassifier state: weights do not fit the network of its parameters "
+                f"(hidden_layer_sizes={_short(sizes)}, {n_features} features, {n_classes} classes): {detail}"
             )
+        module = self._build(n_features, n_classes, sizes)
         tensors = {name: torch.as_tensor(np.array(v, dtype=np.float64)) for name, v in weights.items()}
         module.load_state_dict(tensors, strict=True)
         return module.eval()

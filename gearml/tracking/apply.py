@@ -21,7 +21,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, SamplingRateError, UnreadConditionError
+from gearml.errors import (
+    InputError,
+    MissingSamplingRateError,
+    OutOfRangeError,
+    SamplingRateError,
+    UnreadConditionError,
+)
 
 #: Condition columns a user may give for the recordings (units in the names).
 CONDITION_FIELDS = ("speed_rpm", "load_nm", "load_percent", "load_class")
@@ -51,6 +57,11 @@ class Assessment:
                 "label": str(row["label"]),
                 "damage_level": int(row["damage_level"]),
                 "probabilities": {c: float(row[f"proba_{c}"]) for c in self.class_names},
+                **(
+                    {"in_training_range": bool(row["in_training_range"])}
+                    if "in_training_range" in row
+                    else {}
+                ),
             }
             for _, row in self.table.iterrows()
         ]
@@ -61,6 +72,8 @@ class Assessment:
         for file, part in self.table.groupby("file", sort=False):
             row = {"file": file, "records": len(part), "majority_label": str(part["label"].mode().iloc[0])}
             row.update({f"mean_p_{c}": float(part[f"proba_{c}"].mean()) for c in self.class_names})
+            if "in_training_range" in part:
+                row["records_out_of_range"] = int((~part["in_training_range"]).sum())
             rows.append(row)
         return pd.DataFrame(rows)
 
@@ -101,6 +114,8 @@ def parse_channel_map(text: str | None) -> dict[str, str | int] | None:
         if not sep or not name.strip() or not column.strip():
             raise InputError(f"--channel-map: {item!r} is not model_channel=column")
         column = column.strip()
+        if name.strip() in out:
+            raise InputError(f"--channel-map: {name.strip()!r} is given twice")
         out[name.strip()] = int(column) if column.isdigit() else column
     if not out:
         raise InputError("--channel-map is empty")
@@ -128,7 +143,15 @@ def map_channels(
                 f"--channel-map must name every model channel {list(expected)} once; "
                 f"unknown {unknown}, missing {missing}"
             )
-        columns = select_channels(source, dict(signals), [channel_map[c] for c in expected])
+        chosen = [channel_map[c] for c in expected]
+        as_names = [names[c] if isinstance(c, int) and 0 <= c < len(names) else c for c in chosen]
+        repeated = sorted({str(c) for c in as_names if as_names.count(c) > 1})
+        if repeated:
+            raise InputError(
+                f"--channel-map: column(s) {repeated} of {source} are mapped to two model channels; "
+                "each model channel needs its own column"
+            )
+        columns = select_channels(source, dict(signals), chosen)
         out = dict(zip(expected, columns.values(), strict=True))
         pairs = ", ".join(f"{c}<-{channel_map[c]}" for c in expected)
         return out, f"channels mapped by --channel-map ({pairs})"
@@ -184,20 +207,25 @@ def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, cond
     of one recording for ``model`` (an :class:`gearml.tracking.export.AssessmentModel`)."""
     from gearml.datasets import read_recording, segment_channels
 
-    fs = model.fs_hz if fs_hz is None else float(fs_hz)
-    model.check_fs(fs)  # before reading: a wrong rate is an error, not a prediction
+    model.check_fs(fs_hz)  # before reading: a wrong rate is an error, not a prediction
     try:
-        recording = read_recording(path, fs_hz=fs)
-    except SamplingRateError as exc:
-        if fs_hz is not None:
-            raise
-        raise SamplingRateError(  # no rate was given: the one compared with the file's is the model's
-            f"{path}: the file says fs = {exc.file_hz:g} Hz, and the model takes records at "
-            f"{model.fs_hz:g} Hz; resample the recording to that rate or use a model trained at the "
-            "file's rate",
-            exc.file_hz,
-            exc.asked_hz,
+        recording = read_recording(path, fs_hz=fs_hz)
+    except MissingSamplingRateError as exc:  # never assumed to be the model's: a wrong guess still predicts
+        raise MissingSamplingRateError(
+            f"{path}: the file states no sampling rate; give it with --fs-hz (fs_hz=...): the model takes "
+            f"records at {model.fs_hz:g} Hz"
         ) from exc
+    if fs_hz is None:  # the file's own rate
+        try:
+            model.check_fs(recording.fs_hz)
+        except InputError as exc:
+            raise SamplingRateError(
+                f"{path}: the file says fs = {recording.fs_hz:g} Hz, and the model takes records at "
+                f"{model.fs_hz:g} Hz; resample the recording to that rate or use a model trained at the "
+                "file's rate",
+                recording.fs_hz,
+                model.fs_hz,
+            ) from exc
     chosen, note = map_channels(recording.signals, model.channel_names, str(path), channel_map)
     cut, starts = segment_channels(chosen, model.record_length, overlap=overlap, name=str(path))
     records = np.concatenate([cut[c] for c in model.channel_names], axis=1)
@@ -214,12 +242,15 @@ def assess_recordings(
     conditions: Mapping[str, object] | None = None,
     baseline: Sequence[str | os.PathLike] | None = None,
     channel_map: Mapping[str, str | int] | None = None,
+    allow_out_of_range: bool = False,
 ) -> Assessment:
     """Classify every record of every recording in ``paths`` (files, folders, globs) with ``model``.
 
     ``conditions``: the operating condition of the recordings (:data:`CONDITION_FIELDS`), the same for
     all; ``baseline``: healthy recordings of the same machine (baseline-mode models need them), read
-    with the same channels and conditions. See the module docstring.
+    with the same channels and conditions; ``allow_out_of_range``: assess records outside the model's
+    training envelope too (marked ``in_training_range`` False) instead of refusing them. See the module
+    docstring.
     """
     from gearml.features.conditioned import ReferenceRecords
 
@@ -254,9 +285,24 @@ def assess_recordings(
         notes[str(path)] = note
     records = np.concatenate(blocks)
     table = pd.concat(tables, ignore_index=True)
-    predicted = model.predict(
-        records, conditions=table.drop(columns="file"), reference=reference, fs_hz=fs_hz
-    )
+    first = np.repeat(np.cumsum([0] + [len(b) for b in blocks[:-1]]), [len(b) for b in blocks])
+    try:
+        predicted = model.predict(
+            records,
+            conditions=table.drop(columns="file"),
+            reference=reference,
+            fs_hz=fs_hz,
+            allow_out_of_range=allow_out_of_range,
+        )
+    except OutOfRangeError as exc:  # name the files and records, not the rows of the concatenation
+        where = [f"{table['file'][r]} record {r - first[r]}" for r in exc.records[:3]]
+        raise OutOfRangeError(
+            f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; the model "
+            "was not trained on anything like it (wrong unit, offset, other machine or a broken sensor?); "
+            "check the recording, or assess it anyway with --allow-out-of-range",
+            exc.records,
+            exc.reason,
+        ) from exc
     out = pd.concat(
         [
             pd.DataFrame(

@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import json
 import os
+import reprlib
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +34,7 @@ from urllib.parse import unquote, urlparse
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, MissingConditionError
+from gearml.errors import InputError, MissingConditionError, OutOfRangeError
 
 LOADER_MODULE = "gearml.tracking.export"
 METADATA_KEY = "gearml"
@@ -42,6 +44,21 @@ ATTRIBUTES_FILE = "model.json"
 FORMAT_VERSION = 1
 BASELINE_MODES = ("none", "change")
 FS_REL_TOL = 1e-6
+
+#: Size limits of a model folder's files, checked before they are parsed (bytes). The largest model
+#: exported so far (an ensemble of tuned random forests, 2046 zip members) has an MLmodel of 2.1 kB, a
+#: model.json of 0.5 kB and a pipeline.skops of 23 MB (22.8 MB unpacked, schema.json 16.3 MB): the limits
+#: leave 500x, 2000x, 11x and 4x of room.
+MAX_MLMODEL_BYTES = 1 << 20  # 1 MiB
+MAX_ATTRIBUTES_BYTES = 1 << 20  # 1 MiB
+MAX_PIPELINE_BYTES = 256 << 20  # 256 MiB: pipeline.skops on disk and the sum of its unpacked members
+MAX_SCHEMA_BYTES = 64 << 20  # 64 MiB: its schema.json (parsed as JSON twice: types check, then load)
+#: 4 MiB: its zip directory (zipfile builds an object per member: 300,000 empty members, 15 MB of
+#: directory, cost 3.8 s and 160 MB to open; the largest model's directory is 133 kB for 2046 members)
+MAX_ZIP_DIRECTORY_BYTES = 4 << 20
+
+#: The model sources load_model takes besides a folder (anything else is refused before MLflow sees it).
+MODEL_URI_SCHEMES = ("file", "runs", "models")
 
 #: Types a gearml pipeline file may hold beyond skops' defaults (builtins, numpy arrays and dtypes).
 #: Every entry is used by some model of ``gearml.learning.make_model`` / ``make_tuned_model`` / the
@@ -106,7 +123,9 @@ class AssessmentModel:
     ``condition_inputs``: metadata columns the model needs per record at prediction (``("speed_rpm",)``;
     may be empty). ``baseline``: ``"none"`` or ``"change"`` (healthy reference records of the machine
     must be supplied). ``tachometer_channel``: the channel (one of ``channel_names``) carrying the
-    tachometer pulses, or None.
+    tachometer pulses, or None. ``envelope``: the training data's
+    :class:`~gearml.features.envelope.TrainingEnvelope`; records outside it are refused (None: a model
+    saved without one, nothing checked).
     """
 
     pipeline: Any
@@ -118,6 +137,7 @@ class AssessmentModel:
     condition_inputs: tuple[str, ...] = ()
     baseline: str = "none"
     tachometer_channel: str | None = None
+    envelope: Any = None
 
     def __post_init__(self):
         try:
@@ -145,6 +165,18 @@ class AssessmentModel:
                 f"tachometer_channel {self.tachometer_channel!r} is not one of the channels "
                 f"{list(self.channel_names)}"
             )
+        if self.envelope is not None:
+            from gearml.features.envelope import TrainingEnvelope
+
+            if not isinstance(self.envelope, TrainingEnvelope):
+                raise InputError(f"envelope must be a TrainingEnvelope, got {type(self.envelope).__name__}")
+            if self.envelope.channel_names != self.channel_names or not np.isclose(
+                self.envelope.fs_hz, self.fs_hz, rtol=FS_REL_TOL, atol=0.0
+            ):
+                raise InputError(
+                    f"envelope of channels {list(self.envelope.channel_names)} at {self.envelope.fs_hz:g} Hz "
+                    f"does not describe the model's records ({list(self.channel_names)} at {self.fs_hz:g} Hz)"
+                )
         self._check_pipeline()
 
     def _check_pipeline(self) -> None:
@@ -247,6 +279,28 @@ class AssessmentModel:
             raise InputError(f"records: non-finite values (NaN or inf) in record(s) {bad[:10].tolist()}")
         return x
 
+    def _check_not_constant(self, x: np.ndarray) -> None:
+        """:class:`InputError` naming the records whose vibration channel is constant or all zero (the
+        features' own test, :func:`gearml.features.indicators.degenerate_records`): their indicators are
+        undefined (NaN), so no prediction is made on them. The tachometer channel has its own checks."""
+        from gearml.features.indicators import degenerate_records
+
+        records = x.reshape(len(x), self.n_channels, self.record_length)
+        for i, channel in enumerate(self.channel_names):
+            if channel == self.tachometer_channel:
+                continue
+            signal = records[:, i, :]
+            constant, zero = degenerate_records(signal.std(axis=1), np.abs(signal).max(axis=1))
+            if constant.any():
+                bad = np.flatnonzero(constant)
+                what = "all zero" if zero[bad].all() else "constant (σ = 0)"
+                more = f" and {len(bad) - 10} more" if len(bad) > 10 else ""
+                raise InputError(
+                    f"records: channel {channel!r} of record(s) {bad[:10].tolist()}{more} is {what}: the "
+                    "vibration indicators are undefined on it; check the sensor and the recording (a "
+                    "disconnected or saturated channel, a wrong column)"
+                )
+
     def _routed(self, n_records: int, conditions, reference) -> dict[str, Any]:
         """The metadata handed to the pipeline; :class:`InputError` naming what the model needs and lacks."""
         if self.condition_inputs:
@@ -286,7 +340,13 @@ class AssessmentModel:
         return {k: v for k, v in given.items() if k in consumed}
 
     def predict(
-        self, records, *, conditions=None, reference=None, fs_hz: float | None = None
+        self,
+        records,
+        *,
+        conditions=None,
+        reference=None,
+        fs_hz: float | None = None,
+        allow_out_of_range: bool = False,
     ) -> pd.DataFrame:
         """Label (str), damage level (int) and class probabilities (``proba_<label>``) per record.
 
@@ -294,11 +354,31 @@ class AssessmentModel:
         ``load_class``, ``recording_id``), required when the model has ``condition_inputs``;
         ``reference``: healthy reference records of the machine, passed through as given, required for
         ``baseline="change"``. Both reach the pipeline by metadata routing (inputs no step requests are
-        not passed). ``fs_hz``: the records' rate, checked against the training rate.
+        not passed). ``fs_hz``: the records' rate, checked against the training rate. Records outside
+        the training ``envelope`` raise :class:`~gearml.errors.OutOfRangeError`; with
+        ``allow_out_of_range`` they are assessed and the column ``in_training_range`` says which.
         """
         import sklearn
 
         x = self.check_input(records, fs_hz)
+        self._check_not_constant(x)
+        outside = None
+        if self.envelope is not None:
+            outside = self.envelope.outside(x, conditions if isinstance(conditions, pd.DataFrame) else None)
+            if len(outside) and not allow_out_of_range:
+                first = outside.iloc[0]
+                reason = (
+                    f"{first['what']} = {first['value']:.4g} where the training data allow "
+                    f"[{first['lowest']:.4g}, {first['highest']:.4g}]"
+                )
+                records_out = outside["record"].astype(int).tolist()
+                raise OutOfRangeError(
+                    f"records {records_out[:10]}{' ...' if len(records_out) > 10 else ''} lie outside the "
+                    f"training envelope (record {records_out[0]}: {reason}); pass allow_out_of_range=True to "
+                    "assess them anyway",
+                    records_out,
+                    reason,
+                )
         routed = self._routed(len(x), conditions, reference)
         with sklearn.config_context(enable_metadata_routing=True):
             raw = np.asarray(self.pipeline.predict_proba(x, **routed), dtype=float)
@@ -316,6 +396,8 @@ class AssessmentModel:
         out = pd.DataFrame({"label": [names[int(v)] for v in pred], "damage_level": pred})
         for j, name in enumerate(self.class_names):
             out[proba_column(name)] = proba[:, j]
+        if allow_out_of_range and outside is not None:
+            out["in_training_range"] = ~np.isin(np.arange(len(x)), outside["record"].to_numpy())
         return out
 
 
@@ -478,6 +560,7 @@ def _write_data(model: AssessmentModel, folder: Path) -> Path:
             "add them to gearml.tracking.export.TRUSTED_TYPES only if loading them cannot run code"
         )
     attributes = {"format": FORMAT_VERSION, "pipeline": PIPELINE_FILE, **model.info()}
+    attributes["envelope"] = None if model.envelope is None else model.envelope.to_dict()
     (folder / ATTRIBUTES_FILE).write_text(json.dumps(attributes, indent=2) + "\n", encoding="utf-8")
     return folder
 
@@ -558,9 +641,11 @@ def log_model(model: AssessmentModel, name: str = "model", input_example=None):
 
 def check_model_folder(folder: str | os.PathLike) -> Path:
     """The data folder of the gearml model folder ``folder``, checked without reading anything executable:
-    an ``MLmodel`` file (YAML, read with ``yaml.safe_load``) whose python_function flavour loads with
-    ``gearml.tracking.export``, ships no code and whose data folder (inside ``folder``) holds the pipeline
-    and attribute files. Otherwise :class:`InputError` "not a gearml model folder (...)"."""
+    an ``MLmodel`` file (YAML of at most :data:`MAX_MLMODEL_BYTES`, read with ``yaml.safe_load``) whose
+    python_function flavour loads with ``gearml.tracking.export``, ships no code and whose data folder
+    holds the pipeline and attribute files. MLmodel and the data folder must lie inside ``folder``, the
+    data files inside the data folder (a symbolic link pointing out is refused). Otherwise
+    :class:`InputError` "not a gearml model folder (...)"."""
     import yaml
 
     folder = Path(folder)
@@ -568,34 +653,96 @@ def check_model_folder(folder: str | os.PathLike) -> Path:
     def refuse(reason: str):
         raise InputError(f"{folder}: not a gearml model folder ({reason})")
 
+    root = _resolved(folder)
+    if root is None:
+        refuse("its path cannot be resolved (a symbolic link loop?)")
     mlmodel = folder / "MLmodel"
     if not mlmodel.is_file():
         refuse("no MLmodel file")
+    outside = _outside(mlmodel, root)
+    if outside:
+        refuse(f"MLmodel {outside} the model folder")
+    text = _read_capped(mlmodel, MAX_MLMODEL_BYTES)
+    if text is None:
+        refuse(f"MLmodel is larger than {MAX_MLMODEL_BYTES >> 20} MiB (MAX_MLMODEL_BYTES)")
     try:
-        meta = yaml.safe_load(mlmodel.read_text(encoding="utf-8"))
+        meta = yaml.safe_load(text.decode("utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        refuse(f"MLmodel is not YAML: {str(exc).splitlines()[0]}")
+        refuse(f"MLmodel is not YAML: {_first_line(exc)}")
     flavors = meta.get("flavors") if isinstance(meta, dict) else None
     conf = flavors.get("python_function") if isinstance(flavors, dict) else None
     if not isinstance(conf, dict):
         refuse("MLmodel has no python_function flavour")
     loader = conf.get("loader_module")
+    if not isinstance(loader, str):  # never format a YAML structure: aliases can make it huge
+        refuse(
+            f"its python_function flavour's loader_module is a {type(loader).__name__}, not {LOADER_MODULE}"
+        )
     if loader != LOADER_MODULE:
-        pickled = f", a pickled python_model {conf['python_model']!r}" if "python_model" in conf else ""
-        refuse(f"its python_function flavour loads with {loader!r}{pickled}, not {LOADER_MODULE}")
+        pickled = f", a pickled python_model {_short(conf['python_model'])}" if "python_model" in conf else ""
+        refuse(f"its python_function flavour loads with {_short(loader)}{pickled}, not {LOADER_MODULE}")
     if conf.get("code"):
-        refuse(f"its python_function flavour ships code ({conf['code']!r}) that MLflow would import")
+        refuse(f"its python_function flavour ships code ({_short(conf['code'])}) that MLflow would import")
     data = conf.get("data")
     if not isinstance(data, str) or not data:
         refuse("its python_function flavour names no data folder")
-    root = folder.resolve()
-    data_dir = (folder / data).resolve()
-    if root not in data_dir.parents:
-        refuse(f"its data folder {data!r} is outside the model folder")
+    data_dir = _resolved(folder / data)
+    if data_dir is None or root not in data_dir.parents:
+        where = "it cannot be resolved" if data_dir is None else f"it resolves to {_clip(str(data_dir))}"
+        refuse(f"its data folder {_short(data)} is outside the model folder ({where})")
     for name in (PIPELINE_FILE, ATTRIBUTES_FILE):
         if not (data_dir / name).is_file():
-            refuse(f"no {data}/{name}")
+            refuse(f"no {_clip(data)}/{name}")
+        outside = _outside(data_dir / name, data_dir)
+        if outside:
+            refuse(f"{_clip(data)}/{name} {outside} its data folder")
     return data_dir
+
+
+# reprs of file content in messages: a few dozen characters, whatever the content
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 1, 60, 60
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
+
+
+def _short(value) -> str:
+    return _REPR.repr(value)
+
+
+def _clip(text: str, limit: int = 120) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _first_line(exc: BaseException, limit: int = 300) -> str:
+    """The first line of an exception's message, at most ``limit`` characters (it may quote a file)."""
+    lines = str(exc).strip().splitlines()
+    return _clip(lines[0] if lines else type(exc).__name__, limit)
+
+
+def _resolved(path: Path) -> Path | None:
+    """``path`` with its symbolic links resolved; None if it cannot be (a link loop, a bad name)."""
+    try:
+        return path.resolve()
+    except (OSError, RuntimeError, ValueError):
+        return None
+
+
+def _outside(path: Path, root: Path) -> str | None:
+    """Why ``path`` is not a file inside the resolved folder ``root`` (completed by "... the <root>
+    folder"), None if it is one."""
+    target = _resolved(path)
+    if target is None:
+        return "is a symbolic link that cannot be resolved, not a file in"
+    if root not in target.parents:
+        return f"is a symbolic link to {target}, outside"
+    return None
+
+
+def _read_capped(path: Path, limit: int) -> bytes | None:
+    """The bytes of ``path``, or None if it holds more than ``limit`` (never reads further)."""
+    with path.open("rb") as f:
+        content = f.read(limit + 1)
+    return None if len(content) > limit else content
 
 
 def _read_attributes(path: Path, source: str) -> dict[str, Any]:
@@ -609,19 +756,73 @@ def _read_attributes(path: Path, source: str) -> dict[str, Any]:
         "baseline",
         "tachometer_channel",
     )
+    content = _read_capped(path, MAX_ATTRIBUTES_BYTES)
+    if content is None:
+        raise InputError(
+            f"{source}: {ATTRIBUTES_FILE} is larger than {MAX_ATTRIBUTES_BYTES >> 20} MiB "
+            "(MAX_ATTRIBUTES_BYTES); not a gearml model file"
+        )
     try:
-        attributes = json.loads(path.read_text(encoding="utf-8"))
+        attributes = json.loads(content.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{source}: {ATTRIBUTES_FILE} is not JSON ({exc})") from exc
+        raise InputError(f"{source}: {ATTRIBUTES_FILE} is not JSON ({_first_line(exc)})") from exc
     if not isinstance(attributes, dict) or attributes.get("format") != FORMAT_VERSION:
         found = attributes.get("format") if isinstance(attributes, dict) else None
         raise InputError(
-            f"{source}: {ATTRIBUTES_FILE} is not gearml model format {FORMAT_VERSION} ({found!r})"
+            f"{source}: {ATTRIBUTES_FILE} is not gearml model format {FORMAT_VERSION} ({_short(found)})"
         )
     missing = [f for f in fields if f not in attributes]
     if missing:
         raise InputError(f"{source}: {ATTRIBUTES_FILE} lacks {missing}")
-    return {f: attributes[f] for f in fields}
+    envelope = attributes.get("envelope")  # None in a folder saved without one
+    if envelope is not None:
+        from gearml.features.envelope import TrainingEnvelope
+
+        if not isinstance(envelope, dict):
+            raise InputError(f"{source}: {ATTRIBUTES_FILE} envelope is not a table")
+        try:
+            envelope = TrainingEnvelope.from_dict(envelope)
+        except InputError as exc:
+            raise InputError(f"{source}: {ATTRIBUTES_FILE} {exc}") from exc
+    return {**{f: attributes[f] for f in fields}, "envelope": envelope}
+
+
+def _check_pipeline_file(path: Path, source: str) -> None:
+    """:class:`InputError` unless ``path`` is a zip file of at most :data:`MAX_PIPELINE_BYTES` (on disk
+    and unpacked) with a directory of at most :data:`MAX_ZIP_DIRECTORY_BYTES` and a ``schema.json`` of at
+    most :data:`MAX_SCHEMA_BYTES`, read from the zip's directory before skops unpacks anything (Python's
+    zipfile never returns more than a member's stated size)."""
+
+    def too_large(what: str, size: int, limit: int, name: str):
+        raise InputError(
+            f"{source}: {PIPELINE_FILE} {what} {size / 2**20:.1f} MiB, more than a gearml model may have "
+            f"({limit >> 20} MiB, gearml.tracking.export.{name}); refusing to read it"
+        )
+
+    size = path.stat().st_size
+    if size > MAX_PIPELINE_BYTES:
+        too_large("is", size, MAX_PIPELINE_BYTES, "MAX_PIPELINE_BYTES")
+    end_record = getattr(zipfile, "_EndRecData", None)  # zipfile's own (private) end-record reader
+    end = None
+    if end_record is not None:  # another Python without it: the on-disk limit above still holds
+        with path.open("rb") as f:
+            end = end_record(f)  # None: not a zip file (ZipFile says so below)
+    directory = 0 if end is None else end[zipfile._ECD_SIZE]
+    if directory > MAX_ZIP_DIRECTORY_BYTES:
+        too_large("has a zip directory of", directory, MAX_ZIP_DIRECTORY_BYTES, "MAX_ZIP_DIRECTORY_BYTES")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.infolist()
+            schema = archive.getinfo("schema.json")
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+        raise InputError(
+            f"{source}: {PIPELINE_FILE} is not a readable skops file ({_first_line(exc)})"
+        ) from exc
+    unpacked = sum(m.file_size for m in members)
+    if unpacked > MAX_PIPELINE_BYTES:
+        too_large("unpacks to", unpacked, MAX_PIPELINE_BYTES, "MAX_PIPELINE_BYTES")
+    if schema.file_size > MAX_SCHEMA_BYTES:
+        too_large("has a schema.json of", schema.file_size, MAX_SCHEMA_BYTES, "MAX_SCHEMA_BYTES")
 
 
 def _skops_io():
@@ -647,12 +848,23 @@ def _load_data(data_dir: Path, source: str) -> AssessmentModel:
     """The model in a checked data folder: attributes from JSON, the pipeline from skops with
     :data:`TRUSTED_TYPES` (a file holding any other type is refused before anything is constructed)."""
     skops_io = _skops_io()
+    root = _resolved(data_dir)
+    for name in (ATTRIBUTES_FILE, PIPELINE_FILE):  # again here: MLflow's entry point comes without a check
+        path = data_dir / name
+        if not path.is_file():
+            raise InputError(f"{source}: no {name} in the model's data folder {data_dir}")
+        outside = None if root is None else _outside(path, root)
+        if root is None or outside:
+            raise InputError(f"{source}: {name} {outside or 'cannot be resolved in'} its data folder")
     attributes = _read_attributes(data_dir / ATTRIBUTES_FILE, source)
     pipeline_file = data_dir / PIPELINE_FILE
+    _check_pipeline_file(pipeline_file, source)
     try:  # reads the file's schema only; constructs nothing
         untrusted = sorted(set(skops_io.get_untrusted_types(file=pipeline_file)) - set(TRUSTED_TYPES))
     except Exception as exc:  # a damaged or crafted file: whatever it raises is a refusal
-        raise InputError(f"{source}: {PIPELINE_FILE} is not a readable skops file ({exc})") from exc
+        raise InputError(
+            f"{source}: {PIPELINE_FILE} is not a readable skops file ({_first_line(exc)})"
+        ) from exc
     if untrusted:
         raise InputError(
             f"{source}: {PIPELINE_FILE} holds types gearml does not trust ({', '.join(untrusted)}); refusing "
@@ -661,7 +873,9 @@ def _load_data(data_dir: Path, source: str) -> AssessmentModel:
     try:
         pipeline = skops_io.load(pipeline_file, trusted=list(TRUSTED_TYPES))
     except Exception as exc:
-        raise InputError(f"{source}: cannot load {PIPELINE_FILE} ({type(exc).__name__}: {exc})") from exc
+        raise InputError(
+            f"{source}: cannot load {PIPELINE_FILE} ({type(exc).__name__}: {_first_line(exc)})"
+        ) from exc
     try:
         return AssessmentModel(pipeline=pipeline, **attributes)
     except (TypeError, ValueError) as exc:
@@ -669,8 +883,9 @@ def _load_data(data_dir: Path, source: str) -> AssessmentModel:
 
 
 def load_model(uri_or_folder: str | os.PathLike, *, tracking_uri: str | None = None) -> AssessmentModel:
-    """Load an exported model from a folder or an MLflow URI (``models:/name@alias``, ``runs:/<id>/model``,
-    ``models:/m-...``).
+    """Load an exported model from a folder, a ``file:`` URI of a local folder or an MLflow URI
+    (``models:/name@alias``, ``models:/name/<version>``, ``models:/m-...``, ``runs:/<id>/model``); any other
+    scheme (``http:``, ``s3:``, ...) is refused before MLflow sees it, as is a ``..`` in a URI's path.
 
     URIs are downloaded to a temporary folder (artifact download: no code runs); ``models:`` and ``runs:``
     URIs need an existing tracking store (``tracking_uri``, else ``$MLFLOW_TRACKING_URI``, else the
@@ -682,15 +897,36 @@ def load_model(uri_or_folder: str | os.PathLike, *, tracking_uri: str | None = N
     if path.is_dir():
         return _load_data(check_model_folder(path), source)
     parsed = urlparse(source)
-    if parsed.scheme == "file":
+    scheme = parsed.scheme
+    if len(scheme) == 1:  # a drive letter: a local path
+        scheme = ""
+    if scheme and scheme not in MODEL_URI_SCHEMES:
+        raise InputError(
+            f"model {source}: not a model folder, and gearml does not load models from {scheme}: URIs; "
+            f"pass {_ACCEPTED}"
+        )
+    if scheme == "file":
+        if parsed.netloc not in ("", "localhost"):
+            raise InputError(
+                f"model {source}: a file: URI on another host ({parsed.netloc}); pass a local folder "
+                "(file:/path or file:///path)"
+            )
         path = Path(unquote(parsed.path))
         if path.is_dir():
             return _load_data(check_model_folder(path), source)
-    if parsed.scheme in ("", "file") or len(parsed.scheme) == 1:  # a local path (or a drive letter)
+    if scheme in ("", "file"):
         if path.exists():
             raise InputError(f"model {source}: a file, not a model folder (pass the folder holding MLmodel)")
         raise FileNotFoundError(f"model {source}: no such model folder")
-    return _download_and_load(source, parsed.scheme, tracking_uri)
+    if ".." in (unquote(segment) for segment in parsed.path.split("/")):
+        raise InputError(f"model {source}: '..' in the URI's path; name the model itself ({_ACCEPTED})")
+    return _download_and_load(source, scheme, tracking_uri)
+
+
+_ACCEPTED = (
+    "a model folder, file:<folder>, runs:/<run id>/<model name>, models:/<name>@<alias>, "
+    "models:/<name>/<version> or models:/<model id>"
+)
 
 
 def _registered_in_place(source: str, tracking_uri: str | None) -> Path | None:

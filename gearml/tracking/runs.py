@@ -374,6 +374,7 @@ def exported_model(result, model):
         condition_inputs=tuple(model.features.condition_inputs),
         baseline=model.features.baseline,
         tachometer_channel=result.tachometer_channel,
+        envelope=result.envelope,
     )
 
 

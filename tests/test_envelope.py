@@ -1,0 +1,85 @@
+"""The training envelope (gearml.features.envelope): analytic ranges of sinusoid records, the factor on
+the ratio and the linear scale, conditions, undefined indicators and the JSON round trip; on the real
+recordings, that a held-out load lies inside and a unit mix-up outside."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gearml.errors import InputError
+from gearml.features.envelope import ENVELOPE_FACTOR, TrainingEnvelope
+
+FS = 1024.0
+N = 1024
+
+
+def sines(amplitudes, cycles=37):
+    """One record per amplitude: A·sin(2π·37·t) over exactly 37 cycles (RMS A/√2, crest √2)."""
+    t = np.arange(N) / FS
+    return np.stack([a * np.sin(2 * np.pi * cycles * t) for a in amplitudes])
+
+
+def test_ranges_and_allowed_bounds_are_analytic():
+    env = TrainingEnvelope.fit(
+        sines([1.0, 2.0]), FS, ["acc"], conditions=pd.DataFrame({"load_nm": [0.0, 100.0]})
+    )
+    bounds = env.allowed()
+    assert bounds.loc["acc__rms", "low"] == pytest.approx(1 / math.sqrt(2), rel=1e-9)
+    assert bounds.loc["acc__rms", "high"] == pytest.approx(2 / math.sqrt(2), rel=1e-9)
+    assert bounds.loc["acc__rms", "highest"] == pytest.approx(ENVELOPE_FACTOR * 2 / math.sqrt(2), rel=1e-9)
+    assert bounds.loc["acc__crest", "low"] == pytest.approx(math.sqrt(2), rel=1e-6)  # scale-free
+    assert bounds.loc["acc__mean_frequency", "low"] == pytest.approx(37.0, rel=1e-6)  # the line at 37 Hz
+    assert env.ratio[env.feature_names.index("acc__rms")]
+    # skewness takes either sign: linear scale, the spread at least 1 (a sine's is 0 up to round-off)
+    assert not env.ratio[env.feature_names.index("acc__skewness")]
+    assert bounds.loc["acc__skewness", "highest"] == pytest.approx(ENVELOPE_FACTOR - 1.0, abs=1e-9)
+    assert env.conditions == {"load_nm": (0.0, 100.0)}
+
+
+def test_records_and_conditions_outside_are_named():
+    env = TrainingEnvelope.fit(
+        sines([1.0, 2.0]), FS, ["acc"], conditions=pd.DataFrame({"load_nm": [0.0, 100.0]})
+    )
+    inside = sines([0.3, 7.9])  # RMS 0.21 and 5.59: within 4x of [0.71, 1.41]
+    assert env.outside(inside).empty
+    out = env.outside(sines([0.2, 8.1, 1.5]))  # RMS 0.14 and 5.73: beyond 4x
+    assert out["record"].tolist() == [0, 1] and set(out["what"]) <= {"acc__rms", "acc__std"}  # equal here
+    assert out["value"].iloc[1] == pytest.approx(8.1 / math.sqrt(2), rel=1e-9)
+    # the 37 Hz line moved to 300 Hz: only the spectral centre (and the RMS frequency) leave the range
+    assert env.outside(sines([1.0], cycles=300))["what"].tolist() == ["acc__mean_frequency"]
+    loads = pd.DataFrame({"load_nm": [350.0, 1e9, np.nan]})  # at most 4 x 100 N·m; unknown is not checked
+    out = env.outside(sines([1.0, 1.0, 1.0]), loads)
+    assert (
+        out["record"].tolist() == [1] and out["what"].tolist() == ["load_nm"] and out["highest"][0] == 400.0
+    )
+    constant = np.ones((1, N))  # undefined indicators (a constant channel): outside
+    assert env.outside(constant)["record"].tolist() == [0]
+
+
+def test_round_trip_and_refused_files():
+    env = TrainingEnvelope.fit(sines([1.0, 2.0]), FS, ["acc"])
+    assert TrainingEnvelope.from_dict(env.to_dict()) == env
+    data = env.to_dict()
+    with pytest.raises(InputError, match="not a training envelope"):
+        TrainingEnvelope.from_dict({**data, "ratio": ["yes"] * len(data["ratio"])})
+    with pytest.raises(InputError, match="finite"):
+        TrainingEnvelope.from_dict({**data, "high": [float("inf")] * len(data["high"])})
+    with pytest.raises(InputError, match="one non-zero length"):
+        TrainingEnvelope.from_dict({**data, "low": data["low"][:-1]})
+
+
+def test_a_held_out_load_of_real_recordings_lies_inside_and_a_unit_mix_up_outside(spectraquest_dir, tmp_path):
+    """SpectraQuest: fitted without the 40 % load, every record at 40 % lies inside; the same records in
+    another unit (x 9.81, g -> m/s²) lie outside."""
+    from gearml.datasets import import_spectraquest
+
+    dataset = import_spectraquest(spectraquest_dir, "sq", datasets_dir=tmp_path)
+    X, meta = dataset.records(), dataset.metadata.reset_index(drop=True)
+    held = (meta["load_percent"] == 40.0).to_numpy()
+    env = TrainingEnvelope.fit(X[~held], dataset.fs_hz, dataset.channels, conditions=meta[~held])
+    assert env.outside(X[held], meta[held].reset_index(drop=True)).empty
+    assert len(env.outside(X[held] * 9.81)) == held.sum()
