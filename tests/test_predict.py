@@ -26,11 +26,13 @@ from gearml.tracking.store import LegacyFileStoreError, ensure_store
 FS = 1024.0
 
 
-@pytest.fixture(scope="module")
-def model_dir(tmp_path_factory):
+def _lda_model(with_envelope: bool = False) -> tuple[AssessmentModel, np.ndarray]:
+    """A FeatureExtractor + LDA pipeline on the example dataset, and its training records; with the
+    training envelope of those records and their loads if asked."""
     from sklearn.pipeline import Pipeline
 
     from gearml.features import FeatureExtractor
+    from gearml.features.envelope import TrainingEnvelope
     from gearml.learning import make_model
 
     signals, meta = example_signals(fs_hz=FS, seed=1)
@@ -40,9 +42,16 @@ def model_dir(tmp_path_factory):
     fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
     pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, y)
     names = meta.drop_duplicates("damage_level").sort_values("damage_level")["label"].tolist()
-    wrapper = AssessmentModel(pipe, FS, channels, signals[channels[0]].shape[1], [0, 1, 2], names)
+    envelope = TrainingEnvelope.fit(X, FS, channels, conditions=meta) if with_envelope else None
+    model = AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], names, envelope=envelope)
+    return model, X
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    model, X = _lda_model()
     path = tmp_path_factory.mktemp("model") / "model"
-    save_model(wrapper, path, input_example=X[:1])
+    save_model(model, path, input_example=X[:1])
     return path
 
 
@@ -328,22 +337,7 @@ def test_conditions_read_by_each_feature_step():
 @pytest.fixture(scope="module")
 def enveloped_model(tmp_path_factory):
     """The LDA model of ``model_dir`` with the training envelope of its records and loads."""
-    from sklearn.pipeline import Pipeline
-
-    from gearml.features import FeatureExtractor
-    from gearml.features.envelope import TrainingEnvelope
-    from gearml.learning import make_model
-
-    signals, meta = example_signals(fs_hz=FS, seed=1)
-    channels = tuple(signals)
-    X = np.concatenate([signals[c] for c in channels], axis=1)
-    y = meta["damage_level"].to_numpy()
-    fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
-    pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, y)
-    envelope = TrainingEnvelope.fit(X, FS, channels, conditions=meta)
-    names = ["healthy", "damage1", "damage2"]
-    model = AssessmentModel(pipe, FS, channels, X.shape[1] // 2, [0, 1, 2], names, envelope=envelope)
-    return save_model(model, tmp_path_factory.mktemp("enveloped") / "model")
+    return save_model(_lda_model(with_envelope=True)[0], tmp_path_factory.mktemp("enveloped") / "model")
 
 
 def test_records_unlike_the_training_data_are_refused(enveloped_model, recordings, tmp_path, capsys):
