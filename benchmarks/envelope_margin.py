@@ -1,6 +1,6 @@
-"""Measurement behind ``gearml.features.envelope.ENVELOPE_FACTOR``: how far outside the training envelope
-recordings at an operating condition the training data did not cover lie, and how many records of a
-unit mix-up (x 9.81, g for m/s²; x 1000, mm/s² for m/s²) it catches.
+"""Measurement behind ``gearml.features.training_envelope.ENVELOPE_FACTOR``: how far outside the
+training envelope recordings at an operating condition the training data did not cover lie, and how
+many records of a unit mix-up (x 9.81, g for m/s²; x 1000, mm/s² for m/s²) it catches.
 
 For every dataset and condition column, each value is held out in turn: the envelope is fitted on the
 other records (and their conditions) and the held-out records' excess is computed (the least factor
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from gearml.datasets import load
-from gearml.features.envelope import ENVELOPE_FACTOR, TrainingEnvelope
+from gearml.features.training_envelope import ENVELOPE_FACTOR, TrainingEnvelope
 
 CASES = (  # dataset, vibration channels (None: all), tachometer, held-out condition columns
     ("default", ("sun2_accel", "housing_accel", "sun2_torsional_accel"), None, ("load_nm",)),

@@ -32,7 +32,7 @@ def _lda_model(with_envelope: bool = False) -> tuple[AssessmentModel, np.ndarray
     from sklearn.pipeline import Pipeline
 
     from gearml.features import FeatureExtractor
-    from gearml.features.envelope import TrainingEnvelope
+    from gearml.features.training_envelope import TrainingEnvelope
     from gearml.learning import make_model
 
     signals, meta = example_signals(fs_hz=FS, seed=1)

@@ -806,8 +806,8 @@ def run_experiment(
     """
     from tqdm.auto import tqdm
 
-    from gearml.features.envelope import TrainingEnvelope
     from gearml.features.sensitivity import sensitivity_analysis
+    from gearml.features.training_envelope import TrainingEnvelope
     from gearml.features.transformer import feature_frame
 
     start = time.perf_counter()

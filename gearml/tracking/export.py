@@ -124,8 +124,8 @@ class AssessmentModel:
     may be empty). ``baseline``: ``"none"`` or ``"change"`` (healthy reference records of the machine
     must be supplied). ``tachometer_channel``: the channel (one of ``channel_names``) carrying the
     tachometer pulses, or None. ``envelope``: the training data's
-    :class:`~gearml.features.envelope.TrainingEnvelope`; records outside it are refused (None: a model
-    saved without one, nothing checked).
+    :class:`~gearml.features.training_envelope.TrainingEnvelope`; records outside it are refused
+    (None: a model saved without one, nothing checked).
     """
 
     pipeline: Any
@@ -166,7 +166,7 @@ class AssessmentModel:
                 f"{list(self.channel_names)}"
             )
         if self.envelope is not None:
-            from gearml.features.envelope import TrainingEnvelope
+            from gearml.features.training_envelope import TrainingEnvelope
 
             if not isinstance(self.envelope, TrainingEnvelope):
                 raise InputError(f"envelope must be a TrainingEnvelope, got {type(self.envelope).__name__}")
@@ -776,7 +776,7 @@ def _read_attributes(path: Path, source: str) -> dict[str, Any]:
         raise InputError(f"{source}: {ATTRIBUTES_FILE} lacks {missing}")
     envelope = attributes.get("envelope")  # None in a folder saved without one
     if envelope is not None:
-        from gearml.features.envelope import TrainingEnvelope
+        from gearml.features.training_envelope import TrainingEnvelope
 
         if not isinstance(envelope, dict):
             raise InputError(f"{source}: {ATTRIBUTES_FILE} envelope is not a table")

@@ -1,6 +1,6 @@
-"""The training envelope (gearml.features.envelope): analytic ranges of sinusoid records, the factor on
-the ratio and the linear scale, conditions, undefined indicators and the JSON round trip; on the real
-recordings, that a held-out load lies inside and a unit mix-up outside."""
+"""The training envelope (gearml.features.training_envelope): analytic ranges of sinusoid records, the
+factor on the ratio and the linear scale, conditions, undefined indicators and the JSON round trip; on
+the real recordings, that a held-out load lies inside and a unit mix-up outside."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from gearml.errors import InputError
-from gearml.features.envelope import ENVELOPE_FACTOR, TrainingEnvelope
+from gearml.features.training_envelope import ENVELOPE_FACTOR, TrainingEnvelope
 
 FS = 1024.0
 N = 1024
