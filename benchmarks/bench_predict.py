@@ -34,13 +34,15 @@ CHANNELS = ("sun2_accel", "housing_accel", "sun2_torsional_accel")
 
 
 def _model(root: Path) -> tuple[Path, str]:
-    """A fitted LDA on the paper's indicators, saved as a folder and logged as a registered champion."""
+    """A fitted LDA on the paper's indicators with its training envelope (as training exports it), saved
+    as a folder and logged as a registered champion."""
     import mlflow
     from sklearn.pipeline import Pipeline
 
     from gearml.datasets.examples import example_signals
     from gearml.features import FeatureExtractor
     from gearml.features.conditioned import ConditionAwareFeatures
+    from gearml.features.training_envelope import TrainingEnvelope
     from gearml.learning import make_model
     from gearml.tracking.export import AssessmentModel, log_model, save_model
     from gearml.tracking.store import ensure_store, get_or_create_experiment
@@ -51,7 +53,8 @@ def _model(root: Path) -> tuple[Path, str]:
     features = ConditionAwareFeatures(FeatureExtractor(fs_hz=FS, n_channels=3, channel_names=list(CHANNELS)))
     pipeline = Pipeline([("features", features), ("model", make_model("lda"))]).fit(X, y)
     names = ["healthy", "damage1", "damage2"]
-    model = AssessmentModel(pipeline, FS, CHANNELS, int(FS), [0, 1, 2], names)
+    envelope = TrainingEnvelope.fit(X, FS, CHANNELS, conditions=meta)
+    model = AssessmentModel(pipeline, FS, CHANNELS, int(FS), [0, 1, 2], names, envelope=envelope)
     folder = save_model(model, root / "model", input_example=X[:1])
     store = ensure_store(f"sqlite:///{root / 'mlruns' / 'mlflow.db'}")
     mlflow.set_tracking_uri(store.uri)

@@ -19,6 +19,7 @@ import pytest
 
 from gearml import predict
 from gearml.datasets.examples import example_signals
+from gearml.errors import OutOfRangeError
 from gearml.learning.experiment import example_config
 from gearml.tracking.export import AssessmentModel, load_model, save_model
 from gearml.tracking.store import LegacyFileStoreError, ensure_store
@@ -358,8 +359,48 @@ def test_records_unlike_the_training_data_are_refused(enveloped_model, recording
     assert rc == 0, err
     marks = {(i["file"].endswith("in_mm.csv"), i["in_training_range"]) for i in _lines(out)}
     assert marks == {(False, True), (True, False)}
-    envelope = load_model(enveloped_model).envelope  # kept in the model folder (model.json)
+    rc, _, err = _run(capsys, recordings[0], "--model", enveloped_model, "--load-percent", 1e9)
+    assert rc == 1 and "does not read load_percent" in err  # what the model does not read comes first
+    model = load_model(enveloped_model)
+    envelope = model.envelope  # kept in the model folder (model.json)
     assert envelope is not None and envelope.conditions["load_percent"] == (0.0, 100.0)
+
+
+def test_a_condition_far_beyond_the_training_range_is_refused(recordings):
+    """A model reading the load, trained on 0-100 %, refuses 1e9 % (an option in the wrong unit) and
+    takes 350 % (within a factor 4)."""
+    from sklearn import config_context
+    from sklearn.pipeline import Pipeline
+
+    from gearml.features import FeatureExtractor
+    from gearml.features.conditioned import ConditionAwareFeatures
+    from gearml.features.training_envelope import TrainingEnvelope
+    from gearml.learning import make_model
+    from gearml.tracking.apply import assess_recordings
+
+    signals, meta = example_signals(fs_hz=FS, seed=1)
+    channels = tuple(signals)
+    X = np.concatenate([signals[c] for c in channels], axis=1)
+    fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
+    pipe = Pipeline(
+        [
+            ("features", ConditionAwareFeatures(fe, condition_inputs=("load_percent",))),
+            ("model", make_model("lda")),
+        ]
+    )
+    with config_context(enable_metadata_routing=True):
+        pipe.fit(X, meta["damage_level"].to_numpy(), conditions=meta)
+    envelope = TrainingEnvelope.fit(X, FS, channels, conditions=meta)
+    names = ["healthy", "damage1", "damage2"]
+    model = AssessmentModel(pipe, FS, channels, 1024, [0, 1, 2], names, ("load_percent",), envelope=envelope)
+    with pytest.raises(OutOfRangeError) as refused:
+        assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 1e9})
+    assert "level0.csv record 0;" in str(refused.value)
+    assert "load_percent = 1e+09 where the training data allow [0, 400]" in str(refused.value)
+    assert "an operating condition far beyond the training data's (check the option's unit)" in str(
+        refused.value
+    )
+    assert len(assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 350.0}).table)
 
 
 def model_dir_of(condition_models):

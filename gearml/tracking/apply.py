@@ -253,6 +253,7 @@ def assess_recordings(
     docstring.
     """
     from gearml.features.conditioned import ReferenceRecords
+    from gearml.features.training_envelope import ENVELOPE_CONDITIONS
 
     check_conditions_read(model, conditions)
     files = recording_files(paths)
@@ -296,10 +297,16 @@ def assess_recordings(
         )
     except OutOfRangeError as exc:  # name the files and records, not the rows of the concatenation
         where = [f"{table['file'][r]} record {r - first[r]}" for r in exc.records[:3]]
+        condition = exc.reason.split(" ", 1)[0] in ENVELOPE_CONDITIONS
+        why = (
+            "an operating condition far beyond the training data's (check the option's unit)"
+            if condition
+            else "the model was not trained on anything like it (wrong unit, offset, other machine or a "
+            "broken sensor?); check the recording"
+        )
         raise OutOfRangeError(
-            f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; the model "
-            "was not trained on anything like it (wrong unit, offset, other machine or a broken sensor?); "
-            "check the recording, or assess it anyway with --allow-out-of-range",
+            f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; {why}, or "
+            "assess it anyway with --allow-out-of-range",
             exc.records,
             exc.reason,
         ) from exc
