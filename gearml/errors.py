@@ -33,13 +33,22 @@ class UnreadConditionError(InputError):
         self.columns, self.read = tuple(columns), tuple(read)
 
 
-class OutOfRangeError(InputError):
-    """Records lie outside the model's training envelope: ``records`` (indices of the records given) and
-    ``reason`` (the first one's feature or condition, its value and the range it may have)."""
+class RecordsError(InputError):
+    """Some records cannot be assessed: ``records`` (indices of the records given) and ``reason`` (what is
+    wrong with the first one), so a caller can name the files they came from."""
 
     def __init__(self, message: str, records: list[int], reason: str):
         super().__init__(message)
         self.records, self.reason = list(records), reason
+
+
+class OutOfRangeError(RecordsError):
+    """Records lie outside the model's training envelope (``reason``: the first one's feature or
+    condition, its value and the range it may have)."""
+
+
+class UndefinedRecordsError(RecordsError):
+    """Records whose vibration indicators are undefined (a constant or all-zero channel)."""
 
 
 class MissingReferenceError(InputError):

@@ -599,13 +599,22 @@ def test_constant_or_all_zero_records_are_refused_naming_them(saved, data, name)
 
 
 def test_an_all_zero_recording_is_refused_on_the_command_line(saved, tmp_path, capsys):
+    """The command line names the file and its record (not the index among every file's records)."""
     n = saved["lda"][0].record_length
+    rng = np.random.default_rng(0)
+    live = tmp_path / "live.csv"
+    pd.DataFrame({"acc_x": rng.standard_normal(2 * n), "acc_y": rng.standard_normal(2 * n)}).to_csv(
+        live, index=False
+    )
     path = tmp_path / "zeros.csv"
-    pd.DataFrame({"acc_x": np.zeros(2 * n), "acc_y": np.zeros(2 * n)}).to_csv(path, index=False)
-    rc = run_command("predict", [str(path), "--model", str(saved["lda"][1]), "--fs-hz", str(FS)])
+    pd.DataFrame({"acc_x": rng.standard_normal(2 * n), "acc_y": rng.standard_normal(2 * n)}).assign(
+        acc_x=lambda f: f["acc_x"].where(f.index < n, 0.0)
+    ).to_csv(path, index=False)  # its second record is all zero on acc_x
+    rc = run_command("predict", [str(live), str(path), "--model", str(saved["lda"][1]), "--fs-hz", str(FS)])
     err = capsys.readouterr().err
     assert rc == 1 and len(err.strip().splitlines()) == 1
-    assert "channel 'acc_x' of record(s) [0, 1] is all zero: the vibration indicators are undefined" in err
+    assert f"{path} record 1: channel 'acc_x' is all zero: the vibration indicators are undefined" in err
+    assert "check the sensor and the recording" in err and "--allow-out-of-range" not in err
 
 
 class _Probe(ClassifierMixin, BaseEstimator):

@@ -24,8 +24,9 @@ import pandas as pd
 from gearml.errors import (
     InputError,
     MissingSamplingRateError,
-    OutOfRangeError,
+    RecordsError,
     SamplingRateError,
+    UndefinedRecordsError,
     UnreadConditionError,
 )
 
@@ -295,18 +296,18 @@ def assess_recordings(
             fs_hz=fs_hz,
             allow_out_of_range=allow_out_of_range,
         )
-    except OutOfRangeError as exc:  # name the files and records, not the rows of the concatenation
+    except RecordsError as exc:  # name the files and records, not the rows of the concatenation
         where = [f"{table['file'][r]} record {r - first[r]}" for r in exc.records[:3]]
-        condition = exc.reason.split(" ", 1)[0] in ENVELOPE_CONDITIONS
-        why = (
-            "an operating condition far beyond the training data's (check the option's unit)"
-            if condition
-            else "the model was not trained on anything like it (wrong unit, offset, other machine or a "
-            "broken sensor?); check the recording"
-        )
-        raise OutOfRangeError(
-            f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; {why}, or "
-            "assess it anyway with --allow-out-of-range",
+        if isinstance(exc, UndefinedRecordsError):
+            why = "check the sensor and the recording (a disconnected or saturated channel, a wrong column)"
+        elif exc.reason.split(" ", 1)[0] in ENVELOPE_CONDITIONS:
+            why = "an operating condition far beyond the training data's (check the option's unit), or "
+            why += "assess it anyway with --allow-out-of-range"
+        else:
+            why = "the model was not trained on anything like it (wrong unit, offset, other machine or a "
+            why += "broken sensor?); check the recording, or assess it anyway with --allow-out-of-range"
+        raise type(exc)(
+            f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; {why}",
             exc.records,
             exc.reason,
         ) from exc

@@ -34,7 +34,7 @@ from urllib.parse import unquote, urlparse
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, MissingConditionError, OutOfRangeError
+from gearml.errors import InputError, MissingConditionError, OutOfRangeError, UndefinedRecordsError
 
 LOADER_MODULE = "gearml.tracking.export"
 METADATA_KEY = "gearml"
@@ -295,10 +295,13 @@ class AssessmentModel:
                 bad = np.flatnonzero(constant)
                 what = "all zero" if zero[bad].all() else "constant (σ = 0)"
                 more = f" and {len(bad) - 10} more" if len(bad) > 10 else ""
-                raise InputError(
+                reason = f"channel {channel!r} is {what}: the vibration indicators are undefined on it"
+                raise UndefinedRecordsError(
                     f"records: channel {channel!r} of record(s) {bad[:10].tolist()}{more} is {what}: the "
                     "vibration indicators are undefined on it; check the sensor and the recording (a "
-                    "disconnected or saturated channel, a wrong column)"
+                    "disconnected or saturated channel, a wrong column)",
+                    bad.tolist(),
+                    reason,
                 )
 
     def _routed(self, n_records: int, conditions, reference) -> dict[str, Any]:
