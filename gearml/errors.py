@@ -34,21 +34,22 @@ class UnreadConditionError(InputError):
 
 
 class RecordsError(InputError):
-    """Some records cannot be assessed: ``records`` (indices of the records given) and ``reason`` (what is
-    wrong with the first one), so a caller can name the files they came from."""
+    """Some records cannot be assessed: ``records`` (indices of the records given), ``what`` (the feature,
+    condition or channel at fault in the first one) and ``reason`` (what is wrong with it), so a caller
+    can name the files they came from."""
 
-    def __init__(self, message: str, records: list[int], reason: str):
+    def __init__(self, message: str, records: list[int], what: str, reason: str):
         super().__init__(message)
-        self.records, self.reason = list(records), reason
+        self.records, self.what, self.reason = list(records), what, reason
 
 
 class OutOfRangeError(RecordsError):
-    """Records lie outside the model's training envelope (``reason``: the first one's feature or
-    condition, its value and the range it may have)."""
+    """Records lie outside the model's training envelope (``what``: the first one's feature or condition;
+    ``reason``: its value and the range it may have)."""
 
 
 class UndefinedRecordsError(RecordsError):
-    """Records whose vibration indicators are undefined (a constant or all-zero channel)."""
+    """Records whose vibration indicators are undefined (``what``: a constant or all-zero channel)."""
 
 
 class MissingReferenceError(InputError):

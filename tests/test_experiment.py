@@ -293,8 +293,11 @@ def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_wi
     src = _recordings(tmp_path / "rig")
     first = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
     assert sorted(first.metadata["label"].unique()) == ["broken", "healthy"]
+    written = (first.path / "manifest.json").stat()
     again = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
-    assert again.n_records == first.n_records == 8  # the same settings: reused
+    assert again.n_records == first.n_records == 8  # the same settings: reused, not imported again
+    now = (again.path / "manifest.json").stat()
+    assert (now.st_ino, now.st_mtime_ns) == (written.st_ino, written.st_mtime_ns)
     swapped = {"label_map": {"h": "broken", "b": "healthy"}}
     with pytest.raises(InputError, match="was imported with label_map=.*delete the folder to re-import"):
         provide_dataset(_import_config(src, **swapped), datasets_dir=root, progress=False)

@@ -187,7 +187,8 @@ def test_save_model_warns_nothing_and_keeps_signature_and_example(saved, data, t
     assert not [w for w in caught if "type hint" in str(w.message).lower()]
     info = mlflow.models.get_model_info(str(tmp_path / "m"))
     fs_param = {"name": "fs_hz", "default": FS, "shape": None, "type": "double"}
-    assert info.signature.params.to_dict() == [fs_param]
+    allow = {"name": "allow_out_of_range", "default": False, "shape": None, "type": "boolean"}
+    assert info.signature.params.to_dict() == [fs_param, allow]
     assert info.saved_input_example_info is not None
     assert info.metadata["gearml"] == model.info()
     with pytest.raises(FileExistsError):
@@ -668,7 +669,11 @@ def test_missing_condition_or_reference_is_refused_naming_it(probe_model, data):
 
 def test_pyfunc_parameters_become_conditions(probe_model, data):
     signature = model_signature(probe_model)
-    assert {p.name: p.default for p in signature.params.params} == {"fs_hz": FS, "speed_rpm": None}
+    assert {p.name: p.default for p in signature.params.params} == {
+        "fs_hz": FS,
+        "allow_out_of_range": False,
+        "speed_rpm": None,
+    }
     probe_model.baseline = "none"  # a reference cannot come through MLflow parameters
     pyfunc = _PyfuncModel(probe_model)
     x = data[0][:3].reshape(3, 2, -1)
@@ -677,6 +682,15 @@ def test_pyfunc_parameters_become_conditions(probe_model, data):
     pyfunc.predict(x, params={"fs_hz": FS, "speed_rpm": 650.0})
     conditions, reference = _Probe.seen[-1]
     assert conditions["speed_rpm"].tolist() == [650.0] * 3 and reference is None
+    from gearml.errors import OutOfRangeError
+    from gearml.features.training_envelope import TrainingEnvelope
+
+    X, _, meta, channels = data
+    probe_model.envelope = TrainingEnvelope.fit(X, FS, channels, conditions=meta)
+    with pytest.raises(OutOfRangeError, match="a parameter of the MLflow model too"):
+        pyfunc.predict(1000.0 * x, params={"fs_hz": FS, "speed_rpm": 650.0})
+    out = pyfunc.predict(1000.0 * x, params={"fs_hz": FS, "speed_rpm": 650.0, "allow_out_of_range": True})
+    assert out["in_training_range"].tolist() == [False] * 3  # served models can pass it too
 
 
 def test_a_model_must_be_able_to_take_what_it_needs(data):

@@ -306,6 +306,35 @@ def test_a_condition_the_model_does_not_read_is_refused(model_dir, condition_mod
     assert rc == 0, err
 
 
+def test_conditions_read_follow_what_predicts():
+    """A fitted search reads what its best candidate reads, not its template; a fitted soft vote what its
+    fitted members read (the template here reads the load, the refitted best does not)."""
+    from sklearn.base import BaseEstimator, ClassifierMixin
+    from sklearn.pipeline import Pipeline
+
+    from gearml.features import FeatureExtractor
+    from gearml.features.conditioned import ConditionAwareFeatures
+    from gearml.learning.ensemble import SoftVoteClassifier
+    from gearml.tracking.export import _condition_readers
+
+    class FittedSearch(ClassifierMixin, BaseEstimator):  # what a fitted GroupedGridSearch exposes
+        def __init__(self, estimator=None):
+            self.estimator = estimator
+
+    def features(representation):
+        return Pipeline(
+            [("features", ConditionAwareFeatures(FeatureExtractor(), representation=representation))]
+        )
+
+    search = FittedSearch(estimator=features("per_torque2"))
+    search.best_estimator_ = features("log")
+    reads = [step.conditions_read() for step in _condition_readers(Pipeline([("tune", search)]))]
+    assert reads == [()]
+    vote = SoftVoteClassifier([("a", features("per_torque2"))])
+    vote.estimators_ = [features("log")]
+    assert [step.conditions_read() for step in _condition_readers(vote)] == [()]
+
+
 def test_conditions_read_by_each_feature_step():
     from gearml.features import FeatureExtractor
     from gearml.features.conditioned import ConditionAwareFeatures
@@ -341,19 +370,25 @@ def enveloped_model(tmp_path_factory):
     return save_model(_lda_model(with_envelope=True)[0], tmp_path_factory.mktemp("enveloped") / "model")
 
 
-def test_records_unlike_the_training_data_are_refused(enveloped_model, recordings, tmp_path, capsys):
+def test_records_unlike_the_training_data_are_refused(
+    enveloped_model, model_dir, recordings, tmp_path, capsys
+):
     """A recording in another unit (x 1000) got a confident damage label; now it is refused naming the
     file, the record and the indicator, unless --allow-out-of-range, which marks it."""
     rc, out, err = _run(capsys, recordings[0], "--model", enveloped_model, "--json")
     assert rc == 0, err
     assert all("in_training_range" not in i for i in _lines(out))  # inside: the usual output
+    assert "without a training envelope" not in err
+    rc, _, err = _run(capsys, recordings[0], "--model", model_dir, "--json")
+    assert rc == 0 and "note: saved without a training envelope" in err  # an older model says so
     scaled = pd.read_csv(recordings[0]) * 1000.0
     scaled.to_csv(tmp_path / "in_mm.csv", index=False)
     rc, out, err = _run(capsys, tmp_path / "in_mm.csv", "--model", enveloped_model, "--json")
     assert rc == 1 and out == ""
     assert "in_mm.csv record 0; " in err and "where the training data allow [" in err
     assert re.search(r"acc_[xy]__(rms|std) = \d", err)  # the level indicators: 1000 x the training ones
-    assert "(wrong unit, offset, other machine or a broken sensor?)" in err and "--allow-out-of-range" in err
+    assert "(another unit, machine or a broken sensor, or damage beyond the training data's)" in err
+    assert "--allow-out-of-range" in err
     both = [recordings[0], tmp_path / "in_mm.csv"]
     rc, out, err = _run(capsys, *both, "--model", enveloped_model, "--json", "--allow-out-of-range")
     assert rc == 0, err
@@ -397,10 +432,23 @@ def test_a_condition_far_beyond_the_training_range_is_refused(recordings):
         assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 1e9})
     assert "level0.csv record 0;" in str(refused.value)
     assert "load_percent = 1e+09 where the training data allow [0, 400]" in str(refused.value)
-    assert "an operating condition far beyond the training data's (check the option's unit)" in str(
+    assert "an operating condition far outside the training data's (a unit mix-up in the option" in str(
         refused.value
     )
     assert len(assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 350.0}).table)
+
+
+def test_baseline_recordings_get_the_same_checks(condition_models, recordings, tmp_path, capsys):
+    """A dead channel in a --baseline recording (its healthy reference) is named as such."""
+    frame = pd.read_csv(recordings[0])
+    frame["acc_y"] = 0.0
+    frame.to_csv(tmp_path / "dead.csv", index=False)
+    rc, out, err = _run(
+        capsys, recordings[2], "--model", condition_models["baseline"], "--load-percent", 50,
+        "--baseline", tmp_path / "dead.csv",
+    )  # fmt: skip
+    assert rc == 1 and out == ""
+    assert f"--baseline {tmp_path / 'dead.csv'} record 0; " in err and "channel 'acc_y' is all zero" in err
 
 
 def model_dir_of(condition_models):

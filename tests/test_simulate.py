@@ -6,6 +6,7 @@ Also the result object, warnings and errors, and `gearml simulate`."""
 from __future__ import annotations
 
 import json
+import os
 import warnings
 
 import numpy as np
@@ -270,7 +271,7 @@ def test_seed_randomises_mesh_phase_reproducibly():
     assert not np.allclose(a.sensors["sun2_accel"], c.sensors["sun2_accel"])
 
 
-def test_simulate_cli_writes_signals_and_plots(tmp_path):
+def test_simulate_cli_writes_signals_and_plots(tmp_path, capsys):
     out = tmp_path / "sim"
     assert (
         main(
@@ -300,6 +301,7 @@ def test_simulate_cli_writes_signals_and_plots(tmp_path):
     assert summary[1]["crack_level"] == 0.5
     assert main(["simulate", "--duration-s", "0.1", "--format", "csv", "--out", str(out), "--overwrite"]) == 0
     assert main(["simulate", "--load-nm", "-5", "--out", str(out)]) == 1
+    assert "load_nm must be finite and >= 0" in capsys.readouterr().err
 
 
 def test_simulate_never_overwrites_without_asking(tmp_path, capsys):
@@ -328,6 +330,20 @@ def test_simulate_never_overwrites_without_asking(tmp_path, capsys):
     assert {"sim_crack30_500nm_700rpm.csv", "sim_crack30.4_500nm_700rpm.csv"} <= {
         p.name for p in out.iterdir()
     }
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out / "summary.json").stat().st_mode & 0o777 == 0o666 & ~umask  # as a plain open makes it
+
+
+def test_file_stems_name_the_values_and_stay_valid_file_names():
+    from gearml.commands.simulate import file_stem
+    from gearml.paths import check_name
+
+    assert file_stem(0.3, 500.0, 700.0) == "sim_crack30_500nm_700rpm"
+    assert file_stem(0.3000001, 500.0, 700.0) == "sim_crack30.00001_500nm_700rpm"  # not merged with 0.3
+    assert file_stem(0.0, 1e6, 700.0) == "sim_crack00_1000000nm_700rpm"
+    assert file_stem(0.0, 1e20, 700.0) == "sim_crack00_1e20nm_700rpm"
+    assert check_name(file_stem(0.123456789, 1e20, 1e-3) + ".npz")
 
 
 def test_simulate_cli_refuses_unresolvable_inputs_in_one_line(tmp_path, capsys):

@@ -122,6 +122,12 @@ def run(args: argparse.Namespace) -> int:
             given = [_given_option(c, args) for c in exc.columns]
             hint = f" (on the command line: leave out {' and '.join(given)})"
             raise UnreadConditionError(f"{exc}{hint}", exc.columns, exc.read) from exc
+    if model.envelope is None:
+        print(
+            f"{uri}: note: saved without a training envelope (before gearml kept one): records unlike the "
+            "training data were not checked; train again to add it",
+            file=sys.stderr,
+        )
     if args.json:
         for item in result.to_records():
             print(json.dumps(item))

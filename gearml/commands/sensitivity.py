@@ -119,7 +119,10 @@ def run(args) -> int:
         )
         print("\nchange percentage (%) against the healthy state, averaged over conditions:")
         print(mean.rename(columns=short_names(mean.columns)).round(2).to_string())
-        print("\nsensitivity ranking (changes in %; slopes in % change per % of level):")
+        per = (
+            "% change per % of crack" if result.level_column == "crack_level" else "fraction per damage level"
+        )
+        print(f"\nsensitivity ranking (changes in %; slopes in {per}):")
         print(ranking.to_string(float_format=lambda v: f"{v:.3g}"))
     print(f"\nwrote {', '.join(written)} to {args.out}")
     return 0

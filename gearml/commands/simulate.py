@@ -48,10 +48,11 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def file_stem(crack_level: float, load_nm: float, speed_rpm: float) -> str:
-    """``sim_crack<percent>_<load>nm_<speed>rpm``: the percentage as two digits when whole, else exact."""
+    """``sim_crack<percent>_<load>nm_<speed>rpm``: the percentage as two digits when whole, else to 10
+    significant digits (so do the load and speed; an exponent's ``+`` is left out)."""
     percent = crack_level * 100.0
-    shown = f"{round(percent):02d}" if abs(percent - round(percent)) < 1e-9 else f"{percent:g}"
-    return f"sim_crack{shown}_{load_nm:g}nm_{speed_rpm:g}rpm"
+    shown = f"{round(percent):02d}" if abs(percent - round(percent)) < 1e-9 else f"{percent:.10g}"
+    return f"sim_crack{shown}_{load_nm:.10g}nm_{speed_rpm:.10g}rpm".replace("+", "")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -66,7 +66,10 @@ SPECTRAQUEST_ASSUMED_FS_HZ = 5120.0
 
 def _check_inside(file: Path, folder: Path, where: str | None = None) -> None:
     """``InputError`` unless ``file`` lies inside ``folder`` once links and ``..`` are resolved."""
-    real, root = file.resolve(), folder.resolve()
+    try:
+        real, root = file.resolve(), folder.resolve()
+    except (OSError, RuntimeError) as exc:  # a symbolic-link loop
+        raise InputError(f"{where + ': ' if where else ''}{file}: cannot be resolved ({exc})") from None
     if not real.is_relative_to(root):
         raise InputError(
             f"{where + ': ' if where else ''}{file} resolves to {real}, outside {folder}: recordings must "

@@ -2,10 +2,12 @@
 an exported model refuses to assess them.
 
 A classifier answers for any input, with confidence. A recording in the wrong unit (g for m/s², mV for
-V), with a DC offset, of another machine or from a broken sensor then gets a damage label it has no
-ground for. :class:`TrainingEnvelope` keeps, per vibration channel, the range of the paper's 11
-indicators (:data:`gearml.features.indicators.PAPER_FEATURES`, the mean not removed so that an offset
-shows) over the training records, and the range of every numeric operating condition. A record is
+V), of another machine, from a broken sensor or of damage beyond anything in training then gets a
+label it has no ground for. :class:`TrainingEnvelope` keeps, per vibration channel, the range of the
+paper's 11 indicators (:data:`gearml.features.indicators.PAPER_FEATURES`, the mean removed as every
+gearml feature removes it: a DC offset, such as gravity on a DC-coupled accelerometer, changes no
+answer and is not refused) over the training records, and the range of every numeric operating
+condition. A record is
 outside when one indicator lies beyond the range by more than a factor :data:`ENVELOPE_FACTOR` (ratio
 scale: the indicators positive by definition) or by more than ``ENVELOPE_FACTOR - 1`` times the
 training spread, at least :data:`SIGNED_SPREAD_FLOOR` (linear scale: skewness), or is undefined (a
@@ -212,7 +214,7 @@ def _booleans(values) -> list[bool]:
 
 
 def _indicators(records, fs_hz: float, channel_names: Sequence[str], tachometer_channel: str | None):
-    """The paper's indicators of every vibration channel, the mean kept: (names, (n_records, n) array)."""
+    """The paper's indicators of every vibration channel, the mean removed: (names, (n_records, n) array)."""
     from .indicators import FeatureWarning
     from .transformer import FeatureExtractor
 
@@ -221,7 +223,7 @@ def _indicators(records, fs_hz: float, channel_names: Sequence[str], tachometer_
         n_channels=len(channel_names),
         channel_names=list(channel_names),
         features="paper",
-        remove_mean=False,
+        remove_mean=True,
         tachometer_channel=tachometer_channel,
         on_invalid="nan",
         cache=False,

@@ -537,7 +537,10 @@ def _check_imported(dataset, options: dict, importer, source: Path, exclude: lis
             )
     files = [Path(f) for f in stored.get("files") or []]
     folder = source.resolve() if source.is_dir() else None
-    outside = [f for f in files if folder is not None and folder not in f.resolve().parents]
+    # a relative path (a command-line import) says nothing about where it was run from: not compared
+    outside = [
+        f for f in files if folder is not None and f.is_absolute() and folder not in f.resolve().parents
+    ]
     if outside:
         raise InputError(
             f"dataset {dataset.name!r} at {dataset.path} was imported from {outside[0].parent}, the config "

@@ -187,10 +187,38 @@ def condition_table(n: int, recording_id: str, conditions: Mapping[str, object] 
     return pd.DataFrame(table)
 
 
+def _named(exc: RecordsError, files: Sequence[str], first: np.ndarray, role: str = "") -> RecordsError:
+    """``exc`` naming the file and record of each record (not its row among every file's records)."""
+    from gearml.features.training_envelope import ENVELOPE_CONDITIONS
+
+    where = [f"{role}{files[r]} record {r - first[r]}" for r in exc.records[:3]]
+    if isinstance(exc, UndefinedRecordsError):
+        why = "check the sensor and the recording (a disconnected or saturated channel, a wrong column)"
+    elif exc.what in ENVELOPE_CONDITIONS:
+        why = "an operating condition far outside the training data's (a unit mix-up in the option, or a "
+        why += "condition the model has not seen); check it, or assess anyway with --allow-out-of-range"
+    else:
+        why = "the model was not trained on anything like it (another unit, machine or a broken sensor, or "
+        why += "damage beyond the training data's); check the recording, or assess it anyway with "
+        why += "--allow-out-of-range"
+    return type(exc)(
+        f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; {why}",
+        exc.records,
+        exc.what,
+        exc.reason,
+    )
+
+
+def _starts(blocks: Sequence[np.ndarray]) -> np.ndarray:
+    """Per row of the concatenated ``blocks``: the row where its block starts."""
+    sizes = [len(b) for b in blocks]
+    return np.repeat(np.cumsum([0] + sizes[:-1]), sizes)
+
+
 def check_conditions_read(model, conditions: Mapping[str, object] | None) -> None:
     """:class:`UnreadConditionError` for a given condition (not None) that no step of ``model`` reads: it
     would not change the answer, so the user would believe in a dependence the model does not have."""
-    given = [name for name, value in dict(conditions or {}).items() if value is not None]
+    given = [n for n, v in dict(conditions or {}).items() if v is not None and n in CONDITION_FIELDS]
     read = model.conditions_read()
     unread = tuple(name for name in given if name not in read)
     if unread:
@@ -254,7 +282,6 @@ def assess_recordings(
     docstring.
     """
     from gearml.features.conditioned import ReferenceRecords
-    from gearml.features.training_envelope import ENVELOPE_CONDITIONS
 
     check_conditions_read(model, conditions)
     files = recording_files(paths)
@@ -274,6 +301,11 @@ def assess_recordings(
         reference = ReferenceRecords(
             np.concatenate([r for r, *_ in parts]), pd.concat([t for _, _, t, _ in parts], ignore_index=True)
         )
+        rows = [str(p) for p, (r, *_) in zip(recording_files(baseline), parts, strict=True) for _ in r]
+        try:  # a baseline unlike the training data shifts every change feature: the same checks
+            model.screen(reference.records, reference.conditions, allow_out_of_range)
+        except RecordsError as exc:
+            raise _named(exc, rows, _starts([r for r, *_ in parts]), "--baseline ") from exc
     elif baseline:
         raise InputError("--baseline: the model does not use a baseline (it was trained without one)")
     blocks, starts, tables, notes = [], [], [], {}
@@ -287,7 +319,7 @@ def assess_recordings(
         notes[str(path)] = note
     records = np.concatenate(blocks)
     table = pd.concat(tables, ignore_index=True)
-    first = np.repeat(np.cumsum([0] + [len(b) for b in blocks[:-1]]), [len(b) for b in blocks])
+    first = _starts(blocks)
     try:
         predicted = model.predict(
             records,
@@ -296,21 +328,8 @@ def assess_recordings(
             fs_hz=fs_hz,
             allow_out_of_range=allow_out_of_range,
         )
-    except RecordsError as exc:  # name the files and records, not the rows of the concatenation
-        where = [f"{table['file'][r]} record {r - first[r]}" for r in exc.records[:3]]
-        if isinstance(exc, UndefinedRecordsError):
-            why = "check the sensor and the recording (a disconnected or saturated channel, a wrong column)"
-        elif exc.reason.split(" ", 1)[0] in ENVELOPE_CONDITIONS:
-            why = "an operating condition far beyond the training data's (check the option's unit), or "
-            why += "assess it anyway with --allow-out-of-range"
-        else:
-            why = "the model was not trained on anything like it (wrong unit, offset, other machine or a "
-            why += "broken sensor?); check the recording, or assess it anyway with --allow-out-of-range"
-        raise type(exc)(
-            f"{'; '.join(where)}{' and more' if len(exc.records) > 3 else ''}: {exc.reason}; {why}",
-            exc.records,
-            exc.reason,
-        ) from exc
+    except RecordsError as exc:
+        raise _named(exc, table["file"].tolist(), first) from exc
     out = pd.concat(
         [
             pd.DataFrame(

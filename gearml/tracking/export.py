@@ -279,6 +279,32 @@ class AssessmentModel:
             raise InputError(f"records: non-finite values (NaN or inf) in record(s) {bad[:10].tolist()}")
         return x
 
+    def screen(self, x: np.ndarray, conditions=None, allow_out_of_range: bool = False) -> np.ndarray | None:
+        """Check checked records ``x`` (and their ``conditions``) before they are assessed:
+        :class:`~gearml.errors.UndefinedRecordsError` for a constant or all-zero vibration channel;
+        :class:`~gearml.errors.OutOfRangeError` for records outside the training ``envelope`` unless
+        ``allow_out_of_range``. Returns the indices of the records outside (None without an envelope)."""
+        self._check_not_constant(x)
+        if self.envelope is None:
+            return None
+        outside = self.envelope.outside(x, conditions if isinstance(conditions, pd.DataFrame) else None)
+        if len(outside) and not allow_out_of_range:
+            first = outside.iloc[0]
+            reason = (
+                f"{first['what']} = {first['value']:.4g} where the training data allow "
+                f"[{first['lowest']:.4g}, {first['highest']:.4g}]"
+            )
+            records_out = outside["record"].astype(int).tolist()
+            raise OutOfRangeError(
+                f"records {records_out[:10]}{' ...' if len(records_out) > 10 else ''} lie outside the "
+                f"training envelope (record {records_out[0]}: {reason}); pass allow_out_of_range=True (a "
+                "parameter of the MLflow model too) to assess them anyway",
+                records_out,
+                str(first["what"]),
+                reason,
+            )
+        return outside["record"].to_numpy(dtype=np.int64)
+
     def _check_not_constant(self, x: np.ndarray) -> None:
         """:class:`InputError` naming the records whose vibration channel is constant or all zero (the
         features' own test, :func:`gearml.features.indicators.degenerate_records`): their indicators are
@@ -301,6 +327,7 @@ class AssessmentModel:
                     "vibration indicators are undefined on it; check the sensor and the recording (a "
                     "disconnected or saturated channel, a wrong column)",
                     bad.tolist(),
+                    channel,
                     reason,
                 )
 
@@ -364,24 +391,7 @@ class AssessmentModel:
         import sklearn
 
         x = self.check_input(records, fs_hz)
-        self._check_not_constant(x)
-        outside = None
-        if self.envelope is not None:
-            outside = self.envelope.outside(x, conditions if isinstance(conditions, pd.DataFrame) else None)
-            if len(outside) and not allow_out_of_range:
-                first = outside.iloc[0]
-                reason = (
-                    f"{first['what']} = {first['value']:.4g} where the training data allow "
-                    f"[{first['lowest']:.4g}, {first['highest']:.4g}]"
-                )
-                records_out = outside["record"].astype(int).tolist()
-                raise OutOfRangeError(
-                    f"records {records_out[:10]}{' ...' if len(records_out) > 10 else ''} lie outside the "
-                    f"training envelope (record {records_out[0]}: {reason}); pass allow_out_of_range=True to "
-                    "assess them anyway",
-                    records_out,
-                    reason,
-                )
+        outside = self.screen(x, conditions, allow_out_of_range)
         routed = self._routed(len(x), conditions, reference)
         with sklearn.config_context(enable_metadata_routing=True):
             raw = np.asarray(self.pipeline.predict_proba(x, **routed), dtype=float)
@@ -400,7 +410,7 @@ class AssessmentModel:
         for j, name in enumerate(self.class_names):
             out[proba_column(name)] = proba[:, j]
         if allow_out_of_range and outside is not None:
-            out["in_training_range"] = ~np.isin(np.arange(len(x)), outside["record"].to_numpy())
+            out["in_training_range"] = ~np.isin(np.arange(len(x)), outside)
         return out
 
 
@@ -441,8 +451,9 @@ def _condition_readers(estimator) -> list:
 
 
 def _steps_of(estimator, types: tuple[type, ...]) -> list:
-    """The estimators of ``types`` in ``estimator`` (itself, its nested parameters, a fitted search's best
-    estimator in place of its candidates, a fitted ensemble's members), not looking inside those found."""
+    """The estimators of ``types`` in ``estimator`` (itself, its parameters level by level, a fitted
+    search's best estimator in place of its candidates, a fitted ensemble's members in place of their
+    templates), not looking inside those found."""
     found, stack = [], [estimator]
     while stack:
         est = stack.pop()
@@ -452,10 +463,12 @@ def _steps_of(estimator, types: tuple[type, ...]) -> list:
         if hasattr(est, "best_estimator_"):  # fitted search: what predicts is the refitted best candidate
             stack.append(est.best_estimator_)
             continue
-        nested = list(est.get_params(deep=True).values()) if hasattr(est, "get_params") else []
-        nested += [est.extractor_] if hasattr(est, "extractor_") else []
-        nested += list(getattr(est, "estimators_", []))  # a fitted ensemble's members
-        for value in list(nested):  # an ensemble's (name, estimator) pairs
+        if hasattr(est, "estimators_"):  # fitted ensemble: its fitted members, not their templates
+            nested = list(est.estimators_)
+        else:  # one level at a time: deep parameters would list a search's unfitted template too
+            nested = list(est.get_params(deep=False).values()) if hasattr(est, "get_params") else []
+            nested += [est.extractor_] if hasattr(est, "extractor_") else []
+        for value in list(nested):  # a pipeline's steps, an ensemble's (name, estimator) pairs
             if isinstance(value, list):
                 nested += [v[1] if isinstance(v, tuple) and len(v) == 2 else v for v in value]
         stack += [v for v in nested if hasattr(v, "get_params")]
@@ -505,15 +518,16 @@ def _as_array(records, channel_names: Sequence[str]) -> np.ndarray:
 
 def model_signature(model: AssessmentModel):
     """A float64 tensor (n_records, n_channels, n_samples) in, label / level / probabilities out;
-    parameter ``fs_hz`` (default: the training rate) and one parameter per condition input (no default:
-    a model needing it refuses a request without it). Dimensions are open (-1) so the model's own
+    parameter ``fs_hz`` (default: the training rate), ``allow_out_of_range`` (default false: records
+    outside the training envelope are refused) and one parameter per condition input (no default: a
+    model needing it refuses a request without it). Dimensions are open (-1) so the model's own
     checks give the error messages."""
     from mlflow.models import ModelSignature
     from mlflow.types.schema import ColSpec, ParamSchema, ParamSpec, Schema, TensorSpec
 
     outputs = [ColSpec("string", "label"), ColSpec("long", "damage_level")]
     outputs += [ColSpec("double", proba_column(c)) for c in model.class_names]
-    params = [ParamSpec("fs_hz", "double", model.fs_hz)]
+    params = [ParamSpec("fs_hz", "double", model.fs_hz), ParamSpec("allow_out_of_range", "boolean", False)]
     params += [ParamSpec(c, CONDITION_PARAM_TYPES.get(c, "string"), None) for c in model.condition_inputs]
     return ModelSignature(
         inputs=Schema([TensorSpec(np.dtype("float64"), (-1, -1, -1))]),
@@ -1029,8 +1043,9 @@ def _model_artifact_uri(source: str, uri: str) -> str:
 
 
 class _PyfuncModel:
-    """What MLflow's pyfunc flavour calls: ``predict(model_input, params)``. ``params``: ``fs_hz`` and the
-    model's scalar condition inputs, which apply to every record of the request."""
+    """What MLflow's pyfunc flavour calls: ``predict(model_input, params)``. ``params``: ``fs_hz``,
+    ``allow_out_of_range`` and the model's scalar condition inputs, which apply to every record of the
+    request."""
 
     def __init__(self, model: AssessmentModel):
         self.model = model
@@ -1041,7 +1056,12 @@ class _PyfuncModel:
         x = self.model.check_input(model_input, fs_hz)
         given = {c: params[c] for c in self.model.condition_inputs if params.get(c) is not None}
         conditions = pd.DataFrame({c: [v] * len(x) for c, v in given.items()}, index=range(len(x)))
-        return self.model.predict(x, conditions=conditions if given else None, fs_hz=fs_hz)
+        return self.model.predict(
+            x,
+            conditions=conditions if given else None,
+            fs_hz=fs_hz,
+            allow_out_of_range=bool(params.get("allow_out_of_range", False)),
+        )
 
 
 def _load_pyfunc(data_path: str) -> _PyfuncModel:
