@@ -6,6 +6,18 @@ anything else reaching the command line is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import reprlib
+
+_QUOTE = reprlib.Repr()
+_QUOTE.maxlevel, _QUOTE.maxstring, _QUOTE.maxother = 1, 60, 60
+_QUOTE.maxlist = _QUOTE.maxtuple = _QUOTE.maxdict = _QUOTE.maxset = 4
+
+
+def quoted(value) -> str:
+    """``value`` (read from a file) as a message quotes it: its repr, cut to a few dozen characters
+    whatever its size or nesting, so a wrong or crafted file is named, not dumped."""
+    return _QUOTE.repr(value)
+
 
 class GearmlError(Exception):
     """An expected failure with a message for the user (bad input, unusable file or store)."""

@@ -69,6 +69,15 @@ def output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
     return folder
 
 
+def resolved(path: str | os.PathLike) -> Path | None:
+    """``path`` with its symbolic links and ``..`` resolved; None if it cannot be (a link loop, a bad
+    name): what the containment checks of user folders (imports, model folders) compare."""
+    try:
+        return Path(path).resolve()
+    except (OSError, RuntimeError, ValueError):
+        return None
+
+
 def output_files(
     folder: str | os.PathLike, names: Sequence[str], *, overwrite: bool = False, option: str = "--out"
 ) -> dict[str, Path]:

@@ -51,7 +51,12 @@ def run(args) -> int:
     from gearml.datasets import load
     from gearml.errors import InputError
     from gearml.features import feature_frame
-    from gearml.features.sensitivity import FIG11_FEATURES, sensitivity_analysis, short_names
+    from gearml.features.sensitivity import (
+        FIG11_FEATURES,
+        default_level_column,
+        sensitivity_analysis,
+        short_names,
+    )
     from gearml.paths import output_files, written_atomically
 
     dataset = load(args.dataset, datasets_dir=args.datasets_dir)
@@ -71,8 +76,7 @@ def run(args) -> int:
                 f"--features {args.features} needs a speed_rpm on every record (TSA of the paper's sun 2)"
             )
         gear = GearSpec.paper_sun2
-    meta = dataset.metadata
-    simulated = "crack_level" in meta and meta["crack_level"].notna().all()  # the analysis' level column
+    simulated = default_level_column(dataset.metadata) == "crack_level"  # the analysis' level column
     written = [
         "change_percentage.csv",
         "mean_change_percentage.csv",

@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from gearml.errors import InputError
+from gearml.paths import resolved
 
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .readers import SUFFIXES, check_fs_hz, read_recording, recording_id_from_path
@@ -66,10 +67,9 @@ SPECTRAQUEST_ASSUMED_FS_HZ = 5120.0
 
 def _check_inside(file: Path, folder: Path, where: str | None = None) -> None:
     """``InputError`` unless ``file`` lies inside ``folder`` once links and ``..`` are resolved."""
-    try:
-        real, root = file.resolve(), folder.resolve()
-    except (OSError, RuntimeError) as exc:  # a symbolic-link loop
-        raise InputError(f"{where + ': ' if where else ''}{file}: cannot be resolved ({exc})") from None
+    real, root = resolved(file), resolved(folder)
+    if real is None or root is None:  # a symbolic-link loop
+        raise InputError(f"{where + ': ' if where else ''}{file}: its path cannot be resolved (a link loop?)")
     if not real.is_relative_to(root):
         raise InputError(
             f"{where + ': ' if where else ''}{file} resolves to {real}, outside {folder}: recordings must "

@@ -244,9 +244,7 @@ def sensitivity_analysis(
     """
     cols = _feature_columns(frame, features)
     if level_column is None:
-        level_column = (
-            "crack_level" if "crack_level" in frame and frame["crack_level"].notna().all() else "damage_level"
-        )
+        level_column = default_level_column(frame)
     if level_column not in frame:
         raise KeyError(f"level column {level_column!r} not in the frame")
     if condition_columns is None:
@@ -294,6 +292,11 @@ def sensitivity_analysis(
     )
     result.ranking = _ranking(result, frame)
     return result
+
+
+def default_level_column(frame: pd.DataFrame) -> str:
+    """``crack_level`` when it is known on every record (simulations), else ``damage_level``."""
+    return "crack_level" if "crack_level" in frame and frame["crack_level"].notna().all() else "damage_level"
 
 
 def _spearman(x, y) -> float:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import numbers
-import reprlib
 
 import numpy as np
 import torch
@@ -26,10 +25,9 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
+from gearml.errors import quoted
+
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "gelu": nn.GELU}
-_REPR = reprlib.Repr()  # reprs of stored values in messages: a few dozen characters
-_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxtuple, _REPR.maxdict = 1, 40, 40, 8, 4
-_short = _REPR.repr
 _WEIGHTS_KEY = "module_weights_"  # the persisted form of module_ (see __getstate__)
 
 
@@ -212,14 +210,14 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
             ]
             name = wrong[0]
             if name not in given:
-                detail = f"{_short(name)} is missing (the network needs {expected[name]})"
+                detail = f"{quoted(name)} is missing (the network needs {expected[name]})"
             elif name not in expected:
-                detail = f"{_short(name)} is not a weight of that network"
+                detail = f"{quoted(name)} is not a weight of that network"
             else:
-                detail = f"{_short(name)} is {_short(given[name])}, the network needs {expected[name]}"
+                detail = f"{quoted(name)} is {quoted(given[name])}, the network needs {expected[name]}"
             raise ValueError(
                 "TorchMLPClassifier state: weights do not fit the network of its parameters "
-                f"(hidden_layer_sizes={_short(sizes)}, {n_features} features, {n_classes} classes): {detail}"
+                f"(hidden_layer_sizes={quoted(sizes)}, {n_features} features, {n_classes} classes): {detail}"
             )
         module = self._build(n_features, n_classes, sizes)
         tensors = {name: torch.as_tensor(np.array(v, dtype=np.float64)) for name, v in weights.items()}

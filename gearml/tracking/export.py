@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-import reprlib
 import shutil
 import tempfile
 import zipfile
@@ -34,7 +33,8 @@ from urllib.parse import unquote, urlparse
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, MissingConditionError, OutOfRangeError, UndefinedRecordsError
+from gearml.errors import InputError, MissingConditionError, OutOfRangeError, UndefinedRecordsError, quoted
+from gearml.paths import resolved
 
 LOADER_MODULE = "gearml.tracking.export"
 METADATA_KEY = "gearml"
@@ -670,7 +670,7 @@ def check_model_folder(folder: str | os.PathLike) -> Path:
     def refuse(reason: str):
         raise InputError(f"{folder}: not a gearml model folder ({reason})")
 
-    root = _resolved(folder)
+    root = resolved(folder)
     if root is None:
         refuse("its path cannot be resolved (a symbolic link loop?)")
     mlmodel = folder / "MLmodel"
@@ -696,17 +696,17 @@ def check_model_folder(folder: str | os.PathLike) -> Path:
             f"its python_function flavour's loader_module is a {type(loader).__name__}, not {LOADER_MODULE}"
         )
     if loader != LOADER_MODULE:
-        pickled = f", a pickled python_model {_short(conf['python_model'])}" if "python_model" in conf else ""
-        refuse(f"its python_function flavour loads with {_short(loader)}{pickled}, not {LOADER_MODULE}")
+        pickled = f", a pickled python_model {quoted(conf['python_model'])}" if "python_model" in conf else ""
+        refuse(f"its python_function flavour loads with {quoted(loader)}{pickled}, not {LOADER_MODULE}")
     if conf.get("code"):
-        refuse(f"its python_function flavour ships code ({_short(conf['code'])}) that MLflow would import")
+        refuse(f"its python_function flavour ships code ({quoted(conf['code'])}) that MLflow would import")
     data = conf.get("data")
     if not isinstance(data, str) or not data:
         refuse("its python_function flavour names no data folder")
-    data_dir = _resolved(folder / data)
+    data_dir = resolved(folder / data)
     if data_dir is None or root not in data_dir.parents:
         where = "it cannot be resolved" if data_dir is None else f"it resolves to {_clip(str(data_dir))}"
-        refuse(f"its data folder {_short(data)} is outside the model folder ({where})")
+        refuse(f"its data folder {quoted(data)} is outside the model folder ({where})")
     for name in (PIPELINE_FILE, ATTRIBUTES_FILE):
         if not (data_dir / name).is_file():
             refuse(f"no {_clip(data)}/{name}")
@@ -714,16 +714,6 @@ def check_model_folder(folder: str | os.PathLike) -> Path:
         if outside:
             refuse(f"{_clip(data)}/{name} {outside} its data folder")
     return data_dir
-
-
-# reprs of file content in messages: a few dozen characters, whatever the content
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 1, 60, 60
-_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
-
-
-def _short(value) -> str:
-    return _REPR.repr(value)
 
 
 def _clip(text: str, limit: int = 120) -> str:
@@ -736,18 +726,10 @@ def _first_line(exc: BaseException, limit: int = 300) -> str:
     return _clip(lines[0] if lines else type(exc).__name__, limit)
 
 
-def _resolved(path: Path) -> Path | None:
-    """``path`` with its symbolic links resolved; None if it cannot be (a link loop, a bad name)."""
-    try:
-        return path.resolve()
-    except (OSError, RuntimeError, ValueError):
-        return None
-
-
 def _outside(path: Path, root: Path) -> str | None:
     """Why ``path`` is not a file inside the resolved folder ``root`` (completed by "... the <root>
     folder"), None if it is one."""
-    target = _resolved(path)
+    target = resolved(path)
     if target is None:
         return "is a symbolic link that cannot be resolved, not a file in"
     if root not in target.parents:
@@ -786,7 +768,7 @@ def _read_attributes(path: Path, source: str) -> dict[str, Any]:
     if not isinstance(attributes, dict) or attributes.get("format") != FORMAT_VERSION:
         found = attributes.get("format") if isinstance(attributes, dict) else None
         raise InputError(
-            f"{source}: {ATTRIBUTES_FILE} is not gearml model format {FORMAT_VERSION} ({_short(found)})"
+            f"{source}: {ATTRIBUTES_FILE} is not gearml model format {FORMAT_VERSION} ({quoted(found)})"
         )
     missing = [f for f in fields if f not in attributes]
     if missing:
@@ -865,7 +847,7 @@ def _load_data(data_dir: Path, source: str) -> AssessmentModel:
     """The model in a checked data folder: attributes from JSON, the pipeline from skops with
     :data:`TRUSTED_TYPES` (a file holding any other type is refused before anything is constructed)."""
     skops_io = _skops_io()
-    root = _resolved(data_dir)
+    root = resolved(data_dir)
     for name in (ATTRIBUTES_FILE, PIPELINE_FILE):  # again here: MLflow's entry point comes without a check
         path = data_dir / name
         if not path.is_file():
