@@ -83,3 +83,27 @@ def test_a_held_out_load_of_real_recordings_lies_inside_and_a_unit_mix_up_outsid
     env = TrainingEnvelope.fit(X[~held], dataset.fs_hz, dataset.channels, conditions=meta[~held])
     assert env.outside(X[held], meta[held].reset_index(drop=True)).empty
     assert len(env.outside(X[held] * 9.81)) == held.sum()
+
+
+def test_a_model_takes_only_the_envelope_of_its_own_records():
+    """An envelope of other channels, another rate or another tachometer would check the wrong thing."""
+    from sklearn.pipeline import Pipeline
+
+    from gearml.features import FeatureExtractor
+    from gearml.learning import make_model
+    from gearml.tracking.export import AssessmentModel
+
+    X, y = np.vstack([sines([1.0, 1.2]), sines([2.0, 2.2], cycles=60)]), np.array([0, 0, 1, 1])
+    pipe = Pipeline(
+        [("features", FeatureExtractor(fs_hz=FS, channel_names=["acc"])), ("m", make_model("lda"))]
+    )
+    pipe.fit(X, y)
+    own = TrainingEnvelope.fit(X, FS, ["acc"])
+    assert AssessmentModel(pipe, FS, ("acc",), N, [0, 1], ["a", "b"], envelope=own).envelope is own
+    for other in (
+        TrainingEnvelope.fit(X, 2 * FS, ["acc"]),
+        TrainingEnvelope.fit(X, FS, ["other"]),
+        TrainingEnvelope.fit(np.hstack([X, X]), FS, ["acc", "tach"], tachometer_channel="tach"),
+    ):
+        with pytest.raises(InputError, match="does not describe the model's records"):
+            AssessmentModel(pipe, FS, ("acc",), N, [0, 1], ["a", "b"], envelope=other)

@@ -170,8 +170,10 @@ class AssessmentModel:
 
             if not isinstance(self.envelope, TrainingEnvelope):
                 raise InputError(f"envelope must be a TrainingEnvelope, got {type(self.envelope).__name__}")
-            if self.envelope.channel_names != self.channel_names or not np.isclose(
-                self.envelope.fs_hz, self.fs_hz, rtol=FS_REL_TOL, atol=0.0
+            if (
+                self.envelope.channel_names != self.channel_names
+                or self.envelope.tachometer_channel != self.tachometer_channel
+                or not np.isclose(self.envelope.fs_hz, self.fs_hz, rtol=FS_REL_TOL, atol=0.0)
             ):
                 raise InputError(
                     f"envelope of channels {list(self.envelope.channel_names)} at {self.envelope.fs_hz:g} Hz "
