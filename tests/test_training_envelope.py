@@ -1,5 +1,5 @@
 """The training envelope (gearml.features.training_envelope): analytic ranges of sinusoid records, the
-factor on the ratio and the linear scale, conditions, undefined indicators and the JSON round trip; on
+factor, impulsiveness bounded below only, conditions, undefined indicators and the JSON round trip; on
 the real recordings, that a held-out load lies inside and a unit mix-up outside."""
 
 from __future__ import annotations
@@ -33,10 +33,8 @@ def test_ranges_and_allowed_bounds_are_analytic():
     assert bounds.loc["acc__rms", "highest"] == pytest.approx(ENVELOPE_FACTOR * 2 / math.sqrt(2), rel=1e-9)
     assert bounds.loc["acc__crest", "low"] == pytest.approx(math.sqrt(2), rel=1e-6)  # scale-free
     assert bounds.loc["acc__mean_frequency", "low"] == pytest.approx(37.0, rel=1e-6)  # the line at 37 Hz
-    assert env.ratio[env.feature_names.index("acc__rms")]
-    # skewness takes either sign: linear scale, the spread at least 1 (a sine's is 0 up to round-off)
-    assert not env.ratio[env.feature_names.index("acc__skewness")]
-    assert bounds.loc["acc__skewness", "highest"] == pytest.approx(ENVELOPE_FACTOR - 1.0, abs=1e-9)
+    assert bounds.loc["acc__crest", "highest"] == np.inf  # impulsiveness: bounded below only
+    assert "acc__skewness" not in env.feature_names  # either sign, grows with asymmetric impulses
     assert env.conditions == {"load_nm": (0.0, 100.0)}
 
 
@@ -65,7 +63,7 @@ def test_round_trip_and_refused_files():
     assert TrainingEnvelope.from_dict(env.to_dict()) == env
     data = env.to_dict()
     with pytest.raises(InputError, match="not a training envelope"):
-        TrainingEnvelope.from_dict({**data, "ratio": ["yes"] * len(data["ratio"])})
+        TrainingEnvelope.from_dict({**data, "feature_names": [1] * len(data["feature_names"])})
     with pytest.raises(InputError, match="finite"):
         TrainingEnvelope.from_dict({**data, "high": [float("inf")] * len(data["high"])})
     with pytest.raises(InputError, match="one non-zero length"):
@@ -107,3 +105,19 @@ def test_a_model_takes_only_the_envelope_of_its_own_records():
     ):
         with pytest.raises(InputError, match="does not describe the model's records"):
             AssessmentModel(pipe, FS, ("acc",), N, [0, 1], ["a", "b"], envelope=other)
+
+
+def test_a_more_impulsive_record_reaches_the_classifier():
+    """Impulsiveness (kurtosis, crest, ...) is bounded below only: a fault more impulsive than any in
+    training is assessed, not refused, while the same record 1000 times larger is."""
+    rng = np.random.default_rng(0)
+    training = rng.standard_normal((20, N))
+    env = TrainingEnvelope.fit(training, FS, ["acc"])
+    assert np.isinf(env.allowed().loc[["acc__kurtosis", "acc__crest", "acc__impulse"], "highest"]).all()
+    spiky = rng.standard_normal((1, N))
+    spiky[0, [100, 400, 800]] = 30.0  # kurtosis ~ 180 and crest ~ 16 against ~ 3 and ~ 4 in training
+    excess = env.excess(spiky)
+    assert excess["acc__kurtosis"].iloc[0] == 1.0 and excess["acc__crest"].iloc[0] == 1.0
+    assert env.outside(spiky).empty
+    assert env.outside(1000.0 * spiky)["what"].iloc[0] in ("acc__rms", "acc__std")
+    assert not env.outside(spiky / 1000.0).empty  # and below: a unit mix-up the other way

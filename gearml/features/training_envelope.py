@@ -4,19 +4,20 @@ an exported model refuses to assess them.
 A classifier answers for any input, with confidence. A recording in the wrong unit (g for m/s², mV for
 V), of another machine, from a broken sensor or of damage beyond anything in training then gets a
 label it has no ground for. :class:`TrainingEnvelope` keeps, per vibration channel, the range of the
-paper's 11 indicators (:data:`gearml.features.indicators.PAPER_FEATURES`, the mean removed as every
-gearml feature removes it: a DC offset, such as gravity on a DC-coupled accelerometer, changes no
+paper's indicators (:data:`gearml.features.indicators.PAPER_FEATURES` but skewness; the mean removed as
+every gearml feature removes it: a DC offset, such as gravity on a DC-coupled accelerometer, changes no
 answer and is not refused) over the training records, and the range of every numeric operating
-condition. A record is
-outside when one indicator lies beyond the range by more than a factor :data:`ENVELOPE_FACTOR` (ratio
-scale: the indicators positive by definition) or by more than ``ENVELOPE_FACTOR - 1`` times the
-training spread, at least :data:`SIGNED_SPREAD_FLOOR` (linear scale: skewness), or is undefined (a
-constant or all-zero channel); a condition is outside beyond the factor on a ratio scale.
+condition. A record is outside when one indicator lies beyond its range by more than a factor
+:data:`ENVELOPE_FACTOR` (the indicators are positive by definition; a ratio scale), or is undefined (a
+constant or all-zero channel); the impulsiveness indicators (:data:`IMPULSE_INDICATORS`) are bounded
+below only, and skewness not at all: a fault more impulsive than any in training (a broken tooth after
+cracks) must reach the classifier rather than be refused, and a unit mix-up does not change them. A
+condition is outside beyond the factor too.
 
 The factor is set by what the envelope must let through: recordings at an operating condition that
 the training data did not cover. Fitted with one condition held out, the held-out records lie within
 these factors of the rest (``python benchmarks/envelope_margin.py``): SpectraQuest, one load out,
-1.34; PHM 2009, one speed out 1.40, one load class out 2.56; the default simulation, one load out 1.67,
+1.13; PHM 2009, one speed out 1.40, one load class out 1.49; the default simulation, one load out 1.67,
 except the 0 N·m fold at 18.8 (the sun 2 torsional RMS: the teeth separate there, a regime no other
 load shows). ``ENVELOPE_FACTOR = 4`` passes every one of the real ones and still refuses every record
 of those recordings in another unit (×9.81, g for m/s²; ×1000), and half of the simulated ones ×9.81.
@@ -38,11 +39,10 @@ from gearml.errors import InputError
 
 #: How far beyond the training range a record's indicator or a condition may lie (see the module doc).
 ENVELOPE_FACTOR = 4.0
-#: Indicators that take either sign (on a linear scale); the others are positive by definition (ratio scale).
-SIGNED_INDICATORS = ("skewness",)
-#: The least training spread of a signed indicator (dimensionless): a training set of near-symmetric
-#: records (skewness ~ 0) would otherwise refuse any record that is not.
-SIGNED_SPREAD_FLOOR = 1.0
+#: Scale-free indicators of impulsiveness, bounded below only (see the module docstring).
+IMPULSE_INDICATORS = ("kurtosis", "crest", "clearance", "shape", "impulse")
+#: Indicators left out: skewness takes either sign and grows with asymmetric impulses (damage).
+UNBOUNDED_INDICATORS = ("skewness",)
 #: Numeric operating conditions whose training range is kept.
 ENVELOPE_CONDITIONS = ("speed_rpm", "load_nm", "load_percent")
 
@@ -50,8 +50,7 @@ ENVELOPE_CONDITIONS = ("speed_rpm", "load_nm", "load_percent")
 @dataclass(frozen=True)
 class TrainingEnvelope:
     """Ranges of the training data (see the module docstring): ``feature_names``
-    (``<channel>__<indicator>``), their training ``low``/``high`` and whether each is on a ratio scale
-    (``ratio``: positive by definition, all but :data:`SIGNED_INDICATORS`); ``conditions``: column ->
+    (``<channel>__<indicator>``) and their training ``low``/``high``; ``conditions``: column ->
     (low, high) in its unit (rpm, N·m, %); the sampling rate ``fs_hz`` (Hz), channels and tachometer
     channel of the records."""
 
@@ -61,14 +60,13 @@ class TrainingEnvelope:
     feature_names: tuple[str, ...]
     low: tuple[float, ...]
     high: tuple[float, ...]
-    ratio: tuple[bool, ...]
     conditions: dict[str, tuple[float, float]] = field(default_factory=dict)
     factor: float = ENVELOPE_FACTOR
 
     def __post_init__(self) -> None:
         n = len(self.feature_names)
-        if not n or not (len(self.low) == len(self.high) == len(self.ratio) == n):
-            raise InputError("envelope: feature_names, low, high and ratio must be of one non-zero length")
+        if not n or not (len(self.low) == len(self.high) == n):
+            raise InputError("envelope: feature_names, low and high must be of one non-zero length")
         values = [*self.low, *self.high, *(v for pair in self.conditions.values() for v in pair)]
         if not all(isinstance(v, float) and math.isfinite(v) for v in values):
             raise InputError("envelope: every bound must be a finite number")
@@ -90,7 +88,8 @@ class TrainingEnvelope:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: no range, skipped
             low, high = np.nanmin(finite, axis=0), np.nanmax(finite, axis=0)
-        keep = np.isfinite(low) & np.isfinite(high)
+        kept = [n.rsplit("__", 1)[-1] not in UNBOUNDED_INDICATORS for n in names]
+        keep = np.isfinite(low) & np.isfinite(high) & np.asarray(kept)
         ranges = {}
         for column in ENVELOPE_CONDITIONS:
             if conditions is not None and column in conditions:
@@ -104,43 +103,40 @@ class TrainingEnvelope:
             feature_names=tuple(n for n, k in zip(names, keep, strict=True) if k),
             low=tuple(float(v) for v in low[keep]),
             high=tuple(float(v) for v in high[keep]),
-            ratio=tuple(
-                n.rsplit("__", 1)[-1] not in SIGNED_INDICATORS for n, k in zip(names, keep, strict=True) if k
-            ),
             conditions=ranges,
         )
 
     def allowed(self) -> pd.DataFrame:
         """Per feature: training ``low``/``high`` and the ``lowest``/``highest`` value a record may have."""
         low, high = np.asarray(self.low), np.asarray(self.high)
-        spread = (self.factor - 1.0) * np.maximum(high - low, SIGNED_SPREAD_FLOOR)
-        ratio = np.asarray(self.ratio)
         return pd.DataFrame(
             {
                 "low": low,
                 "high": high,
-                "lowest": np.where(ratio, low / self.factor, low - spread),
-                "highest": np.where(ratio, high * self.factor, high + spread),
+                "lowest": low / self.factor,
+                "highest": np.where(self._bounded_above(), high * self.factor, np.inf),
             },
             index=pd.Index(self.feature_names, name="feature"),
         )
 
+    def _bounded_above(self) -> np.ndarray:
+        """Per feature: whether it has an upper bound (all but :data:`IMPULSE_INDICATORS`)."""
+        return np.array([n.rsplit("__", 1)[-1] not in IMPULSE_INDICATORS for n in self.feature_names])
+
     def excess(self, records: np.ndarray) -> pd.DataFrame:
-        """Per record (rows) and feature (columns): the least factor that would admit it, 1 inside the
-        training range (ratio scale: value / high or low / value; linear scale: 1 + the distance in
-        training spreads); NaN where the indicator is undefined."""
+        """Per record (rows) and feature (columns): the least factor that would admit it (value / high,
+        or low / value), 1 inside the training range; NaN where the indicator is undefined."""
         return pd.DataFrame(self._measure(records)[1], columns=list(self.feature_names))
 
     def _measure(self, records) -> tuple[np.ndarray, np.ndarray]:
         """The envelope's features of ``records`` and their excess (see :meth:`excess`)."""
         names, values = _indicators(records, self.fs_hz, self.channel_names, self.tachometer_channel)
         v = values[:, [names.index(n) for n in self.feature_names]]
-        low, high, ratio = np.asarray(self.low), np.asarray(self.high), np.asarray(self.ratio)
+        low, high = np.asarray(self.low), np.asarray(self.high)
         with np.errstate(divide="ignore", invalid="ignore"):
-            by_ratio = np.maximum(np.maximum(v / high, np.where(v > 0, low / v, np.inf)), 1.0)
-            spread = np.maximum(high - low, SIGNED_SPREAD_FLOOR)
-            by_spread = 1.0 + np.maximum(np.maximum(v - high, low - v), 0.0) / spread
-        out = np.where(ratio, by_ratio, by_spread)
+            above = np.where(self._bounded_above(), v / high, 1.0)
+            below = np.where(v > 0, low / v, np.inf)
+            out = np.maximum(np.maximum(above, below), 1.0)
         out[~np.isfinite(v)] = np.nan
         return v, out
 
@@ -175,7 +171,6 @@ class TrainingEnvelope:
             "feature_names": list(self.feature_names),
             "low": list(self.low),
             "high": list(self.high),
-            "ratio": list(self.ratio),
             "conditions": {k: list(v) for k, v in self.conditions.items()},
             "factor": self.factor,
         }
@@ -193,7 +188,6 @@ class TrainingEnvelope:
                 feature_names=tuple(_strings(data["feature_names"])),
                 low=tuple(float(v) for v in data["low"]),
                 high=tuple(float(v) for v in data["high"]),
-                ratio=tuple(_booleans(data["ratio"])),
                 conditions=conditions,
                 factor=float(data["factor"]),
             )
@@ -204,12 +198,6 @@ class TrainingEnvelope:
 def _strings(values) -> list[str]:
     if not isinstance(values, list) or not all(isinstance(v, str) for v in values):
         raise TypeError("expected a list of names")
-    return values
-
-
-def _booleans(values) -> list[bool]:
-    if not isinstance(values, list) or not all(isinstance(v, bool) for v in values):
-        raise TypeError("expected a list of booleans")
     return values
 
 
