@@ -487,3 +487,14 @@ def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, mon
     assert rc == 0, err
     labels = [i["label"] for i in _lines(out)]
     assert len(labels) >= 15 and np.mean(np.array(labels) == "broken") >= 0.8
+
+
+def test_a_file_with_many_long_column_names_is_named_not_dumped():
+    from gearml.errors import InputError
+    from gearml.tracking.apply import map_channels
+
+    signals = {"secret-" + "x" * 500 + str(i): np.zeros(4) for i in range(200)}
+    with pytest.raises(InputError) as refused:
+        map_channels(signals, ["acc_x", "acc_y"], "f.csv")
+    assert "f.csv: the recording has channels ['secret-" in str(refused.value)
+    assert len(str(refused.value)) < 600  # 200 names of 500 characters: at most 4 shown, each cut

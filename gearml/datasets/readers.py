@@ -41,7 +41,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, MissingSamplingRateError, SamplingRateError
+from gearml.errors import InputError, MissingSamplingRateError, SamplingRateError, quoted
 
 #: Names under which ``.npz`` / ``.mat`` files may store the sampling rate (Hz).
 FS_KEYS = ("fs_hz", "fs", "Fs", "FS", "sampling_rate", "sample_rate", "sr")
@@ -139,7 +139,8 @@ def read_recording(
     signals = select_channels(path, signals, channels)
     if tachometer_channel is not None and tachometer_channel not in signals:
         raise InputError(
-            f"{path}: tachometer_channel {tachometer_channel!r} is not among the channels {list(signals)}"
+            f"{path}: tachometer_channel {tachometer_channel!r} is not among the channels "
+            f"{quoted(list(signals))}"
         )
     for name, values in signals.items():
         bad = np.flatnonzero(~np.isfinite(values))
@@ -239,11 +240,11 @@ def select_channels(path, signals: dict[str, np.ndarray], channels: Sequence[str
         if isinstance(channel, (int, np.integer)) and not isinstance(channel, bool):
             if not 0 <= channel < len(names):
                 raise InputError(
-                    f"{path}: channel index {channel} out of range 0..{len(names) - 1} ({names})"
+                    f"{path}: channel index {channel} out of range 0..{len(names) - 1} ({quoted(names)})"
                 )
             channel = names[channel]
         if channel not in signals:
-            raise InputError(f"{path}: channel {channel!r} not found; channels: {names}")
+            raise InputError(f"{path}: channel {channel!r} not found; channels: {quoted(names)}")
         chosen[str(channel)] = signals[channel]
     return chosen
 

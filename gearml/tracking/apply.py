@@ -28,6 +28,7 @@ from gearml.errors import (
     SamplingRateError,
     UndefinedRecordsError,
     UnreadConditionError,
+    quoted,
 )
 
 #: Condition columns a user may give for the recordings (units in the names).
@@ -163,7 +164,7 @@ def map_channels(
             f"the model's channels are unnamed: taken by position ({', '.join(names)})"
         )
     raise InputError(
-        f"{source}: the recording has channels {names}, the model expects {list(expected)} by name; "
+        f"{source}: the recording has channels {quoted(names)}, the model expects {list(expected)} by name; "
         "rename the columns or give --channel-map model_channel=column,..."
     )
 
