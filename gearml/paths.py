@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import tempfile
+import secrets
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -105,14 +105,12 @@ def written_atomically(path: str | os.PathLike) -> Iterator[Path]:
     step (a reader never sees half a file; a symbolic link at ``path`` is replaced, its target
     untouched), on failure it is removed."""
     path = Path(path)
-    handle, name = tempfile.mkstemp(prefix=f".{path.stem}.writing-", suffix=path.suffix, dir=path.parent)
-    os.close(handle)  # created exclusively: a name planted beforehand (a link) is never written through
-    temporary = Path(name)
+    temporary = path.with_name(f".{path.stem}.writing-{secrets.token_hex(8)}{path.suffix}")
+    # created exclusively (a name planted beforehand, a link, is never written through), with the mode
+    # a plain open gives under the umask
+    os.close(os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
     try:
         yield temporary
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp's 0600 -> what a plain open would have given
         os.replace(temporary, path)
     finally:
         with contextlib.suppress(FileNotFoundError):

@@ -521,7 +521,7 @@ def _check_imported(dataset, options: dict, importer, source: Path, exclude: lis
     (rate, record length, labels, channels, source folder, excluded files): it would be reused stale."""
     from fnmatch import fnmatch
 
-    stored = (dataset.manifest.get("config") or {}) if isinstance(dataset.manifest, dict) else {}
+    stored = dataset.manifest.get("config") or {}
     again = "delete the folder to re-import, or rename [dataset] name"
     defaults = {k: v.default for k, v in inspect.signature(importer).parameters.items()}
     for key in _IMPORT_SETTINGS:

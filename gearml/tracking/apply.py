@@ -293,16 +293,17 @@ def assess_recordings(
                 "the model compares every record with healthy baseline recordings of the same machine: "
                 "give them with --baseline HEALTHY_RECORDINGS"
             )
+        healthy = recording_files(baseline)
         parts = [
             read_records(
                 p, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions
             )
-            for p in recording_files(baseline)
+            for p in healthy
         ]
         reference = ReferenceRecords(
             np.concatenate([r for r, *_ in parts]), pd.concat([t for _, _, t, _ in parts], ignore_index=True)
         )
-        rows = [str(p) for p, (r, *_) in zip(recording_files(baseline), parts, strict=True) for _ in r]
+        rows = [str(p) for p, (r, *_) in zip(healthy, parts, strict=True) for _ in r]
         try:  # a baseline unlike the training data shifts every change feature: the same checks
             model.screen(reference.records, reference.conditions, allow_out_of_range)
         except RecordsError as exc:
