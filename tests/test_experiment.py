@@ -285,8 +285,10 @@ def _import_config(path, **import_options):
 
 
 def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_with(tmp_path, capsys):
-    """A changed import setting, source folder or exclusion is refused, not answered with the stale dataset
-    (the audit swapped label_map and got the old labels back)."""
+    """A changed import setting, source folder, exclusion or source file is refused, not answered with the
+    stale dataset (the audit swapped label_map and got the old labels back)."""
+    import os
+
     from gearml.learning.experiment import provide_dataset
 
     root = tmp_path / "datasets"
@@ -298,16 +300,70 @@ def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_wi
     assert again.n_records == first.n_records == 8  # the same settings: reused, not imported again
     now = (again.path / "manifest.json").stat()
     assert (now.st_ino, now.st_mtime_ns) == (written.st_ino, written.st_mtime_ns)
-    swapped = {"label_map": {"h": "broken", "b": "healthy"}}
-    with pytest.raises(InputError, match="was imported with label_map=.*delete the folder to re-import"):
-        provide_dataset(_import_config(src, **swapped), datasets_dir=root, progress=False)
-    with pytest.raises(InputError, match="was imported with overlap=0.0, the config asks for 0.5"):
-        provide_dataset(_import_config(src, overlap=0.5), datasets_dir=root, progress=False)
+    refused = {
+        "was imported with label_map=.*, this import asks for .*delete the folder to re-import": {
+            "label_map": {"h": "broken", "b": "healthy"}
+        },
+        "was imported with overlap=0.0, this import asks for 0.5": {"overlap": 0.5},
+        "was imported with record_duration_s=1.0, this import asks for 0.5": {"record_duration_s": 0.5},
+        "was imported with fs_hz=None, this import asks for 2000": {"fs_hz": 2000.0},
+        "was imported with units=": {"units": "m/s^2"},
+        r"holds files this import leaves out \(b_1.npz in .*rig\)": {"exclude": ["b_*"]},
+    }
+    for message, change in refused.items():
+        with pytest.raises(InputError, match=message):
+            provide_dataset(_import_config(src, **change), datasets_dir=root, progress=False)
     other = _recordings(tmp_path / "other_rig", seed=1)
-    with pytest.raises(InputError, match=f"was imported from {src.resolve()}, the config imports {other}"):
+    with pytest.raises(InputError, match=r"holds files this import leaves out \(b_1.npz, h_1.npz in .*rig\)"):
         provide_dataset(_import_config(other), datasets_dir=root, progress=False)
-    with pytest.raises(InputError, match=r"holds \['b_1.npz'\], which the config's exclude"):
-        provide_dataset(_import_config(src, exclude=["b_*"]), datasets_dir=root, progress=False)
+    (src / "h_2.npz").write_bytes((src / "h_1.npz").read_bytes())
+    with pytest.raises(InputError, match=r"lacks files this import reads \(h_2.npz in "):
+        provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    (src / "h_2.npz").unlink()
+    stat = (src / "b_1.npz").stat()
+    os.utime(src / "b_1.npz", ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # the file was replaced
+    with pytest.raises(InputError, match=r"was imported from files changed since \(b_1.npz in "):
+        provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    os.utime(src / "b_1.npz", ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    assert provide_dataset(_import_config(src), datasets_dir=root, progress=False).n_records == 8
+    assert (first.path / "manifest.json").stat().st_mtime_ns == written.st_mtime_ns  # refusals wrote nothing
+    # the source gone (recordings archived, the import kept): used as imported, and said so
+    capsys.readouterr()
+    moved = src.rename(tmp_path / "archived")
+    assert provide_dataset(_import_config(src), datasets_dir=root, progress=False).n_records == 8
+    assert "is not here; using it as imported, unchecked" in capsys.readouterr().err
+    moved.rename(src)
+
+
+def test_an_import_with_a_manifest_is_reused_only_while_the_manifest_is_unchanged(tmp_path):
+    from gearml.datasets.importing import import_recordings
+
+    src = _recordings(tmp_path / "rig")
+    manifest = src / "labels.csv"
+    manifest.write_text("file,label\nh_1.npz,healthy\nb_1.npz,broken\n")
+    options = dict(manifest=manifest, record_duration_s=1.0, datasets_dir=tmp_path / "datasets")
+    first = import_recordings(src, "rig", **options)
+    assert import_recordings(src, "rig", reuse=True, **options).n_records == first.n_records
+    manifest.write_text("file,label\nh_1.npz,broken\nb_1.npz,healthy\n")
+    with pytest.raises(InputError, match="was imported from another manifest or its content changed"):
+        import_recordings(src, "rig", reuse=True, **options)
+    with pytest.raises(InputError, match="give overwrite or reuse, not both"):
+        import_recordings(src, "rig", reuse=True, overwrite=True, **options)
+
+
+def test_a_dataset_imported_before_requests_were_recorded_is_not_reused(tmp_path):
+    import json
+
+    from gearml.learning.experiment import provide_dataset
+
+    root = tmp_path / "datasets"
+    src = _recordings(tmp_path / "rig")
+    first = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    manifest = json.loads((first.path / "manifest.json").read_text())
+    del manifest["config"]["request"]
+    (first.path / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(InputError, match="was imported before gearml recorded its imports' settings"):
+        provide_dataset(_import_config(src), datasets_dir=root, progress=False)
 
 
 def test_a_training_run_never_replaces_a_dataset_of_another_kind(tmp_path):

@@ -23,6 +23,7 @@ only then is anything written.
 from __future__ import annotations
 
 import glob
+import json
 import math
 import os
 import re
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError
+from gearml.errors import InputError, quoted
 from gearml.paths import resolved
 
 from .metadata import RecordingInfo, metadata_table, record_metadata
@@ -303,6 +304,7 @@ def import_recordings(
     source_tag: str = "recording",
     datasets_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
+    reuse: bool = False,
     manifest_csv: str | os.PathLike | None = None,
 ) -> Dataset:
     """Read, label and segment recordings and write them as dataset ``name`` under ``datasets/``.
@@ -319,7 +321,14 @@ def import_recordings(
     "output_accel", "tach"]``), ``channels`` keeps a subset, ``tachometer_channel`` marks the one that is
     a tachometer (it stays a channel; the manifest records it as ``tachometer_channel``). ``units``: one
     unit for every channel or channel -> unit. ``manifest_csv``: deprecated spelling of ``manifest``.
+
+    An existing dataset ``name`` is replaced with ``overwrite``; with ``reuse`` it is returned as it is
+    when it was imported from this same request (:func:`import_request`: the files with their sizes and
+    modification times, the manifest's content, every setting), and any difference is refused
+    (``InputError`` naming it), so a changed setting never gets the stale dataset back.
     """
+    if overwrite and reuse:
+        raise InputError("give overwrite or reuse, not both")
     if manifest_csv is not None:
         warnings.warn("manifest_csv is deprecated; use manifest", DeprecationWarning, stacklevel=2)
         if manifest is not None:
@@ -327,7 +336,7 @@ def import_recordings(
         manifest = manifest_csv
     # 1. everything that needs no recording: the target folder first, then the parameters
     target = dataset_dir(name, datasets_dir)
-    check_target(target, overwrite)
+    check_target(target, overwrite or reuse)
     if (label_pattern is None) == (manifest is None):
         raise InputError("give exactly one of label_pattern and manifest")
     if record_samples is not None:
@@ -371,6 +380,25 @@ def import_recordings(
             f"recording ids {clashing} repeat (same file name in two folders?); give a recording_id column"
         )
     levels = damage_levels(labels["label"].tolist(), label_order)
+    settings = {
+        "label_pattern": label_pattern,
+        "label_map": label_map,
+        "label_order": label_order,
+        "fs_hz": fs_hz,
+        "record_duration_s": record_duration_s,
+        "record_samples": record_samples,
+        "overlap": overlap,
+        "max_records_per_recording": max_records_per_recording,
+        "channels": channels,
+        "channel_names": channel_names,
+        "tachometer_channel": tachometer_channel,
+        "header": header,
+        "units": units,
+        "source_tag": source_tag,
+    }
+    request = import_request(files, manifest_file, settings)
+    if reuse and target.exists():
+        return _reused(target, request)
 
     # 2. read and check every file
     signals: dict[str, list[np.ndarray]] = {}
@@ -437,6 +465,7 @@ def import_recordings(
         "channels": channel_list,
         "tachometer_channel": tachometer_channel,
         "label_order": list(levels),
+        "request": request,
     }
     # 3. write (atomically; an existing dataset is replaced only once the new one is complete)
     return write_dataset(
@@ -452,6 +481,60 @@ def import_recordings(
     )
 
 
+def import_request(files: Sequence[Path], manifest_file: Path | None, settings: Mapping) -> dict:
+    """What an import is made from, as stored in its manifest and compared on reuse: each file's
+    resolved path, size (bytes) and modification time (ns), the manifest's path and SHA-256, and the
+    settings as given (JSON values)."""
+    import hashlib
+
+    def described(path: Path) -> list:
+        stat = path.stat()
+        return [str(path.resolve()), int(stat.st_size), int(stat.st_mtime_ns)]
+
+    manifest = None
+    if manifest_file is not None:
+        digest = hashlib.sha256(Path(manifest_file).read_bytes()).hexdigest()
+        manifest = [str(Path(manifest_file).resolve()), digest]
+    as_json = json.loads(json.dumps(dict(settings), default=list))
+    return {"files": sorted(described(Path(f)) for f in files), "manifest": manifest, "settings": as_json}
+
+
+def _reused(target: Path, request: dict) -> Dataset:
+    """The dataset at ``target`` when it was imported from ``request``; ``InputError`` naming the first
+    difference otherwise."""
+    from .store import load
+
+    dataset = load(target)
+    stored = (dataset.manifest.get("config") or {}).get("request")
+    again = "delete the folder to re-import, or rename the dataset"
+    if stored is None:
+        raise InputError(
+            f"dataset at {target} was imported before gearml recorded its imports' settings; {again}"
+        )
+    if stored["settings"] != request["settings"]:
+        key = next(k for k in request["settings"] if stored["settings"].get(k) != request["settings"][k])
+        raise InputError(
+            f"dataset at {target} was imported with {key}={quoted(stored['settings'].get(key))}, this import "
+            f"asks for {quoted(request['settings'][key])}; {again}"
+        )
+    if stored["manifest"] != request["manifest"]:
+        raise InputError(
+            f"dataset at {target} was imported from another manifest or its content changed; {again}"
+        )
+    old = {f[0]: f for f in stored["files"]}
+    new = {f[0]: f for f in request["files"]}
+    for what, names in (
+        ("holds files this import leaves out", sorted(set(old) - set(new))),
+        ("lacks files this import reads", sorted(set(new) - set(old))),
+        ("was imported from files changed since", sorted(f for f in set(old) & set(new) if old[f] != new[f])),
+    ):
+        if names:
+            shown = [Path(f).name for f in names[:3]] + (["..."] if len(names) > 3 else [])
+            where = Path(names[0]).parent
+            raise InputError(f"dataset at {target} {what} ({', '.join(shown)} in {where}); {again}")
+    return dataset
+
+
 def import_spectraquest(
     source_dir: str | os.PathLike | Sequence[str | os.PathLike],
     name: str = "spectraquest",
@@ -464,6 +547,7 @@ def import_spectraquest(
     max_records_per_recording: int | None = None,
     datasets_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
+    reuse: bool = False,
 ) -> Dataset:
     """Import the SpectraQuest recordings ``{h,b}30hz{L}.csv.gz``: labels healthy/broken (levels 0/1),
     ``load_percent`` and ``speed_rpm`` from the file name, channels a1..a4 (recorder units).
@@ -486,4 +570,5 @@ def import_spectraquest(
         source_tag="spectraquest",
         datasets_dir=datasets_dir,
         overwrite=overwrite,
+        reuse=reuse,
     )

@@ -465,11 +465,14 @@ def provide_dataset(
         dataset = datasets.load(dataset_name, datasets_dir=datasets_dir)
     except FileNotFoundError:
         dataset = None
-    if dataset is not None and data_dir is None:
-        _check_imported(dataset, options, importer, source, exclude)
+    if dataset is not None:  # an import reuses or replaces only an import, never another kind
+        _refuse_replacing(dataset_name, datasets_dir, "import", "import --data into" if data_dir else "read")
+    if dataset is not None and data_dir is None and not source.exists():
+        print(
+            f"dataset {dataset_name!r}: its source {source} is not here; using it as imported, unchecked",
+            file=sys.stderr,
+        )
         return dataset
-    if dataset is not None:  # --data: a new import replaces an imported dataset, never another kind
-        _refuse_replacing(dataset_name, datasets_dir, "import", "import --data into")
     if not source.exists():
         raise FileNotFoundError(f"[dataset.import] path {source} does not exist (give --data DIR)")
     files: Any = source
@@ -482,8 +485,11 @@ def provide_dataset(
         files = [p for p in found if not any(fnmatch(p.name, pattern) for pattern in exclude)]
         if len(files) == len(found):
             raise InputError(f"[dataset.import] exclude {exclude} matches no file in {source}")
-    print(f"dataset {dataset_name!r}: importing {source}", file=sys.stderr)
-    return importer(files, dataset_name, datasets_dir=datasets_dir, overwrite=dataset is not None, **options)
+    replace = dataset is not None and data_dir is not None
+    reuse = dataset is not None and data_dir is None  # the same request gives the dataset back, else refused
+    if not reuse:
+        print(f"dataset {dataset_name!r}: importing {source}", file=sys.stderr)
+    return importer(files, dataset_name, datasets_dir=datasets_dir, overwrite=replace, reuse=reuse, **options)
 
 
 def _refuse_replacing(name: str, datasets_dir, kind: str, action: str) -> None:
@@ -502,71 +508,6 @@ def _refuse_replacing(name: str, datasets_dir, kind: str, action: str) -> None:
         raise InputError(
             f"dataset {name!r} at {manifest.parent} is of kind {found!r}, and this experiment would {action} "
             f"it as kind {kind!r}; rename [dataset] name, or delete the folder yourself if it may go"
-        )
-
-
-#: Stored import settings compared with the experiment's, with the importer's default for a missing key.
-_IMPORT_SETTINGS = (
-    "label_pattern",
-    "label_map",
-    "label_order",
-    "overlap",
-    "channel_names",
-    "tachometer_channel",
-)
-
-
-def _check_imported(dataset, options: dict, importer, source: Path, exclude: list[str]) -> None:
-    """``InputError`` when the existing imported dataset was made from other settings than the config's
-    (rate, record length, labels, channels, source folder, excluded files): it would be reused stale."""
-    from fnmatch import fnmatch
-
-    stored = dataset.manifest.get("config") or {}
-    again = "delete the folder to re-import, or rename [dataset] name"
-    defaults = {k: v.default for k, v in inspect.signature(importer).parameters.items()}
-    for key in _IMPORT_SETTINGS:
-        if key not in defaults or key not in stored:
-            continue
-        want = options.get(key, defaults[key])
-        if want is None and key == "label_order":
-            continue  # derived from the labels when not given
-        if json.loads(json.dumps(want)) != stored[key]:
-            raise InputError(
-                f"dataset {dataset.name!r} at {dataset.path} was imported with {key}={stored[key]!r}, the "
-                f"config asks for {want!r}; {again}"
-            )
-    files = [Path(f) for f in stored.get("files") or []]
-    folder = source.resolve() if source.is_dir() else None
-    # a relative path (a command-line import) says nothing about where it was run from: not compared
-    outside = [
-        f for f in files if folder is not None and f.is_absolute() and folder not in f.resolve().parents
-    ]
-    if outside:
-        raise InputError(
-            f"dataset {dataset.name!r} at {dataset.path} was imported from {outside[0].parent}, the config "
-            f"imports {source}; {again}"
-        )
-    excluded = [f.name for f in files if any(fnmatch(f.name, pattern) for pattern in exclude)]
-    if excluded:
-        raise InputError(
-            f"dataset {dataset.name!r} at {dataset.path} holds {excluded[:3]}, which the config's exclude "
-            f"{exclude} leaves out; {again}"
-        )
-    want_fs = options.get("fs_hz")
-    if want_fs is not None and not np.isclose(float(want_fs), dataset.fs_hz):
-        raise InputError(
-            f"dataset {dataset.name!r} at {dataset.path} has fs {dataset.fs_hz:g} Hz, the config asks for "
-            f"{float(want_fs):g} Hz; delete the folder to re-import, or rename [dataset] name"
-        )
-    want_n = options.get("record_samples") or (
-        round(float(options["record_duration_s"]) * dataset.fs_hz)
-        if options.get("record_duration_s")
-        else None
-    )
-    if want_n is not None and int(want_n) != dataset.n_samples:
-        raise InputError(
-            f"dataset {dataset.name!r} at {dataset.path} has records of {dataset.n_samples} samples, the "
-            f"config asks for {int(want_n)}; delete the folder to re-import, or rename [dataset] name"
         )
 
 
