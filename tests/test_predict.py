@@ -498,3 +498,48 @@ def test_a_file_with_many_long_column_names_is_named_not_dumped():
         map_channels(signals, ["acc_x", "acc_y"], "f.csv")
     assert "f.csv: the recording has channels ['secret-" in str(refused.value)
     assert len(str(refused.value)) < 600  # 200 names of 500 characters: at most 4 shown, each cut
+
+
+def test_a_dead_tachometer_is_named_by_file_and_record(tmp_path):
+    """A tachometer that stopped pulsing in one record of the second file: the error names that file and
+    record (not its row among every file's records), and no prediction is made."""
+    from pathlib import Path
+
+    from sklearn.pipeline import Pipeline
+
+    from gearml.errors import UndefinedRecordsError
+    from gearml.features import FeatureExtractor
+    from gearml.learning import make_model
+    from gearml.tracking.apply import assess_recordings
+
+    fs, n = 10000.0, 5000  # 0.5 s records; the PHM gearbox: 10 pulses per input revolution
+    gearbox = str(Path(__file__).resolve().parents[1] / "experiments" / "gearboxes" / "phm09_spur.toml")
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(0)
+
+    def record(speed_hz, damaged):
+        mesh = np.sin(2 * np.pi * 32 * speed_hz * t) * (1 + 0.8 * damaged * np.sin(2 * np.pi * speed_hz * t))
+        tach = np.where((t * speed_hz * 10) % 1.0 < 0.3, 5.0, 0.0)
+        return np.concatenate([mesh + 0.1 * rng.standard_normal(n), tach])
+
+    X = np.array([record(s, d) for d in (0, 1) for s in (30.0, 35.0, 40.0, 45.0)])
+    y = np.repeat([0, 1], 4)
+    fe = FeatureExtractor(
+        fs_hz=fs, n_channels=2, channel_names=["acc", "tach"], features=["order_bands"],
+        tachometer_channel="tach", gearbox=gearbox,
+    )  # fmt: skip
+    pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, y)
+    names = ["healthy", "damaged"]
+    model = AssessmentModel(pipe, fs, ("acc", "tach"), n, [0, 1], names, tachometer_channel="tach")
+    files = []
+    for k, speed in enumerate((32.0, 38.0)):
+        recording = np.array([record(speed, k) for _ in range(3)])
+        if k == 1:
+            recording[1, n:] = 5.0  # record 1 of the second file: the tachometer stuck high
+        path = tmp_path / f"run{k}.csv"
+        columns = {"acc": recording[:, :n].ravel(), "tach": recording[:, n:].ravel()}
+        pd.DataFrame(columns).to_csv(path, index=False)
+        files.append(path)
+    assert len(assess_recordings(files[:1], model, fs_hz=fs).table) == 3
+    with pytest.raises(UndefinedRecordsError, match=r"run1.csv record 1: tachometer channel 'tach': .*flat"):
+        assess_recordings(files, model, fs_hz=fs)

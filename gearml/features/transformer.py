@@ -10,7 +10,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from gearml.datasets.metadata import known
-from gearml.errors import MissingConditionError
+from gearml.errors import InputError, MissingConditionError, UndefinedRecordsError
 from gearml.physics.gearbox import gearbox_from_dict
 from gearml.signals.bands import (
     THIRD_OCTAVE_HALF_WIDTH,
@@ -257,9 +257,15 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
                 if key is not None and key in _MEMO:
                     speeds[i] = _MEMO.get(key)
                     continue
-                times = pulse_times(record, self.fs_hz)
-                if len(times) < 2 or times[-1] <= times[0]:
-                    raise ValueError(f"record {i}: the tachometer shows fewer than 2 pulses")
+                try:
+                    times = pulse_times(record, self.fs_hz)
+                    if len(times) < 2 or times[-1] <= times[0]:
+                        raise InputError("the tachometer shows fewer than 2 pulses")
+                except InputError as error:  # which record (a caller names its file), not only what
+                    reason = f"tachometer channel {self.tachometer_channel!r}: {error}"
+                    raise UndefinedRecordsError(
+                        f"record {i}: {reason}", [i], self.tachometer_channel, reason
+                    ) from None
                 speeds[i] = (len(times) - 1) / ppr / (times[-1] - times[0])
                 if key is not None:
                     _MEMO.put(key, speeds[i])
