@@ -133,3 +133,27 @@ def test_mesh_damping_ratio_of_the_mesh_dominated_modes(paper):
     # the modes below 3 kHz hold at most 1.5 % of their strain energy in the meshes: bearing modes
     assert np.all(e_mesh[modal.frequencies_hz < 3000.0] < 0.015)
     assert math.isclose(mu * omega[0] / 2, 9.78e-4, rel_tol=1e-3)
+
+
+def test_bearing_modes_are_damped_by_the_bearings(paper):
+    """The 21 modes of 0.5-3 kHz (bearing modes: under 1.5 % of their strain energy in the meshes) are
+    damped 1.8-6.8 %: by the bearings, ζ_b = μ_b ω e_b / 2 exactly (c_b = μ_b k_b, e_b their strain
+    energy share, over 95 %), over 80 % of the total, but for the 782 Hz mode, which the motor-shaft
+    dashpot damps about as much as the bearings."""
+    gs, modal, p = paper
+    phi, omega = modal.shapes, 2 * np.pi * modal.frequencies_hz
+    k_bearings, _ = gs.support_matrices()
+    u = gs.dof(gs.input_body, "u")
+    k_bearings[u, u] -= _shaft(gs).stiffness_n_per_m
+    e_b = np.einsum("ij,ik,kj->j", phi, k_bearings, phi) / omega**2
+    zeta_b = np.einsum("ij,ik,kj->j", phi, p["C_bearings"], phi) / (2 * omega)
+    zeta = np.einsum("ij,ik,kj->j", phi, p["C"], phi) / (2 * omega)
+    np.testing.assert_allclose(zeta_b, DYN.bearing_damping_s * omega * e_b / 2, rtol=1e-9, atol=1e-15)
+    band = (modal.frequencies_hz > 500.0) & (modal.frequencies_hz < 3000.0)
+    assert band.sum() == 21 and np.all(e_b[band] > 0.95)
+    assert zeta[band].min() == pytest.approx(0.0180, abs=5e-4)
+    assert zeta[band].max() == pytest.approx(0.0677, abs=5e-4)
+    share = zeta_b[band] / zeta[band]
+    shaft_mode = np.isclose(modal.frequencies_hz[band], 782.0, atol=1.0)
+    assert shaft_mode.sum() == 1 and share[shaft_mode][0] == pytest.approx(0.47, abs=0.01)
+    assert np.all(share[~shaft_mode] > 0.8)

@@ -103,9 +103,11 @@ class PaperDynamics:
     """Mesh damping c = μ·k (the paper's form), μ in s (assumed). It gives the 15 mesh-dominated modes
     (6.1-17.4 kHz) damping ratios of 5.5-16.4 %, within the 0.03-0.17 of Kahraman & Singh 1991; the
     0.5-3 kHz modes hold under 1.5 % of their strain energy in the meshes (bearing modes), so their
-    1.8-6.8 % come almost all from the bearings (``tests/test_damping.py``)."""
+    1.8-6.8 % come from the bearings (over 80 % of it; the 782 Hz mode about half from the motor shaft;
+    ``tests/test_damping.py``)."""
     bearing_damping_s: float = 1e-5
-    """Bearing damping c_b = μ_b·k_b, μ_b in s (assumed, ~2-5 % for the bearing modes)."""
+    """Bearing damping c_b = μ_b·k_b, μ_b in s (assumed; ζ_b = μ_b ω e_b / 2: 1.8-6.8 % for the 0.5-3 kHz
+    bearing modes)."""
     backlash_m: float | None = 1e-4
     """Backlash (m) of the dead zone (about 0.03 module); ``None`` = linear meshes."""
     transmission_error_m: float = 0.0
