@@ -553,6 +553,29 @@ def test_mat_v5_compressed_variables_are_sized_before_reading(tmp_path, monkeypa
         read_recording(tmp_path / "bomb.mat")
 
 
+def test_a_mat_v5_element_longer_than_the_file_is_refused(tmp_path):
+    """A top-level element whose byte count runs past the end of the file: scipy skips to that end and
+    silently drops the variables behind it (here the sampling rate); refused, naming the element."""
+    import struct
+
+    for compressed in (False, True):
+        path = tmp_path / f"cut{int(compressed)}.mat"
+        scipy.io.savemat(path, {"x": np.arange(1000.0), "fs": FS}, do_compression=compressed)
+        assert read_recording(path).fs_hz == FS
+        data = bytearray(path.read_bytes())
+        data[132:136] = struct.pack("<I", 0xFFFFFFF0)  # the first element's byte count
+        path.write_bytes(bytes(data))
+        with pytest.raises(
+            InputError,
+            match=rf"cut{int(compressed)}.mat: truncated or corrupt .mat file \(the element at byte 128 "
+            rf"declares 4294967280 bytes, and {len(data) - 136} follow it\)",
+        ):
+            read_recording(path)
+        path.write_bytes(bytes(data[:200]))  # cut: the first element runs past the end as written
+        with pytest.raises(InputError, match="truncated or corrupt .mat file"):
+            read_recording(path)
+
+
 def test_a_memory_error_while_reading_names_the_file(tmp_path, monkeypatch, channels):
     path = write_csv(tmp_path / "rec.csv", channels)
 

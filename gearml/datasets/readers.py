@@ -31,6 +31,7 @@ import math
 import os
 import re
 import stat
+import struct
 import warnings
 import zipfile
 import zlib
@@ -592,6 +593,7 @@ _MAT_NUMERIC = ("double", "single", "int8", "uint8", "int16", "uint16", "int32",
 def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
     import scipy.io
 
+    _check_mat5_elements(path)
     try:
         # the sizes first (whosmat reads headers only): compressed variables could inflate without end
         numeric = [(name, shape) for name, shape, cls in scipy.io.whosmat(path) if cls in _MAT_NUMERIC]
@@ -605,6 +607,33 @@ def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
         raise InputError(f"{path}: unreadable or truncated .mat file ({type(exc).__name__}: {exc})") from exc
     names = [k for k in mapping if not k.startswith("__") and k not in FS_KEYS]
     return _named_arrays(path, mapping, names), _fs_from_mapping(path, mapping), True
+
+
+def _check_mat5_elements(path: Path) -> None:
+    """:class:`InputError` when a top-level element of a MATLAB v5 file declares more bytes than the file
+    holds after it: scipy would skip to that end and silently drop the variables behind it (or allocate
+    the stated size, up to 4 GiB). Not a v5 file (v4, v7.3 HDF5, not MATLAB): left to the readers."""
+    size = path.stat().st_size
+    with open(path, "rb") as handle:
+        header = handle.read(128)
+        if len(header) < 128 or header[126:128] not in (b"IM", b"MI"):
+            return
+        order = "<" if header[126:128] == b"IM" else ">"
+        if struct.unpack(order + "H", header[124:126])[0] != 0x0100:
+            return
+        position = 128
+        while size - position >= 8:
+            handle.seek(position)
+            mdtype, n_bytes = struct.unpack(order + "II", handle.read(8))
+            if mdtype >> 16:  # a small element: its data sit in the tag
+                position += 8
+                continue
+            if position + 8 + n_bytes > size:
+                raise InputError(
+                    f"{path}: truncated or corrupt .mat file (the element at byte {position} declares "
+                    f"{n_bytes} bytes, and {size - position - 8} follow it)"
+                )
+            position += 8 + n_bytes
 
 
 def _read_mat_hdf5(path: Path) -> dict[str, np.ndarray]:
