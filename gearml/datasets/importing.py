@@ -23,6 +23,7 @@ only then is anything written.
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import math
 import os
@@ -40,7 +41,7 @@ from gearml.paths import resolved
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .readers import SUFFIXES, check_fs_hz, read_recording, recording_id_from_path
 from .segment import record_length, segment_channels, segment_starts
-from .store import Dataset, check_target, dataset_dir, write_dataset
+from .store import Dataset, check_target, dataset_dir, load, write_dataset
 
 #: Label columns a file-name pattern or manifest may provide besides ``label``.
 LABEL_FIELDS = (
@@ -485,7 +486,6 @@ def import_request(files: Sequence[Path], manifest_file: Path | None, settings: 
     """What an import is made from, as stored in its manifest and compared on reuse: each file's
     resolved path, size (bytes) and modification time (ns), the manifest's path and SHA-256, and the
     settings as given (JSON values)."""
-    import hashlib
 
     def described(path: Path) -> list:
         stat = path.stat()
@@ -502,8 +502,6 @@ def import_request(files: Sequence[Path], manifest_file: Path | None, settings: 
 def _reused(target: Path, request: dict) -> Dataset:
     """The dataset at ``target`` when it was imported from ``request``; ``InputError`` naming the first
     difference otherwise."""
-    from .store import load
-
     dataset = load(target)
     stored = (dataset.manifest.get("config") or {}).get("request")
     again = "delete the folder to re-import, or rename the dataset"
@@ -512,10 +510,11 @@ def _reused(target: Path, request: dict) -> Dataset:
             f"dataset at {target} was imported before gearml recorded its imports' settings; {again}"
         )
     if stored["settings"] != request["settings"]:
-        key = next(k for k in request["settings"] if stored["settings"].get(k) != request["settings"][k])
+        keys = sorted(set(stored["settings"]) | set(request["settings"]))
+        key = next(k for k in keys if stored["settings"].get(k) != request["settings"].get(k))
         raise InputError(
             f"dataset at {target} was imported with {key}={quoted(stored['settings'].get(key))}, this import "
-            f"asks for {quoted(request['settings'][key])}; {again}"
+            f"asks for {quoted(request['settings'].get(key))}; {again}"
         )
     if stored["manifest"] != request["manifest"]:
         raise InputError(

@@ -106,8 +106,8 @@ class PaperDynamics:
     1.8-6.8 % come from the bearings (over 80 % of it; the 782 Hz mode about half from the motor shaft;
     ``tests/test_damping.py``)."""
     bearing_damping_s: float = 1e-5
-    """Bearing damping c_b = μ_b·k_b, μ_b in s (assumed; ζ_b = μ_b ω e_b / 2: 1.8-6.8 % for the 0.5-3 kHz
-    bearing modes)."""
+    """Bearing damping c_b = μ_b·k_b, μ_b in s (assumed): ζ_b = μ_b ω e_b / 2 for a mode with the share e_b
+    of its strain energy in the bearings."""
     backlash_m: float | None = 1e-4
     """Backlash (m) of the dead zone (about 0.03 module); ``None`` = linear meshes."""
     transmission_error_m: float = 0.0
