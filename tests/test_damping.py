@@ -30,11 +30,13 @@ def _shaft(gs):
 
 def _parts(gs):
     """Mass, stiffness, damping, the mesh stiffness and damping matrices at mean mesh stiffness, and the
-    damping of the supports without the motor-shaft dashpot."""
+    stiffness and damping of the supports without the motor shaft (the bearings)."""
     k_support, c_support = gs.support_matrices()
     u = gs.dof(gs.input_body, "u")
     c_bearings = c_support.copy()
     c_bearings[u, u] -= _shaft(gs).damping_ns_per_m
+    k_bearings = k_support.copy()
+    k_bearings[u, u] -= _shaft(gs).stiffness_n_per_m
     K, C = gs.stiffness_matrix(), gs.damping_matrix()
     return {
         "M": gs.mass_matrix(),
@@ -43,6 +45,7 @@ def _parts(gs):
         "K_mesh": K - k_support,
         "C_mesh": C - c_support,
         "C_bearings": c_bearings,
+        "K_bearings": k_bearings,
     }
 
 
@@ -142,10 +145,7 @@ def test_bearing_modes_are_damped_by_the_bearings(paper):
     dashpot damps about as much as the bearings."""
     gs, modal, p = paper
     phi, omega = modal.shapes, 2 * np.pi * modal.frequencies_hz
-    k_bearings, _ = gs.support_matrices()
-    u = gs.dof(gs.input_body, "u")
-    k_bearings[u, u] -= _shaft(gs).stiffness_n_per_m
-    e_b = np.einsum("ij,ik,kj->j", phi, k_bearings, phi) / omega**2
+    e_b = np.einsum("ij,ik,kj->j", phi, p["K_bearings"], phi) / omega**2
     zeta_b = np.einsum("ij,ik,kj->j", phi, p["C_bearings"], phi) / (2 * omega)
     zeta = np.einsum("ij,ik,kj->j", phi, p["C"], phi) / (2 * omega)
     np.testing.assert_allclose(zeta_b, DYN.bearing_damping_s * omega * e_b / 2, rtol=1e-9, atol=1e-15)

@@ -562,7 +562,8 @@ def test_a_mat_v5_element_longer_than_the_file_is_refused(tmp_path):
         path = tmp_path / f"cut{int(compressed)}.mat"
         scipy.io.savemat(path, {"x": np.arange(1000.0), "fs": FS}, do_compression=compressed)
         assert read_recording(path).fs_hz == FS
-        data = bytearray(path.read_bytes())
+        written = path.read_bytes()
+        data = bytearray(written)
         data[132:136] = struct.pack("<I", 0xFFFFFFF0)  # the first element's byte count
         path.write_bytes(bytes(data))
         with pytest.raises(
@@ -571,7 +572,7 @@ def test_a_mat_v5_element_longer_than_the_file_is_refused(tmp_path):
             rf"declares 4294967280 bytes, and {len(data) - 136} follow it\)",
         ):
             read_recording(path)
-        path.write_bytes(bytes(data[:200]))  # cut: the first element runs past the end as written
+        path.write_bytes(written[:200])  # a cut file: its first element, as written, runs past the end
         with pytest.raises(InputError, match="truncated or corrupt .mat file"):
             read_recording(path)
 
