@@ -7,6 +7,8 @@ Golden values are analytic (learning.md section 1); no regression files are need
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -404,6 +406,23 @@ def test_transformer_classical_features_and_na4_star_baseline():
     )
     with pytest.raises(ValueError, match="need gear"):
         FeatureExtractor(features="classical").fit(X)
+
+
+def test_the_feature_memo_keys_cannot_be_predicted_from_the_input():
+    """The memo keys a record by random projections; were they a function of the record's length alone
+    (as they were), anyone could build a record in their null space that collides with another record
+    and gets its features. Two interpreters must key the same record differently."""
+    code = (
+        "import numpy as np; from gearml.features.transformer import _fingerprints; "
+        "print(_fingerprints(np.arange(64.0).reshape(1, 64))[0].hex())"
+    )
+    keys = [
+        subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        for _ in range(2)
+    ]
+    assert len(keys[0]) == 2 * (8 + 4 * 8) and keys[0] != keys[1]
 
 
 def test_transformer_nan_mode_passes_bad_rows_through():

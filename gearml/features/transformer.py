@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import secrets
 from collections import OrderedDict
 
 import numpy as np
@@ -106,7 +107,8 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     Metadata routing: ``fit`` and ``transform`` accept ``conditions`` (a DataFrame, one row per record).
     ``fit(X, y)`` takes the NA4*/NB4* baselines and the kurtogram band from the healthy records
     (``y == min(y)``; all records without ``y``). ``cache``: remember each record's features (keyed by
-    the record's bytes, its speed and the fitted state), so cross-validation computes every record once.
+    four random projections of its samples, drawn per process, its speed and the fitted state), so
+    cross-validation computes every record once.
     """
 
     __metadata_request__fit = {"conditions": True}
@@ -534,16 +536,18 @@ def feature_frame(dataset, channels=None, features="paper", *, gear=None, **conv
 
 
 _PROJECTIONS: dict[int, np.ndarray] = {}
+_PROJECTION_KEY = secrets.randbits(128)  # drawn per process: no input can be made to lie in their null space
 
 
 def _fingerprints(X: np.ndarray) -> list[bytes]:
-    """A cache key per record, one pass over the data: four fixed random projections of the whole record
-    and its length (any change of a sample larger than the projections' rounding moves them)."""
+    """A cache key per record, one pass over the data: four random projections of the whole record
+    (drawn from a per-process secret, so a record cannot be crafted to collide with another) and its
+    length (any change of a sample larger than the projections' rounding moves them)."""
     n = X.shape[1]
     if n not in _PROJECTIONS:
         if len(_PROJECTIONS) > 64:
             _PROJECTIONS.clear()
-        _PROJECTIONS[n] = np.random.default_rng(n).standard_normal((n, 4))
+        _PROJECTIONS[n] = np.random.default_rng([_PROJECTION_KEY, n]).standard_normal((n, 4))
     projected = np.ascontiguousarray(X @ _PROJECTIONS[n])
     return [n.to_bytes(8, "little") + row.tobytes() for row in projected]
 
