@@ -431,6 +431,33 @@ def test_cli_import_and_info(tmp_path, capsys):
     assert err.count("\n") == 1
 
 
+def test_cli_import_reuses_only_the_same_request(tmp_path, capsys):
+    from gearml.cli import main
+
+    folder = make_labelled_files(tmp_path)
+    root = str(tmp_path / "datasets")
+    args = ["dataset", "import", str(folder), "--name", "cli", "--datasets-dir", root, "--record-samples"]
+    pattern = ["--pattern", r"(?P<label>[hb])_load(?P<load_percent>\d+)", "--label-map", "h=healthy,b=broken"]
+    assert main(args + ["1000"] + pattern) == 0
+    assert "reused" not in capsys.readouterr().out
+    manifest = tmp_path / "datasets" / "cli" / "manifest.json"
+    written = manifest.read_bytes()
+    assert main(args + ["1000", "--reuse"] + pattern) == 0
+    assert "cli: 8 records × 1000 samples at 1000 Hz from 4 recordings, reused" in capsys.readouterr().out
+    assert manifest.read_bytes() == written
+    assert main(args + ["500", "--reuse"] + pattern) == 1
+    err = capsys.readouterr().err
+    assert "was imported with record_samples=1000, this import asks for 500" in err
+    assert main(args + ["500"] + pattern) == 1  # without --reuse or --overwrite an existing name is refused
+    assert "holds a dataset; pass overwrite=True (--overwrite) to replace it, or reuse=True (--reuse)" in (
+        capsys.readouterr().err
+    )
+    with pytest.raises(SystemExit):
+        main(args + ["1000", "--reuse", "--overwrite"] + pattern)
+    assert "not allowed with argument" in capsys.readouterr().err
+    assert manifest.read_bytes() == written
+
+
 # size limits, MATLAB v7.3 links, repeated header names, echoed tokens --------------------------------
 
 LIMIT_TEXT = re.escape(

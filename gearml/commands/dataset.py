@@ -77,8 +77,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "--units", default="recorder units", help="unit of the channels (default 'recorder units')"
     )
     imp.add_argument("--datasets-dir", default=None)
-    imp.add_argument(
+    existing = imp.add_mutually_exclusive_group()
+    existing.add_argument(
         "--overwrite", action="store_true", help="replace an existing dataset of that name (only a dataset)"
+    )
+    existing.add_argument(
+        "--reuse",
+        action="store_true",
+        help="keep an existing dataset of that name imported from the same files (sizes, modification "
+        "times) and settings; any difference is refused, naming it",
     )
 
     info = sub.add_parser("info", help="summary of a dataset")
@@ -127,7 +134,10 @@ def _generate(args) -> int:
 
 def _import(args) -> int:
     from gearml.datasets import import_recordings, import_spectraquest
+    from gearml.datasets.store import dataset_dir
     from gearml.errors import InputError
+
+    reused = args.reuse and dataset_dir(args.name, args.datasets_dir).exists()
 
     record_samples = args.record_samples
     record_duration_s = None if record_samples is not None else args.record_duration_s
@@ -155,6 +165,7 @@ def _import(args) -> int:
             channels=_channels(args),
             datasets_dir=args.datasets_dir,
             overwrite=args.overwrite,
+            reuse=args.reuse,
             **kwargs,
         )
     else:
@@ -190,11 +201,13 @@ def _import(args) -> int:
             units=args.units,
             datasets_dir=args.datasets_dir,
             overwrite=args.overwrite,
+            reuse=args.reuse,
         )
     tach = f", tachometer {ds.tachometer_channel}" if ds.tachometer_channel else ""
+    how = ", reused (same files and settings)" if reused else ""
     print(
         f"{ds.name}: {ds.n_records} records × {ds.n_samples} samples at {ds.fs_hz:g} Hz from "
-        f"{ds.metadata.recording_id.nunique()} recordings{tach} -> {ds.path}"
+        f"{ds.metadata.recording_id.nunique()} recordings{tach}{how} -> {ds.path}"
     )
     return 0
 

@@ -337,7 +337,12 @@ def import_recordings(
         manifest = manifest_csv
     # 1. everything that needs no recording: the target folder first, then the parameters
     target = dataset_dir(name, datasets_dir)
-    check_target(target, overwrite or reuse)
+    try:
+        check_target(target, overwrite or reuse)
+    except FileExistsError as error:
+        raise FileExistsError(
+            f"{error}, or reuse=True (--reuse) to keep it if it was imported from the same files and settings"
+        ) from None
     if (label_pattern is None) == (manifest is None):
         raise InputError("give exactly one of label_pattern and manifest")
     if record_samples is not None:
