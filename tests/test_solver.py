@@ -13,7 +13,7 @@ import pytest
 import scipy.integrate
 
 from gearml.errors import InputError
-from gearml.physics import kernels
+from gearml.physics import kernels, simd
 from gearml.physics.model import compile_model, initial_state, pack_batch
 from gearml.physics.presets import paper_gearset
 from gearml.physics.simulate import (
@@ -203,14 +203,18 @@ def test_a_recording_is_bit_identical_alone_and_in_any_batch():
             OperatingCondition(speed_rpm=690.0, load_nm=1000.0),
             short,
         ),
+        (paper_gearset(0.5), OperatingCondition(speed_rpm=705.0, load_nm=0.0), short),  # teeth separate
+        (paper_gearset(0.1), OperatingCondition(speed_rpm=700.0, load_nm=300.0), short),
     ]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         alone = [simulate(*run) for run in runs]
-        together = simulate_batch(runs)
+        together = simulate_batch(runs)  # lanes 0-3 in one vector, lane 4 alone (simd.WIDE = 4)
         reordered = simulate_batch(runs[::-1])[::-1]
+    assert simd.WIDE < len(runs) < 2 * simd.WIDE
     for a, b, c in zip(alone, together, reordered, strict=True):
-        assert b.stats["batch_size"] == 3
+        assert b.stats["batch_size"] == 5
+        assert a.contact_loss_fraction == b.contact_loss_fraction == c.contact_loss_fraction
         for sensor in SENSORS:
             np.testing.assert_array_equal(a.sensors[sensor], b.sensors[sensor])
             np.testing.assert_array_equal(a.sensors[sensor], c.sensors[sensor])

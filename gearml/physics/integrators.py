@@ -82,7 +82,7 @@ def integrate_fixed_step(
         out_v,
         out_a,
         out_sensor,
-        contact_steps,
+        contact_steps.reshape(-1),
         status,
         packed,
         tuple(range(n_batch)),

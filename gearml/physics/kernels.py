@@ -21,10 +21,13 @@ import math
 import numba
 import numpy as np
 
-from gearml.physics.stiffness_fit import lookup
+from gearml.physics import simd
+from gearml.physics.stiffness_fit import lookup_lanes
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
 _U1 = np.uint64(1)
+_WIDE_LANES = (0,) * simd.WIDE  # the vector width, as a tuple's length (a compile-time constant)
+_ONE_LANE = (0,)
 
 
 @numba.njit(cache=True)
@@ -41,7 +44,9 @@ def kinematic_time(t, time_params, b, n_lanes):
 
 @numba.njit(cache=True)
 def mesh_state(t, model, k_out, te_out, dte_out, lanes):
-    """Mesh stiffness (N/m), transmission error (m) and its rate (m/s) at time t: flat (m·L,) each."""
+    """Mesh stiffness (N/m), transmission error (m) and its rate (m/s) at time t: flat (m·L,) each.
+    The phases are written to ``k_out`` first, then looked up in place, in vectors of
+    :data:`~gearml.physics.simd.WIDE` meshes and the rest one by one."""
     tab_coef, tab_start, tab_n, tab_inv_period = model[7], model[8], model[9], model[10]
     mesh_rate, mesh_offset, mesh_te_amp, time_params = model[11], model[12], model[16], model[18]
     n_lanes = np.uint64(len(lanes))
@@ -51,7 +56,7 @@ def mesh_state(t, model, k_out, te_out, dte_out, lanes):
         for j in range(n_mesh):
             r = j * n_lanes + b
             phase = mesh_rate[r] * tau + mesh_offset[r]
-            k_out[r] = lookup(tab_coef, tab_start[r], tab_n[r], tab_inv_period[r], phase)
+            k_out[r] = phase
             amp = mesh_te_amp[r]
             if amp != 0.0:
                 arg = 2.0 * math.pi * phase
@@ -60,59 +65,80 @@ def mesh_state(t, model, k_out, te_out, dte_out, lanes):
             else:
                 te_out[r] = 0.0
                 dte_out[r] = 0.0
+    size = n_mesh * n_lanes
+    n_wide = size - size % np.uint64(simd.WIDE)
+    for r in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        k = lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _WIDE_LANES)
+        simd.store(k_out, r, k)
+    for r in range(n_wide, size):
+        simd.store(k_out, r, lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _ONE_LANE))
 
 
 @numba.njit(cache=True)
 def accelerations(q, v, acc, k_mesh, te, dte, contact, model, lanes):
     """Accelerations ``acc`` (n·L,) at (q, v) with the mesh state (k, e, ė) of the time;
-    ``contact[j·L + b]`` = 1 in contact, 0 in the dead zone, -1 on the back flank."""
+    ``contact[j·L + b]`` = 1 in contact, 0 in the dead zone, -1 on the back flank.
+    Lanes in vectors of :data:`~gearml.physics.simd.WIDE`, the rest one by one, through one body."""
+    n_lanes = np.uint64(len(lanes))
+    n_wide = n_lanes - n_lanes % np.uint64(simd.WIDE)
+    for b in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes, b, _WIDE_LANES)
+    for b in range(n_wide, n_lanes):
+        _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes, b, _ONE_LANE)
+
+
+@numba.njit(cache=True, inline="always")
+def _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes, b, width):
+    """:func:`accelerations` of lanes ``b .. b + len(width)`` (rounding lane by lane as scalars do)."""
     inv_mass, indptr, indices, lin_k, lin_c = model[0], model[1], model[2], model[3], model[4]
     g_idx, g_val = model[5], model[6]
     mesh_mu, mesh_backlash, mesh_linear, force = model[13], model[14], model[15], model[17]
-    n_lanes = np.uint64(len(lanes))
     n = np.uint64(indptr.shape[0] - 1)
+    zero, one = simd.splat(0.0, width), simd.splat(1.0, width)
     for i in range(n):
-        row = i * n_lanes
-        for b in range(n_lanes):
-            acc[row + b] = force[row + b]
+        row = i * n_lanes + b
+        a = simd.load(force, row, width)
         for p in range(indptr[i], indptr[i + _U1]):
-            c = indices[p] * n_lanes
-            pr = p * n_lanes
-            for b in range(n_lanes):
-                acc[row + b] -= lin_k[pr + b] * q[c + b] + lin_c[pr + b] * v[c + b]
+            c = indices[p] * n_lanes + b
+            pr = p * n_lanes + b
+            a = a - (
+                simd.load(lin_k, pr, width) * simd.load(q, c, width)
+                + simd.load(lin_c, pr, width) * simd.load(v, c, width)
+            )
+        simd.store(acc, row, a)
     stride = np.uint64(g_idx.shape[1]) * n_lanes
     for j in range(np.uint64(g_idx.shape[0])):  # the MAX_MESH_NNZ = 6 DOFs of a mesh row, unrolled
-        c0, c1, c2 = g_idx[j, 0] * n_lanes, g_idx[j, 1] * n_lanes, g_idx[j, 2] * n_lanes
-        c3, c4, c5 = g_idx[j, 3] * n_lanes, g_idx[j, 4] * n_lanes, g_idx[j, 5] * n_lanes
-        r0 = j * stride
-        r1, r2, r3 = r0 + n_lanes, r0 + 2 * n_lanes, r0 + 3 * n_lanes
-        r4, r5 = r0 + 4 * n_lanes, r0 + 5 * n_lanes
-        jr = j * n_lanes
-        linear = mesh_linear[j]
-        for b in range(n_lanes):
-            g0, g1, g2 = g_val[r0 + b], g_val[r1 + b], g_val[r2 + b]
-            g3, g4, g5 = g_val[r3 + b], g_val[r4 + b], g_val[r5 + b]
-            d = g0 * q[c0 + b] + g1 * q[c1 + b] + g2 * q[c2 + b] + g3 * q[c3 + b] + g4 * q[c4 + b]
-            d = d + g5 * q[c5 + b]
-            dd = g0 * v[c0 + b] + g1 * v[c1 + b] + g2 * v[c2 + b] + g3 * v[c3 + b] + g4 * v[c4 + b]
-            dd = dd + g5 * v[c5 + b]
-            x = d - te[jr + b]
-            k = k_mesh[jr + b]
-            damp = mesh_mu[jr + b] * k * (dd - dte[jr + b])
-            bl = mesh_backlash[jr + b]
-            front = linear or x > 0.0  # branch-free: vector selects over the batch
-            back = (not front) and x < -bl
-            elastic = x if front else (x + bl if back else 0.0)
-            f = k * elastic + damp * (1.0 if (front or back) else 0.0)
-            contact[jr + b] = 1 if front else (-1 if back else 0)
-            acc[c0 + b] -= g0 * f
-            acc[c1 + b] -= g1 * f
-            acc[c2 + b] -= g2 * f
-            acc[c3 + b] -= g3 * f
-            acc[c4 + b] -= g4 * f
-            acc[c5 + b] -= g5 * f
-    for i in range(n * n_lanes):
-        acc[i] *= inv_mass[i]
+        c0, c1, c2 = g_idx[j, 0] * n_lanes + b, g_idx[j, 1] * n_lanes + b, g_idx[j, 2] * n_lanes + b
+        c3, c4, c5 = g_idx[j, 3] * n_lanes + b, g_idx[j, 4] * n_lanes + b, g_idx[j, 5] * n_lanes + b
+        r0 = j * stride + b
+        jr = j * n_lanes + b
+        g0, g1 = simd.load(g_val, r0, width), simd.load(g_val, r0 + n_lanes, width)
+        g2, g3 = simd.load(g_val, r0 + 2 * n_lanes, width), simd.load(g_val, r0 + 3 * n_lanes, width)
+        g4, g5 = simd.load(g_val, r0 + 4 * n_lanes, width), simd.load(g_val, r0 + 5 * n_lanes, width)
+        d = g0 * simd.load(q, c0, width) + g1 * simd.load(q, c1, width) + g2 * simd.load(q, c2, width)
+        d = d + g3 * simd.load(q, c3, width) + g4 * simd.load(q, c4, width)
+        d = d + g5 * simd.load(q, c5, width)
+        dd = g0 * simd.load(v, c0, width) + g1 * simd.load(v, c1, width) + g2 * simd.load(v, c2, width)
+        dd = dd + g3 * simd.load(v, c3, width) + g4 * simd.load(v, c4, width)
+        dd = dd + g5 * simd.load(v, c5, width)
+        x = d - simd.load(te, jr, width)
+        k = simd.load(k_mesh, jr, width)
+        damp = simd.load(mesh_mu, jr, width) * k * (dd - simd.load(dte, jr, width))
+        bl = simd.load(mesh_backlash, jr, width)
+        front = simd.splat_mask(mesh_linear[j], width) | (x > zero)
+        back = ~front & (x < zero - bl)
+        elastic = simd.where(front, x, simd.where(back, x + bl, zero))
+        f = k * elastic + damp * simd.where(front | back, one, zero)
+        simd.store_sign(contact, jr, front, back)
+        simd.store(acc, c0, simd.load(acc, c0, width) - g0 * f)
+        simd.store(acc, c1, simd.load(acc, c1, width) - g1 * f)
+        simd.store(acc, c2, simd.load(acc, c2, width) - g2 * f)
+        simd.store(acc, c3, simd.load(acc, c3, width) - g3 * f)
+        simd.store(acc, c4, simd.load(acc, c4, width) - g4 * f)
+        simd.store(acc, c5, simd.load(acc, c5, width) - g5 * f)
+    for i in range(n):
+        row = i * n_lanes + b
+        simd.store(acc, row, simd.load(acc, row, width) * simd.load(inv_mass, row, width))
 
 
 @numba.njit(cache=True)
@@ -139,13 +165,52 @@ def sensor_values(t, q, v, acc, model, out, col, lanes):
             out[b, s, col] = fx * sensor_cos[s] + fy * sensor_sin[s]
 
 
+@numba.njit(cache=True, inline="always")
+def _stage(q, vel, v, acc, h, q_out, v_out):
+    """An RK4 stage's state, element-wise: ``q_out = q + h·vel``, ``v_out = v + h·acc``."""
+    size = np.uint64(q.shape[0])
+    n_wide = size - size % np.uint64(simd.WIDE)
+    for i in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        _stage_of_lanes(q, vel, v, acc, h, q_out, v_out, i, _WIDE_LANES)
+    for i in range(n_wide, size):
+        _stage_of_lanes(q, vel, v, acc, h, q_out, v_out, i, _ONE_LANE)
+
+
+@numba.njit(cache=True, inline="always")
+def _stage_of_lanes(q, vel, v, acc, h, q_out, v_out, i, width):
+    step = simd.splat(h, width)
+    simd.store(q_out, i, simd.load(q, i, width) + step * simd.load(vel, i, width))
+    simd.store(v_out, i, simd.load(v, i, width) + step * simd.load(acc, i, width))
+
+
+@numba.njit(cache=True, inline="always")
+def _advance(q, v, v2, v3, v4, a1, a2, a3, a4, sixth):
+    """RK4's update from its stages: q += h/6 (v + 2 v2 + 2 v3 + v4), v likewise from the accelerations."""
+    size = np.uint64(q.shape[0])
+    n_wide = size - size % np.uint64(simd.WIDE)
+    for i in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, _WIDE_LANES)
+    for i in range(n_wide, size):
+        _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, _ONE_LANE)
+
+
+@numba.njit(cache=True, inline="always")
+def _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, width):
+    h6, two = simd.splat(sixth, width), simd.splat(2.0, width)
+    vi = simd.load(v, i, width)
+    moved = vi + two * simd.load(v2, i, width) + two * simd.load(v3, i, width) + simd.load(v4, i, width)
+    simd.store(q, i, simd.load(q, i, width) + h6 * moved)
+    accel = simd.load(a1, i, width) + two * simd.load(a2, i, width) + two * simd.load(a3, i, width)
+    simd.store(v, i, vi + h6 * (accel + simd.load(a4, i, width)))
+
+
 @numba.njit(cache=True)
 def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sensor, contact_steps,
         status, model, lanes):  # fmt: skip
     """Classical RK4, step ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from t = 0.
 
     q0, v0 flat (n·L,); out_q/out_v/out_a (L, n_out, n) when ``store_dofs``; out_sensor (L, S, n_out·sub);
-    contact_steps (m, L) counts steps out of contact on the loaded flank; status (L, 2): (code, step).
+    contact_steps (m·L,) counts steps out of contact on the loaded flank; status (L, 2): (code, step).
     A recording whose displacement leaves ±limit[b] (or is not finite) is marked diverged; the run
     stops when every recording has diverged. Returns the number of steps taken.
     """
@@ -181,8 +246,7 @@ def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sens
             t = step * dt
             accelerations(q, v, k1v, k_a, te_a, dte_a, contact, model, lanes)
             for r in range(n_mesh * n_lanes):
-                if contact[r] != 1:
-                    contact_steps[r // n_lanes, r % n_lanes] += 1
+                contact_steps[r] += contact[r] != 1
             if s_ == 0:
                 if store_dofs:
                     for i in range(n):
@@ -201,25 +265,15 @@ def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sens
                 if n_diverged == n_lanes:
                     return step
             sensor_values(t, q, v, k1v, model, out_sensor, step, lanes)
-            for i in range(size):
-                qt[i] = q[i] + half * v[i]
-                vt[i] = v[i] + half * k1v[i]
-                v2[i] = vt[i]
+            _stage(q, v, v, k1v, half, qt, v2)
             mesh_state(t + half, model, k_m, te_m, dte_m, lanes)
-            accelerations(qt, vt, k2v, k_m, te_m, dte_m, scratch, model, lanes)
-            for i in range(size):
-                qt[i] = q[i] + half * v2[i]
-                vt[i] = v[i] + half * k2v[i]
-                v3[i] = vt[i]
-            accelerations(qt, vt, k3v, k_m, te_m, dte_m, scratch, model, lanes)
-            for i in range(size):
-                qt[i] = q[i] + dt * v3[i]
-                vt[i] = v[i] + dt * k3v[i]
+            accelerations(qt, v2, k2v, k_m, te_m, dte_m, scratch, model, lanes)
+            _stage(q, v2, v, k2v, half, qt, v3)
+            accelerations(qt, v3, k3v, k_m, te_m, dte_m, scratch, model, lanes)
+            _stage(q, v3, v, k3v, dt, qt, vt)
             mesh_state(t + dt, model, k_a, te_a, dte_a, lanes)
             accelerations(qt, vt, k4v, k_a, te_a, dte_a, scratch, model, lanes)
-            for i in range(size):
-                q[i] += sixth * (v[i] + 2.0 * v2[i] + 2.0 * v3[i] + vt[i])
-                v[i] += sixth * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
+            _advance(q, v, v2, v3, vt, k1v, k2v, k3v, k4v, sixth)
             step += 1
     return step
 

@@ -8,7 +8,7 @@ curve with kinks and smeared jumps. The solvers integrate a smooth version of it
    single-contact segment; on each, the table is fitted by a degree-8 Chebyshev polynomial from
    interior samples, and every contact change is blended over ``CONTACT_RAMP_CYCLES`` with a C²
    smoothstep (an assumption standing in for tip relief / load-induced early contact).
-2. **Lookup** (:func:`lookup_table`, :func:`lookup`): the smooth curve sampled at
+2. **Lookup** (:func:`lookup_table`, :func:`lookup_lanes`): the smooth curve sampled at
    ``LOOKUP_POINTS_PER_CYCLE`` points per mesh cycle and interpolated by a periodic C² cubic spline,
    stored as 4 coefficients per interval. Evaluating it costs one floor, one gather and a cubic
    (instead of locating the segment, a degree-8 Horner scheme and, near a contact change, a second
@@ -25,6 +25,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 import scipy.interpolate
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from gearml.physics import simd
 
 POLY_DEGREE = 8
 CONTACT_RAMP_CYCLES = 0.04
@@ -158,7 +164,8 @@ class StiffnessLookup:
         return self.coef.shape[0]
 
     def at(self, phase_cycles) -> np.ndarray:
-        """Stiffness (N/m) at the phases (cycles), vectorised numpy (same arithmetic as :func:`lookup`)."""
+        """Stiffness (N/m) at the phases (cycles), vectorised numpy (the arithmetic of
+        :func:`lookup_lanes`)."""
         phase = np.asarray(phase_cycles, dtype=np.float64)
         u = phase * (1.0 / self.period_cycles)
         u = u - np.floor(u)
@@ -208,16 +215,57 @@ def lookup_table(stiffness, contact_ramp_cycles: float = CONTACT_RAMP_CYCLES) ->
     return result
 
 
-@numba.njit(cache=True, inline="always")
-def lookup(coef, start, n_intervals, inv_period, phase):
-    """Stiffness (N/m) at ``phase`` (cycles) from rows ``start .. start + n_intervals`` of ``coef``
-    (``start``, ``n_intervals`` unsigned: no negative-index wraparound)."""
-    u = phase * inv_period
-    u -= math.floor(u)
-    x = u * n_intervals
-    i = np.uint64(x)
-    if i >= n_intervals:
-        i = n_intervals - np.uint64(1)
-    s = x - i
-    r = start + i
-    return coef[r, 0] + s * (coef[r, 1] + s * (coef[r, 2] + s * coef[r, 3]))
+@intrinsic
+def lookup_lanes(typingctx, coef, start, n_intervals, inv_period, phase, index, lanes):
+    """Stiffness (N/m) of W = ``len(lanes)`` consecutive meshes ``index .. index + W`` at their
+    ``phase`` (cycles), each from its rows ``start .. start + n_intervals`` of ``coef`` (rows, 4),
+    ``inv_period`` (1/cycles): a :class:`~gearml.physics.simd.LaneVector`. Lane by lane the scalar
+    arithmetic of :meth:`StiffnessLookup.at`: ``u = phase·inv_period``, ``u -= floor(u)``,
+    ``x = u·n``, ``i = min(trunc(x), n - 1)``, ``s = x - i``, ``c0 + s(c1 + s(c2 + s c3))`` of row
+    ``start + i`` (the floor as LLVM's, exact; no fused multiply-add)."""
+    f64, u64 = types.float64, types.uint64
+    ok = (
+        isinstance(coef, types.Array) and coef.ndim == 2 and coef.layout == "C" and coef.dtype == f64
+        and all(isinstance(a, types.Array) and a.ndim == 1 for a in (start, n_intervals, inv_period, phase))
+        and start.dtype == n_intervals.dtype == u64 and inv_period.dtype == phase.dtype == f64
+    )  # fmt: skip
+    if not ok:
+        return None
+    vector = simd.LaneVector(simd.lane_count(lanes))
+
+    def codegen(context, builder, sig, args):
+        width = vector.width
+        doubles, ints = ir.VectorType(ir.DoubleType(), width), ir.VectorType(ir.IntType(64), width)
+        at = context.cast(builder, args[5], sig.args[5], u64)
+
+        def load(k, llvm_type):
+            data = context.make_array(sig.args[k])(context, builder, args[k]).data
+            return builder.load(builder.bitcast(builder.gep(data, [at]), llvm_type.as_pointer()), align=8)
+
+        first, count = load(1, ints), load(2, ints)
+        u = builder.fmul(load(4, doubles), load(3, doubles))
+        floor = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(doubles, [doubles]), f"llvm.floor.v{width}f64"
+        )
+        u = builder.fsub(u, builder.call(floor, [u]))
+        x = builder.fmul(u, builder.uitofp(count, doubles))
+        i = builder.fptoui(x, ints)
+        last = builder.sub(count, ir.Constant(ints, [1] * width))
+        i = builder.select(builder.icmp_unsigned(">=", i, count), last, i)
+        s = builder.fsub(x, builder.uitofp(i, doubles))
+        row = builder.add(first, i)
+        table = context.make_array(sig.args[0])(context, builder, args[0])
+        rows = builder.bitcast(table.data, ir.VectorType(ir.DoubleType(), 4).as_pointer())
+        c = [ir.Constant(doubles, ir.Undefined) for _ in range(4)]
+        for lane in range(width):
+            position = ir.Constant(ir.IntType(32), lane)
+            values = builder.load(builder.gep(rows, [builder.extract_element(row, position)]), align=8)
+            for k in range(4):
+                c[k] = builder.insert_element(
+                    c[k], builder.extract_element(values, ir.Constant(ir.IntType(32), k)), position
+                )
+        result = builder.fadd(c[2], builder.fmul(s, c[3]))
+        result = builder.fadd(c[1], builder.fmul(s, result))
+        return builder.fadd(c[0], builder.fmul(s, result))
+
+    return vector(coef, start, n_intervals, inv_period, phase, index, lanes), codegen

@@ -1,0 +1,250 @@
+"""Explicit lane vectors for the compiled kernels: the same float64 operation on W consecutive lanes.
+
+numba leaves the kernels' batch loops scalar (LLVM fully unrolls the fixed-width loops before its
+loop vectoriser, and numba turns the SLP vectoriser off), so the kernels say what they mean: a
+:class:`LaneVector` is an LLVM ``<W x double>`` loaded from W consecutive elements of an array, and
+``+``, ``-``, ``*``, ``<``, ``>`` act lane by lane. Every lane rounds exactly as the scalar operation
+does (IEEE-754, no fused multiply-add, no reassociation), so a recording's numbers do not depend on
+the width it is computed with: the kernels run their whole vectors at width 4 and the lanes left
+over at width 1 through one body.
+
+The width comes from a tuple argument's length (``(0, 0, 0, 0)``: width 4), a compile-time constant.
+Loads and stores are unchecked, like numba's own indexing: the caller keeps ``i + W`` within the array.
+"""
+
+from __future__ import annotations
+
+import operator
+
+from llvmlite import ir
+from numba import types
+from numba.core.datamodel.models import PrimitiveModel
+from numba.extending import intrinsic, overload, register_model
+
+WIDE = 4
+"""Lanes of the wide vector the kernels use (AVX2: 4 doubles; narrower hardware splits it)."""
+
+
+class LaneVector(types.Type):
+    """``width`` float64 lanes (an LLVM ``<width x double>``)."""
+
+    def __init__(self, width: int):
+        self.width = width
+        super().__init__(name=f"LaneVector({width})")
+
+
+class LaneMask(types.Type):
+    """``width`` booleans from a lane-wise comparison (an LLVM ``<width x i1>``)."""
+
+    def __init__(self, width: int):
+        self.width = width
+        super().__init__(name=f"LaneMask({width})")
+
+
+@register_model(LaneVector)
+class _LaneVectorModel(PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, ir.VectorType(ir.DoubleType(), fe_type.width))
+
+
+@register_model(LaneMask)
+class _LaneMaskModel(PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, ir.VectorType(ir.IntType(1), fe_type.width))
+
+
+def lane_count(lanes) -> int:
+    """W of a width tuple (at typing time)."""
+    if not isinstance(lanes, types.BaseTuple) or len(lanes) < 1:
+        raise TypeError(f"the width is given as a non-empty tuple, got {lanes}")
+    return len(lanes)
+
+
+def _element_pointer(context, builder, array_type, array, index, element_type):
+    data = context.make_array(array_type)(context, builder, array).data
+    return builder.bitcast(builder.gep(data, [index]), element_type.as_pointer())
+
+
+@intrinsic
+def load(typingctx, array, index, lanes):
+    """Lanes ``array[index : index + W]`` of a float64 array, W = ``len(lanes)``."""
+    if not (isinstance(array, types.Array) and array.dtype == types.float64):
+        return None
+    vector = LaneVector(lane_count(lanes))
+
+    def codegen(context, builder, sig, args):
+        llvm_type = context.get_value_type(vector)
+        index = context.cast(builder, args[1], sig.args[1], types.uint64)
+        return builder.load(
+            _element_pointer(context, builder, sig.args[0], args[0], index, llvm_type), align=8
+        )
+
+    return vector(array, index, lanes), codegen
+
+
+@intrinsic
+def store(typingctx, array, index, value):
+    """``array[index : index + W] = value`` (a float64 array)."""
+    if not (
+        isinstance(array, types.Array) and array.dtype == types.float64 and isinstance(value, LaneVector)
+    ):
+        return None
+
+    def codegen(context, builder, sig, args):
+        index = context.cast(builder, args[1], sig.args[1], types.uint64)
+        pointer = _element_pointer(context, builder, sig.args[0], args[0], index, args[2].type)
+        builder.store(args[2], pointer, align=8)
+        return context.get_dummy_value()
+
+    return types.none(array, index, value), codegen
+
+
+@intrinsic
+def store_sign(typingctx, array, index, positive, negative):
+    """``array[index : index + W]`` (int64) = 1 where ``positive``, else -1 where ``negative``, else 0."""
+    if not (isinstance(array, types.Array) and array.dtype == types.int64 and isinstance(positive, LaneMask)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        width = sig.args[2].width
+        ints = ir.VectorType(ir.IntType(64), width)
+        minus = builder.select(args[3], ir.Constant(ints, [-1] * width), ir.Constant(ints, [0] * width))
+        value = builder.select(args[2], ir.Constant(ints, [1] * width), minus)
+        index = context.cast(builder, args[1], sig.args[1], types.uint64)
+        builder.store(value, _element_pointer(context, builder, sig.args[0], args[0], index, ints), align=8)
+        return context.get_dummy_value()
+
+    return types.none(array, index, positive, negative), codegen
+
+
+@intrinsic
+def splat(typingctx, value, lanes):
+    """``value`` (a float) in every lane."""
+    if not isinstance(value, (types.Float, types.Integer)):
+        return None
+    vector = LaneVector(lane_count(lanes))
+
+    def codegen(context, builder, sig, args):
+        scalar = context.cast(builder, args[0], sig.args[0], types.float64)
+        result = ir.Constant(context.get_value_type(vector), ir.Undefined)
+        for lane in range(vector.width):
+            result = builder.insert_element(result, scalar, ir.Constant(ir.IntType(32), lane))
+        return result
+
+    return vector(value, lanes), codegen
+
+
+@intrinsic
+def splat_mask(typingctx, value, lanes):
+    """The boolean ``value`` in every lane."""
+    if not isinstance(value, types.Boolean):
+        return None
+    mask = LaneMask(lane_count(lanes))
+
+    def codegen(context, builder, sig, args):
+        bit = context.cast(builder, args[0], sig.args[0], types.boolean)
+        bit = builder.trunc(bit, ir.IntType(1)) if bit.type != ir.IntType(1) else bit
+        result = ir.Constant(context.get_value_type(mask), ir.Undefined)
+        for lane in range(mask.width):
+            result = builder.insert_element(result, bit, ir.Constant(ir.IntType(32), lane))
+        return result
+
+    return mask(value, lanes), codegen
+
+
+@intrinsic
+def where(typingctx, mask, if_true, if_false):
+    """Lane-wise ``if_true if mask else if_false``."""
+    if not (isinstance(mask, LaneMask) and if_true == if_false == LaneVector(mask.width)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.select(args[0], args[1], args[2])
+
+    return if_true(mask, if_true, if_false), codegen
+
+
+def _vector_binary(instruction: str):
+    def typer(typingctx, a, b):
+        if not (isinstance(a, LaneVector) and a == b):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return getattr(builder, instruction)(args[0], args[1])
+
+        return a(a, b), codegen
+
+    typer.__name__ = typer.__qualname__ = f"lanes_{instruction}"
+    return typer
+
+
+def _compare(predicate: str):
+    def typer(typingctx, a, b):
+        if not (isinstance(a, LaneVector) and a == b):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return builder.fcmp_ordered(predicate, args[0], args[1])
+
+        return LaneMask(a.width)(a, b), codegen
+
+    typer.__name__ = typer.__qualname__ = f"lanes_compare_{'gt' if predicate == '>' else 'lt'}"
+    return typer
+
+
+def _mask_binary(instruction: str):
+    def typer(typingctx, a, b):
+        if not (isinstance(a, LaneMask) and a == b):
+            return None
+
+        def codegen(context, builder, sig, args):
+            return getattr(builder, instruction)(args[0], args[1])
+
+        return a(a, b), codegen
+
+    typer.__name__ = typer.__qualname__ = f"mask_{instruction}"
+    return typer
+
+
+_add = intrinsic(_vector_binary("fadd"))
+_sub = intrinsic(_vector_binary("fsub"))
+_mul = intrinsic(_vector_binary("fmul"))
+_gt = intrinsic(_compare(">"))
+_lt = intrinsic(_compare("<"))
+_or = intrinsic(_mask_binary("or_"))
+_and = intrinsic(_mask_binary("and_"))
+
+
+@intrinsic
+def _invert(typingctx, a):
+    if not isinstance(a, LaneMask):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.not_(args[0])
+
+    return a(a), codegen
+
+
+def _register(op, implementation, kind):
+    def typer(a, b):
+        if isinstance(a, kind) and a == b:
+            return lambda a, b: implementation(a, b)
+        return None
+
+    overload(op)(typer)
+
+
+for _op, _impl in ((operator.add, _add), (operator.sub, _sub), (operator.mul, _mul)):
+    _register(_op, _impl, LaneVector)
+for _op, _impl in ((operator.gt, _gt), (operator.lt, _lt)):
+    _register(_op, _impl, LaneVector)
+for _op, _impl in ((operator.or_, _or), (operator.and_, _and)):
+    _register(_op, _impl, LaneMask)
+
+
+@overload(operator.invert)
+def _invert_overload(a):
+    if isinstance(a, LaneMask):
+        return lambda a: _invert(a)
+    return None

@@ -1,0 +1,108 @@
+"""The kernels' lane vectors (gearml.physics.simd) and the vectorised stiffness lookup round exactly as
+numpy's scalar float64 operations do, at width 4 and at width 1, so a recording's numbers cannot
+depend on whether its lanes fall in a vector or in the tail of its batch."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from gearml.physics import simd
+from gearml.physics.presets import paper_gearset
+from gearml.physics.stiffness_fit import lookup_lanes, lookup_table
+
+WIDE, ONE = (0,) * simd.WIDE, (0,)
+
+
+def special_values(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n)
+    x[:12] = [0.0, -0.0, np.inf, -np.inf, np.nan, 1e-310, -1e-310, 1.0, -1.0, 5e-324, 1.7e308, -1.7e308]
+    return rng.permutation(x)
+
+
+@numba.njit
+def lane_ops(a, b, c, out, flags, lanes):
+    zero = simd.splat(0.0, lanes)
+    for i in range(0, a.shape[0], len(lanes)):
+        x, y, z = simd.load(a, i, lanes), simd.load(b, i, lanes), simd.load(c, i, lanes)
+        front = simd.splat_mask(False, lanes) | (x > zero)
+        back = ~front & (x < zero - y)
+        simd.store(out, 5 * i, x + y)
+        simd.store(out, 5 * i + len(lanes), x - y)
+        simd.store(out, 5 * i + 2 * len(lanes), x * y + z)
+        simd.store(out, 5 * i + 3 * len(lanes), simd.where(front, x, simd.where(back, x + y, zero)))
+        simd.store(out, 5 * i + 4 * len(lanes), simd.where(front | back, y, z) * simd.splat(2, lanes))
+        simd.store_sign(flags, i, front, back)
+
+
+def lane_ops_numpy(a, b, c, width):
+    with np.errstate(all="ignore"):
+        front = a > 0.0
+        back = ~front & (a < 0.0 - b)
+        cols = [
+            a + b,
+            a - b,
+            a * b + c,
+            np.where(front, a, np.where(back, a + b, 0.0)),
+            np.where(front | back, b, c) * 2.0,
+        ]
+    out = np.stack([col.reshape(-1, width) for col in cols], axis=1).ravel()
+    return out, np.where(front, 1, np.where(back, -1, 0))
+
+
+@pytest.mark.parametrize("lanes", [WIDE, ONE], ids=["width 4", "width 1"])
+def test_lane_operations_round_as_numpy_scalars(lanes):
+    a, b, c = (special_values(400, seed) for seed in (1, 2, 3))
+    b[:40] = np.abs(b[:40])  # a backlash is not negative: exercise the dead zone and the back flank
+    a[:40] = -0.5 * b[:40]
+    a[40:50] = -2.0 * b[40:50]
+    out, flags = np.empty(5 * 400), np.zeros(400, dtype=np.int64)
+    lane_ops(a, b, c, out, flags, lanes)
+    expected, expected_flags = lane_ops_numpy(a, b, c, len(lanes))
+    np.testing.assert_array_equal(
+        out.view(np.uint64)[~np.isnan(out)], expected.view(np.uint64)[~np.isnan(out)]
+    )
+    np.testing.assert_array_equal(np.isnan(out), np.isnan(expected))
+    np.testing.assert_array_equal(flags, expected_flags)
+    assert {-1, 0, 1} <= set(flags.tolist())
+
+
+@numba.njit
+def looked_up(coef, start, n_intervals, inv_period, phase, lanes):
+    out = np.empty(phase.shape[0])
+    for i in range(0, phase.shape[0], len(lanes)):
+        simd.store(out, i, lookup_lanes(coef, start, n_intervals, inv_period, phase, np.uint64(i), lanes))
+    return out
+
+
+@pytest.mark.parametrize("lanes", [WIDE, ONE], ids=["width 4", "width 1"])
+def test_the_vectorised_lookup_is_the_tables_own_arithmetic(lanes):
+    """Two tables of the paper's gear set back to back, as a batch stores them; phases over many cycles,
+    negative, at the period's multiples and just below them, and just below 0 (there u - floor(u)
+    rounds to 1 and the interval index to n: the clamp)."""
+    gearset = paper_gearset(0.5)
+    tables = [lookup_table(gearset.meshes[j].stiffness) for j in (0, 6)]
+    coef = np.ascontiguousarray(np.vstack([t.coef for t in tables]))
+    rng = np.random.default_rng(7)
+    phases, rows, counts, inverse, expected = [], [], [], [], []
+    first = 0
+    for t in tables:
+        p = t.period_cycles
+        phase = np.concatenate(
+            [
+                rng.uniform(-50, 3000, 200),
+                p * np.arange(-3, 5),
+                np.nextafter(p * np.arange(1, 5), 0),
+                [0.0, -0.0, -1e-20, -5e-324],
+            ]
+        )
+        phases.append(phase)
+        rows.append(np.full(len(phase), first, np.uint64))
+        counts.append(np.full(len(phase), len(t.coef), np.uint64))
+        inverse.append(np.full(len(phase), 1.0 / p))
+        expected.append(t.at(phase))
+        first += len(t.coef)
+    got = looked_up(coef, *(np.concatenate(x) for x in (rows, counts, inverse, phases)), lanes)
+    np.testing.assert_array_equal(got, np.concatenate(expected))
