@@ -3,9 +3,12 @@ tuple of :func:`gearml.physics.model.pack_batch`.
 
 Layout: every array with a batch index is flat with the batch index last (element (r, b) at
 ``r * L + b``, L recordings), indices are unsigned, and L is a compile-time constant (the length of
-the ``lanes`` tuple), so each operation on the model is one fixed-length loop over the batch that
-LLVM turns into vector instructions, without negative-index checks. A recording's arithmetic does
-not depend on the other recordings of its batch (bit-identical alone or in any batch).
+the ``lanes`` tuple). The accelerations, the stiffness lookup and the RK4 updates take W = 4
+consecutive lanes at a time as one :class:`~gearml.physics.simd.LaneVector` (numba alone leaves these
+loops scalar) and the lanes left over one by one, through one body, so a recording's arithmetic does
+not depend on the other recordings of its batch nor on where it falls in it (bit-identical alone or
+in any batch). numba's cache tracks this file only: after editing ``simd.py`` or
+``stiffness_fit.py``, delete ``gearml/physics/__pycache__/kernels.*.nbi``/``.nbc`` to recompile.
 
 - :func:`rk4` classical RK4 with a fixed step. The mesh stiffness depends on time only, so it is
   evaluated twice per step (t + dt/2 serves stages 2 and 3, t + dt serves stage 4 and the next step's
@@ -87,7 +90,7 @@ def accelerations(q, v, acc, k_mesh, te, dte, contact, model, lanes):
         _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes, b, _ONE_LANE)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes, b, width):
     """:func:`accelerations` of lanes ``b .. b + len(width)`` (rounding lane by lane as scalars do)."""
     inv_mass, indptr, indices, lin_k, lin_c = model[0], model[1], model[2], model[3], model[4]
@@ -165,7 +168,7 @@ def sensor_values(t, q, v, acc, model, out, col, lanes):
             out[b, s, col] = fx * sensor_cos[s] + fy * sensor_sin[s]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _stage(q, vel, v, acc, h, q_out, v_out):
     """An RK4 stage's state, element-wise: ``q_out = q + h·vel``, ``v_out = v + h·acc``."""
     size = np.uint64(q.shape[0])
@@ -176,14 +179,14 @@ def _stage(q, vel, v, acc, h, q_out, v_out):
         _stage_of_lanes(q, vel, v, acc, h, q_out, v_out, i, _ONE_LANE)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _stage_of_lanes(q, vel, v, acc, h, q_out, v_out, i, width):
     step = simd.splat(h, width)
     simd.store(q_out, i, simd.load(q, i, width) + step * simd.load(vel, i, width))
     simd.store(v_out, i, simd.load(v, i, width) + step * simd.load(acc, i, width))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _advance(q, v, v2, v3, v4, a1, a2, a3, a4, sixth):
     """RK4's update from its stages: q += h/6 (v + 2 v2 + 2 v3 + v4), v likewise from the accelerations."""
     size = np.uint64(q.shape[0])
@@ -194,7 +197,7 @@ def _advance(q, v, v2, v3, v4, a1, a2, a3, a4, sixth):
         _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, _ONE_LANE)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, width):
     h6, two = simd.splat(sixth, width), simd.splat(2.0, width)
     vi = simd.load(v, i, width)
