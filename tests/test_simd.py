@@ -27,7 +27,7 @@ def lane_ops(a, b, c, out, flags, lanes):
     zero = simd.splat(0.0, lanes)
     for i in range(0, a.shape[0], len(lanes)):
         x, y, z = simd.load(a, i, lanes), simd.load(b, i, lanes), simd.load(c, i, lanes)
-        front = simd.splat_mask(False, lanes) | (x > zero)
+        front = simd.splat(False, lanes) | (x > zero)
         back = ~front & (x < zero - y)
         simd.store(out, 5 * i, x + y)
         simd.store(out, 5 * i + len(lanes), x - y)
@@ -106,3 +106,58 @@ def test_the_vectorised_lookup_is_the_tables_own_arithmetic(lanes):
         first += len(t.coef)
     got = looked_up(coef, *(np.concatenate(x) for x in (rows, counts, inverse, phases)), lanes)
     np.testing.assert_array_equal(got, np.concatenate(expected))
+
+
+@pytest.mark.parametrize("linear", [False, True], ids=["backlash", "linear meshes"])
+def test_batch_accelerations_equal_a_numpy_transcription_in_every_contact_state(linear):
+    """A batch of 5 (lanes 0-3 in a vector, lane 4 alone) at random states that put meshes in contact,
+    in the dead zone and on the back flank: ``kernels.accelerations`` against the model's equations
+    written out with numpy, bit for bit, and the contact flags."""
+    from gearml.physics import kernels
+    from gearml.physics.model import pack_batch
+    from gearml.physics.simulate import OperatingCondition, SimulationOptions, _prepare
+
+    n_lanes = 5
+    runs = [
+        _prepare(paper_gearset(0.1 * b), OperatingCondition(700.0, 0.0), SimulationOptions(seed=b))
+        for b in range(n_lanes)
+    ]
+    packed = list(pack_batch([r.model for r in runs], [r.kin for r in runs]))
+    n, m = runs[0].model.n_dof, runs[0].model.n_mesh
+    packed[15] = np.full(m, linear)  # mesh_linear
+    rng = np.random.default_rng(0)
+    q, v = 1e-4 * rng.standard_normal(n * n_lanes), 1e-2 * rng.standard_normal(n * n_lanes)
+    k, te, dte = (
+        rng.uniform(2e8, 6e8, m * n_lanes),
+        1e-6 * rng.standard_normal(m * n_lanes),
+        rng.standard_normal(m * n_lanes),
+    )
+    acc, contact = np.empty(n * n_lanes), np.zeros(m * n_lanes, np.int64)
+    kernels.accelerations(q, v, acc, k, te, dte, contact, tuple(packed), tuple(range(n_lanes)))
+
+    inv_mass, indptr, indices, lin_k, lin_c, g_idx, g_val = packed[:7]
+    mu, backlash, force = (packed[i].reshape(-1, n_lanes) for i in (13, 14, 17))
+    Q, V = q.reshape(n, n_lanes), v.reshape(n, n_lanes)
+    K, C, G = lin_k.reshape(-1, n_lanes), lin_c.reshape(-1, n_lanes), g_val.reshape(m, -1, n_lanes)
+    k, te, dte = k.reshape(m, n_lanes), te.reshape(m, n_lanes), dte.reshape(m, n_lanes)
+    expected = force.copy()
+    for i in range(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            expected[i] = expected[i] - (K[p] * Q[indices[p]] + C[p] * V[indices[p]])
+    flags = np.zeros((m, n_lanes), np.int64)
+    for j in range(m):
+        d, dd = G[j, 0] * Q[g_idx[j, 0]], G[j, 0] * V[g_idx[j, 0]]
+        for r in range(1, g_idx.shape[1]):
+            d, dd = d + G[j, r] * Q[g_idx[j, r]], dd + G[j, r] * V[g_idx[j, r]]
+        x = d - te[j]
+        front = linear | (x > 0.0)
+        back = ~front & (x < 0.0 - backlash[j])
+        elastic = np.where(front, x, np.where(back, x + backlash[j], 0.0))
+        f = k[j] * elastic + mu[j] * k[j] * (dd - dte[j]) * np.where(front | back, 1.0, 0.0)
+        flags[j] = np.where(front, 1, np.where(back, -1, 0))
+        for r in range(g_idx.shape[1]):
+            expected[g_idx[j, r]] = expected[g_idx[j, r]] - G[j, r] * f
+    expected = expected * inv_mass.reshape(n, n_lanes)
+    np.testing.assert_array_equal(acc, expected.ravel())
+    np.testing.assert_array_equal(contact, flags.ravel())
+    assert set(contact.tolist()) == ({1} if linear else {-1, 0, 1})

@@ -128,7 +128,7 @@ def _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes,
         k = simd.load(k_mesh, jr, width)
         damp = simd.load(mesh_mu, jr, width) * k * (dd - simd.load(dte, jr, width))
         bl = simd.load(mesh_backlash, jr, width)
-        front = simd.splat_mask(mesh_linear[j], width) | (x > zero)
+        front = simd.splat(mesh_linear[j], width) | (x > zero)
         back = ~front & (x < zero - bl)
         elastic = simd.where(front, x, simd.where(back, x + bl, zero))
         f = k * elastic + damp * simd.where(front | back, one, zero)

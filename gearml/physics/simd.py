@@ -119,37 +119,26 @@ def store_sign(typingctx, array, index, positive, negative):
 
 @intrinsic
 def splat(typingctx, value, lanes):
-    """``value`` (a float) in every lane."""
-    if not isinstance(value, (types.Float, types.Integer)):
+    """``value`` in every lane: a :class:`LaneMask` of a boolean, else a :class:`LaneVector` of the
+    number as a float64."""
+    if isinstance(value, types.Boolean):
+        result_type, scalar_type = LaneMask(lane_count(lanes)), types.boolean
+    elif isinstance(value, (types.Float, types.Integer)):
+        result_type, scalar_type = LaneVector(lane_count(lanes)), types.float64
+    else:
         return None
-    vector = LaneVector(lane_count(lanes))
 
     def codegen(context, builder, sig, args):
-        scalar = context.cast(builder, args[0], sig.args[0], types.float64)
-        result = ir.Constant(context.get_value_type(vector), ir.Undefined)
-        for lane in range(vector.width):
+        scalar = context.cast(builder, args[0], sig.args[0], scalar_type)
+        llvm_type = context.get_value_type(result_type)
+        if scalar.type != llvm_type.element:  # a boolean held in a byte
+            scalar = builder.trunc(scalar, llvm_type.element)
+        result = ir.Constant(llvm_type, ir.Undefined)
+        for lane in range(result_type.width):
             result = builder.insert_element(result, scalar, ir.Constant(ir.IntType(32), lane))
         return result
 
-    return vector(value, lanes), codegen
-
-
-@intrinsic
-def splat_mask(typingctx, value, lanes):
-    """The boolean ``value`` in every lane."""
-    if not isinstance(value, types.Boolean):
-        return None
-    mask = LaneMask(lane_count(lanes))
-
-    def codegen(context, builder, sig, args):
-        bit = context.cast(builder, args[0], sig.args[0], types.boolean)
-        bit = builder.trunc(bit, ir.IntType(1)) if bit.type != ir.IntType(1) else bit
-        result = ir.Constant(context.get_value_type(mask), ir.Undefined)
-        for lane in range(mask.width):
-            result = builder.insert_element(result, bit, ir.Constant(ir.IntType(32), lane))
-        return result
-
-    return mask(value, lanes), codegen
+    return result_type(value, lanes), codegen
 
 
 @intrinsic
@@ -164,55 +153,30 @@ def where(typingctx, mask, if_true, if_false):
     return if_true(mask, if_true, if_false), codegen
 
 
-def _vector_binary(instruction: str):
+def _lanewise(name: str, kind: type, emit, gives_mask: bool = False):
+    """The intrinsic ``name`` of two operands of the same ``kind`` and width: ``emit(builder, a, b)``
+    gives the LLVM value, a mask when ``gives_mask`` (a comparison), else the operands' type."""
+
     def typer(typingctx, a, b):
-        if not (isinstance(a, LaneVector) and a == b):
+        if not (isinstance(a, kind) and a == b):
             return None
 
         def codegen(context, builder, sig, args):
-            return getattr(builder, instruction)(args[0], args[1])
+            return emit(builder, args[0], args[1])
 
-        return a(a, b), codegen
+        return (LaneMask(a.width) if gives_mask else a)(a, b), codegen
 
-    typer.__name__ = typer.__qualname__ = f"lanes_{instruction}"
-    return typer
-
-
-def _compare(predicate: str):
-    def typer(typingctx, a, b):
-        if not (isinstance(a, LaneVector) and a == b):
-            return None
-
-        def codegen(context, builder, sig, args):
-            return builder.fcmp_ordered(predicate, args[0], args[1])
-
-        return LaneMask(a.width)(a, b), codegen
-
-    typer.__name__ = typer.__qualname__ = f"lanes_compare_{'gt' if predicate == '>' else 'lt'}"
-    return typer
+    typer.__name__ = typer.__qualname__ = name
+    return intrinsic(typer)
 
 
-def _mask_binary(instruction: str):
-    def typer(typingctx, a, b):
-        if not (isinstance(a, LaneMask) and a == b):
-            return None
-
-        def codegen(context, builder, sig, args):
-            return getattr(builder, instruction)(args[0], args[1])
-
-        return a(a, b), codegen
-
-    typer.__name__ = typer.__qualname__ = f"mask_{instruction}"
-    return typer
-
-
-_add = intrinsic(_vector_binary("fadd"))
-_sub = intrinsic(_vector_binary("fsub"))
-_mul = intrinsic(_vector_binary("fmul"))
-_gt = intrinsic(_compare(">"))
-_lt = intrinsic(_compare("<"))
-_or = intrinsic(_mask_binary("or_"))
-_and = intrinsic(_mask_binary("and_"))
+_add = _lanewise("lanes_add", LaneVector, lambda builder, a, b: builder.fadd(a, b))
+_sub = _lanewise("lanes_sub", LaneVector, lambda builder, a, b: builder.fsub(a, b))
+_mul = _lanewise("lanes_mul", LaneVector, lambda builder, a, b: builder.fmul(a, b))
+_gt = _lanewise("lanes_gt", LaneVector, lambda builder, a, b: builder.fcmp_ordered(">", a, b), True)
+_lt = _lanewise("lanes_lt", LaneVector, lambda builder, a, b: builder.fcmp_ordered("<", a, b), True)
+_or = _lanewise("mask_or", LaneMask, lambda builder, a, b: builder.or_(a, b))
+_and = _lanewise("mask_and", LaneMask, lambda builder, a, b: builder.and_(a, b))
 
 
 @intrinsic
