@@ -8,8 +8,10 @@ import numba
 import numpy as np
 import pytest
 
-from gearml.physics import simd
+from gearml.physics import kernels, simd
+from gearml.physics.model import pack_batch
 from gearml.physics.presets import paper_gearset
+from gearml.physics.simulate import OperatingCondition, SimulationOptions, _prepare
 from gearml.physics.stiffness_fit import lookup_lanes, lookup_table
 
 WIDE, ONE = (0,) * simd.WIDE, (0,)
@@ -113,10 +115,6 @@ def test_batch_accelerations_equal_a_numpy_transcription_in_every_contact_state(
     """A batch of 5 (lanes 0-3 in a vector, lane 4 alone) at random states that put meshes in contact,
     in the dead zone and on the back flank: ``kernels.accelerations`` against the model's equations
     written out with numpy, bit for bit, and the contact flags."""
-    from gearml.physics import kernels
-    from gearml.physics.model import pack_batch
-    from gearml.physics.simulate import OperatingCondition, SimulationOptions, _prepare
-
     n_lanes = 5
     runs = [
         _prepare(paper_gearset(0.1 * b), OperatingCondition(700.0, 0.0), SimulationOptions(seed=b))

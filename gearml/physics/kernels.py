@@ -71,8 +71,7 @@ def mesh_state(t, model, k_out, te_out, dte_out, lanes):
     size = n_mesh * n_lanes
     n_wide = size - size % np.uint64(simd.WIDE)
     for r in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
-        k = lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _WIDE_LANES)
-        simd.store(k_out, r, k)
+        simd.store(k_out, r, lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _WIDE_LANES))
     for r in range(n_wide, size):
         simd.store(k_out, r, lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _ONE_LANE))
 
