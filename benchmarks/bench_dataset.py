@@ -5,9 +5,9 @@ generation time of the default dataset (experiments/datasets/default.toml) on 2 
     python benchmarks/bench_dataset.py --quick    # 16 recordings of 1 s, no default dataset
 
 Both generate the same sweep (one seed) into fresh temporary folders, so their signals must be
-bit-identical (checked); the 2-worker time includes starting the process pool. The two are run
-alternately ``--repeats`` times and the fastest run of each is kept (the machine is shared). The
-numba kernels are compiled (or loaded from their cache) once before timing.
+bit-identical (checked); local workers are threads of one process (the compiled loop releases the
+GIL). The two are run alternately ``--repeats`` times and the fastest run of each is kept (the
+machine is shared). The numba kernels are compiled (or loaded from their cache) once before timing.
 Writes benchmarks/results/dataset.json.
 """
 

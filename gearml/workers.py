@@ -1,6 +1,6 @@
 """Worker processes that end with the process that started them.
 
-The process pools of dataset generation and of model training start their workers from a forkserver,
+The process pools of model training start their workers from a forkserver,
 so a worker's parent is the forkserver, not the command. When the command is killed outright
 (SIGKILL, an out-of-memory kill) nothing tells the workers: they would wait on their task queue for
 ever, holding memory and the caller's output pipes. :func:`exit_with_parent` (a pool initializer)

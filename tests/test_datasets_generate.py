@@ -144,11 +144,18 @@ def test_noise_is_added_at_the_configured_snr(tmp_path):
         np.testing.assert_allclose(measured, white.metadata.snr_db.to_numpy(), atol=0.75)  # 3.4 sigma
 
 
-def test_process_pool_and_dask_give_the_same_bits(reference, tmp_path):
+def test_worker_threads_and_dask_give_the_same_bits(reference, tmp_path):
     from distributed import LocalCluster
 
-    pool = run_generation(small_config(), datasets_dir=tmp_path / "pool", workers=2, progress=False)
-    assert_same_data(reference.dataset, pool.dataset)
+    from gearml.physics import kernels
+
+    # local workers are threads: they run side by side only because the compiled loop releases the GIL
+    assert kernels.rk4.targetoptions["nogil"]
+    threads = run_generation(
+        small_config(), datasets_dir=tmp_path / "threads", workers=2, batch_size=1, progress=False
+    )
+    assert threads.n_computed == 4
+    assert_same_data(reference.dataset, threads.dataset)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         dask = run_generation(
             small_config(),

@@ -1,5 +1,5 @@
 """Pool workers end with the command that started them, even when it is killed outright (SIGKILL):
-gearml.workers.exit_with_parent, the initializer of the generation and training pools."""
+gearml.workers.exit_with_parent, the initializer of the training pools."""
 
 from __future__ import annotations
 

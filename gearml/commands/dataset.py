@@ -16,7 +16,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     gen.add_argument(
         "--datasets-dir", default=None, help="folder of datasets (default $GEARML_DATASETS_DIR or ./datasets)"
     )
-    gen.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
+    gen.add_argument("--workers", type=int, default=None, help="local worker threads (default: all cores)")
     gen.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786")
     gen.add_argument(
         "--overwrite", action="store_true", help="replace a dataset of the same name and another config"

@@ -39,7 +39,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "--workers",
         type=int,
         default=None,
-        help="processes generating the dataset (default: all cores) and training models (default: 2)",
+        help="threads generating the dataset (default: all cores) and processes training models (default: 2)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--json", action="store_true", help="print one JSON object per run on stdout")

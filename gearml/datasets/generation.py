@@ -2,7 +2,7 @@
 
 Every grid point × repeat is one *work unit* = one simulated recording, cut into equal records that keep
 the unit's ``recording_id``. Units are seeded from ``numpy.random.SeedSequence(seed, spawn_key=(index,))``
-so the result does not depend on the order or place they run (local process pool or a Dask cluster).
+so the result does not depend on the order or place they run (local worker threads or a Dask cluster).
 Finished units are stored as they complete in ``datasets/.<name>.partial-<hash>/units/`` (each written
 under a temporary name and renamed), so an interrupted run resumes where it stopped; the dataset is then
 assembled and renamed into ``datasets/<name>/`` in one step. A dataset whose manifest carries the same
@@ -12,14 +12,17 @@ config hash is a cache hit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
+import queue
 import shutil
+import threading
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -127,10 +130,18 @@ def _perturb_gearset(gearset, rng: np.random.Generator, tolerance: float):
     return dataclasses.replace(gearset, bodies=bodies, supports=supports, meshes=meshes)
 
 
+@functools.lru_cache(maxsize=64)
+def _nominal_gearset(crack_level: float, overrides_json: str):
+    """The paper preset at a crack level with the config's ``[gearset]`` overrides (JSON): built once per
+    process and level (about 8 ms each time otherwise); gear sets are immutable."""
+    from gearml.physics.presets import paper_gearset
+
+    return paper_gearset(crack_level=crack_level, **json.loads(overrides_json))
+
+
 def _unit_run(config: GenerationConfig, unit: WorkUnit):
     """The simulation of one unit (gear set, condition, options) with the scatter drawn from the unit's
     own seed, the unit's generator (for the noise after the simulation) and its actual speed."""
-    from gearml.physics.presets import paper_gearset
     from gearml.physics.simulate import OperatingCondition, SimulationOptions
 
     rec, sc = config.recording, config.scatter
@@ -139,9 +150,8 @@ def _unit_run(config: GenerationConfig, unit: WorkUnit):
     # random phase: the simulator shifts each stage's mesh phases (where the cracked tooth starts)
     phase_seed = int(rng.integers(2**63)) if sc.random_phase else None
     fluctuation_phase = float(rng.uniform(0.0, 2 * math.pi))
-    gearset = _perturb_gearset(
-        paper_gearset(crack_level=unit.crack_level, **config.gearset), rng, sc.tolerance_fraction
-    )
+    nominal = _nominal_gearset(unit.crack_level, json.dumps(config.gearset, sort_keys=True))
+    gearset = _perturb_gearset(nominal, rng, sc.tolerance_fraction)
     condition = OperatingCondition(
         speed_rpm=speed,
         load_nm=unit.load_nm,
@@ -202,7 +212,8 @@ def _unit_records(config: GenerationConfig, unit: WorkUnit, result, rng, speed: 
 def simulate_units(config: GenerationConfig, units: list[WorkUnit]) -> list[dict[str, Any] | Exception]:
     """Simulate a batch of units in one compiled loop (:func:`gearml.physics.simulate.simulate_batch`) and
     cut each into noisy records. Each unit's data depend on its seed alone (bit-identical in any batch,
-    process or cluster); a failing unit gives its exception in its place. Runs in a worker process."""
+    thread or cluster); a failing unit gives its exception in its place. Runs in a worker thread or on a
+    Dask worker."""
     from gearml.physics.simulate import simulate_batch
 
     prepared: list[tuple | Exception] = []
@@ -212,10 +223,10 @@ def simulate_units(config: GenerationConfig, units: list[WorkUnit]) -> list[dict
         except Exception as exc:
             prepared.append(exc)
     ok = [i for i, p in enumerate(prepared) if not isinstance(p, Exception)]
-    t0, cpu0 = time.perf_counter(), time.process_time()
-    with threadpool_limits(1):  # one BLAS thread everywhere: the same rounding in-process, in pools, on Dask
+    t0, cpu0 = time.perf_counter(), time.thread_time()
+    with threadpool_limits(1):  # one BLAS thread: the same rounding in any thread, process or Dask worker
         results = simulate_batch([prepared[i][0] for i in ok], return_exceptions=True)
-    wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
+    wall_s, cpu_s = time.perf_counter() - t0, time.thread_time() - cpu0
     out: list[dict[str, Any] | Exception] = list(prepared)
     for i, result in zip(ok, results, strict=True):
         if isinstance(result, Exception):
@@ -303,31 +314,46 @@ def batches(units: list[WorkUnit], batch_size: int, workers: int = 1) -> list[li
 
 
 def _run_local(config, work: list[list[WorkUnit]], workers: int) -> Iterable[tuple[WorkUnit, Any]]:
+    """Batches on ``workers`` threads of this process, results in the order they finish. The compiled
+    simulation releases the GIL (``rk4`` is ``nogil``), so threads run it side by side on the cores
+    without a process pool's start-up (a forkserver importing gearml: about 1.6 s), pickling or
+    per-process caches. The threads are daemons: on Ctrl-C or an error the command returns at once and
+    the batches still running are dropped (their units are recomputed by a rerun)."""
     if workers == 1 or len(work) <= 1:
         for batch in work:
             yield from zip(batch, simulate_units(config, batch), strict=True)
         return
-    import multiprocessing
+    todo = deque(work)
+    finished: queue.SimpleQueue = queue.SimpleQueue()
+    stop = threading.Event()
 
-    from gearml.workers import exit_with_parent
+    def worker() -> None:
+        while not stop.is_set():
+            try:
+                batch = todo.popleft()
+            except IndexError:
+                return
+            try:
+                finished.put((batch, simulate_units(config, batch)))
+            except BaseException as exc:  # simulate_units gives a unit's failure in its place: this is worse
+                finished.put((batch, exc))
 
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["gearml.physics.simulate", "gearml.datasets.generation"])  # import once
-    pool = ProcessPoolExecutor(
-        max_workers=min(workers, len(work)),
-        mp_context=context,
-        initializer=exit_with_parent,
-        initargs=(os.getpid(), True),
-    )
-    pending = {pool.submit(simulate_units, config, batch): batch for batch in work}
-    try:
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                batch = pending.pop(future)
-                yield from zip(batch, future.result(), strict=True)
-    finally:  # on an error or Ctrl-C: drop what has not started, do not wait for the running batches
-        pool.shutdown(wait=not pending, cancel_futures=True)
+    # one BLAS thread in every worker thread, set once here (threadpool limits are process-wide)
+    with threadpool_limits(1):
+        threads = [
+            threading.Thread(target=worker, name=f"gearml-generate-{i}", daemon=True)
+            for i in range(min(workers, len(work)))
+        ]
+        for thread in threads:
+            thread.start()
+        try:
+            for _ in range(len(work)):
+                batch, outcome = finished.get()
+                if isinstance(outcome, BaseException):
+                    raise outcome
+                yield from zip(batch, outcome, strict=True)
+        finally:
+            stop.set()
 
 
 DASK_CONNECT_TIMEOUT_S = 5.0
@@ -452,7 +478,7 @@ def run_generation(
 ) -> GenerationReport:
     """Generate (or find cached) the dataset of ``config``; see the module docstring.
 
-    ``workers``: local processes (default all cores; 1 runs in this process); ``scheduler``: a Dask
+    ``workers``: local threads (default all cores; 1 runs in the calling thread); ``scheduler``: a Dask
     scheduler address (or ``distributed.Client``) to run the units there instead (an unreachable one is
     an ``InputError`` within ``DASK_CONNECT_TIMEOUT_S``, before any work folder is made).
     ``batch_size``: units simulated together in one compiled loop per task (does not change the data).
@@ -468,7 +494,7 @@ def run_generation(
     config_hash = config.config_hash()
     units = work_units(config)
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
-        raise InputError(f"workers must be a whole number >= 1 (local processes), got {workers!r}")
+        raise InputError(f"workers must be a whole number >= 1 (local threads), got {workers!r}")
     if int(batch_size) != batch_size or batch_size < 1:
         raise InputError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
     n_workers: int | str = (

@@ -12,7 +12,8 @@ in any batch). numba's cache tracks this file only: after editing ``simd.py`` or
 
 - :func:`rk4` classical RK4 with a fixed step. The mesh stiffness depends on time only, so it is
   evaluated twice per step (t + dt/2 serves stages 2 and 3, t + dt serves stage 4 and the next step's
-  stage 1), from the cubic lookup.
+  stage 1), from the cubic lookup. It releases the GIL (``nogil``): dataset generation runs it on
+  worker threads.
 - :func:`rhs_state`, :func:`jac_state`, :func:`sensors_from_states`: the same equations for
   ``solve_ivp`` (one recording, first-order form) and its post-processing.
 """
@@ -206,7 +207,7 @@ def _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, width):
     simd.store(v, i, vi + h6 * (accel + simd.load(a4, i, width)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sensor, contact_steps,
         status, model, lanes):  # fmt: skip
     """Classical RK4, step ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from t = 0.
