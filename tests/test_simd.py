@@ -31,11 +31,13 @@ def lane_ops(a, b, c, out, flags, lanes):
         x, y, z = simd.load(a, i, lanes), simd.load(b, i, lanes), simd.load(c, i, lanes)
         front = simd.splat(False, lanes) | (x > zero)
         back = ~front & (x < zero - y)
-        simd.store(out, 5 * i, x + y)
-        simd.store(out, 5 * i + len(lanes), x - y)
-        simd.store(out, 5 * i + 2 * len(lanes), x * y + z)
-        simd.store(out, 5 * i + 3 * len(lanes), simd.where(front, x, simd.where(back, x + y, zero)))
-        simd.store(out, 5 * i + 4 * len(lanes), simd.where(front | back, y, z) * simd.splat(2, lanes))
+        simd.store(out, 7 * i, x + y)
+        simd.store(out, 7 * i + len(lanes), x - y)
+        simd.store(out, 7 * i + 2 * len(lanes), x * y + z)
+        simd.store(out, 7 * i + 3 * len(lanes), simd.where(front, x, simd.where(back, x + y, zero)))
+        simd.store(out, 7 * i + 4 * len(lanes), simd.where(front | back, y, z) * simd.splat(2, lanes))
+        simd.store(out, 7 * i + 5 * len(lanes), x / y)
+        simd.store(out, 7 * i + 6 * len(lanes), simd.floor(x))
         simd.store_sign(flags, i, front, back)
 
 
@@ -49,6 +51,8 @@ def lane_ops_numpy(a, b, c, width):
             a * b + c,
             np.where(front, a, np.where(back, a + b, 0.0)),
             np.where(front | back, b, c) * 2.0,
+            a / b,
+            np.floor(a),
         ]
     out = np.stack([col.reshape(-1, width) for col in cols], axis=1).ravel()
     return out, np.where(front, 1, np.where(back, -1, 0))
@@ -60,7 +64,7 @@ def test_lane_operations_round_as_numpy_scalars(lanes):
     b[:40] = np.abs(b[:40])  # a backlash is not negative: exercise the dead zone and the back flank
     a[:40] = -0.5 * b[:40]
     a[40:50] = -2.0 * b[40:50]
-    out, flags = np.empty(5 * 400), np.zeros(400, dtype=np.int64)
+    out, flags = np.empty(7 * 400), np.zeros(400, dtype=np.int64)
     lane_ops(a, b, c, out, flags, lanes)
     expected, expected_flags = lane_ops_numpy(a, b, c, len(lanes))
     np.testing.assert_array_equal(
@@ -69,6 +73,69 @@ def test_lane_operations_round_as_numpy_scalars(lanes):
     np.testing.assert_array_equal(np.isnan(out), np.isnan(expected))
     np.testing.assert_array_equal(flags, expected_flags)
     assert {-1, 0, 1} <= set(flags.tolist())
+
+
+@numba.njit
+def lanes_and_any(a, lanes):
+    """Each vector's lanes read back one by one, and whether any lane is positive."""
+    copy, any_positive = np.empty(a.shape[0]), np.zeros(a.shape[0] // len(lanes), dtype=np.bool_)
+    for i in range(0, a.shape[0], len(lanes)):
+        x = simd.load(a, i, lanes)
+        for lane in range(len(lanes)):
+            copy[i + lane] = simd.lane(x, lane)
+        any_positive[i // len(lanes)] = simd.any_lane(x > simd.splat(0.0, lanes))
+    return copy, any_positive
+
+
+@pytest.mark.parametrize("lanes", [WIDE, ONE], ids=["width 4", "width 1"])
+def test_a_lane_reads_back_and_any_lane_reduces_a_mask(lanes):
+    a = special_values(400, 4)
+    a[:40] = -np.abs(a[:40])  # whole vectors with no positive lane
+    copy, any_positive = lanes_and_any(a, lanes)
+    np.testing.assert_array_equal(copy.view(np.uint64), a.view(np.uint64))
+    np.testing.assert_array_equal(any_positive, (a > 0).reshape(-1, len(lanes)).any(axis=1))
+    assert any_positive.any() and not any_positive.all()
+
+
+@numba.njit
+def sines(x, lanes):
+    out = np.empty((2, x.shape[0]))
+    for i in range(0, x.shape[0], len(lanes)):
+        sin_x, cos_x = simd.sin_cos(simd.load(x, i, lanes), lanes)
+        simd.store(out[0], i, sin_x)
+        simd.store(out[1], i, cos_x)
+    return out
+
+
+def test_sin_cos_is_within_two_ulp_of_the_exact_value_and_the_same_at_every_width():
+    """Against 60-digit mpmath values: arguments over the kinematics' range (a speed ripple's phase, a
+    carrier angle over an hour) and up to the exact-reduction limit, the octant edges where the quadrant
+    changes, and specials (NaN and ±inf give NaN)."""
+    import mpmath
+
+    rng = np.random.default_rng(5)
+    edges = np.pi / 4 * np.arange(-40, 41)
+    x = np.concatenate(
+        [
+            rng.uniform(-10, 10, 1200),
+            rng.uniform(-5e4, 5e4, 800),
+            rng.uniform(-simd.SIN_COS_EXACT_BELOW, simd.SIN_COS_EXACT_BELOW, 400),
+            edges,
+            np.nextafter(edges, np.inf),
+            np.nextafter(edges, -np.inf),
+            [0.0, -0.0, 1e-300, -5e-324, 1e-8, np.pi / 2, np.pi],
+        ]
+    )
+    x = x[: len(x) - len(x) % simd.WIDE]
+    wide, one = sines(x, WIDE), sines(x, ONE)
+    np.testing.assert_array_equal(wide.view(np.uint64), one.view(np.uint64))
+    mpmath.mp.dps = 60
+    for row, exact_function in ((0, mpmath.sin), (1, mpmath.cos)):
+        exact = np.array([float(exact_function(mpmath.mpf(v))) for v in x])
+        ulps = np.abs(wide[row] - exact) / np.spacing(np.abs(exact))
+        assert ulps.max() <= 2.0, (row, x[ulps.argmax()], ulps.max())
+    specials = np.array([np.nan, np.inf, -np.inf, 1.0])
+    assert np.isnan(sines(specials, WIDE)[:, :3]).all()
 
 
 @numba.njit

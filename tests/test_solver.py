@@ -8,6 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 import scipy.integrate
@@ -100,12 +101,33 @@ def _speed_ratio(s, a, w, phase):
     return 1 + a * np.cos(w * s + phase)
 
 
+WIDE_LANES = (0,) * simd.WIDE
+
+
+@numba.njit
+def _kinematic_times(t, time_params, lanes):
+    """τ and dτ/dt of every recording of a batch, through the kernels' wide vectors and tail."""
+    n = np.uint64(len(lanes))
+    out = np.empty((2, len(lanes)))
+    n_wide = n - n % np.uint64(simd.WIDE)
+    for b in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        tau, dtau = kernels.kinematic_lanes(t, time_params, b, n, WIDE_LANES)
+        for lane in range(simd.WIDE):
+            out[0, b + np.uint64(lane)] = simd.lane(tau, lane)
+            out[1, b + np.uint64(lane)] = simd.lane(dtau, lane)
+    for b in range(n_wide, n):
+        tau, dtau = kernels.kinematic_lanes(t, time_params, b, n, (0,))
+        out[0, b], out[1, b] = simd.lane(tau, 0), simd.lane(dtau, 0)
+    return out
+
+
 def test_kinematic_time_of_the_kernel_is_the_integral_of_the_speed():
     """speed / nominal = 1 + a·cos(ωt + φ) (OperatingCondition), so the kinematic time is
     τ(t) = ∫₀ᵗ (1 + a cos(ωs + φ)) ds = t + a/ω·(sin(ωt + φ) − sin φ) and dτ/dt = 1 + a cos(ωt + φ),
-    per recording of a batch (time_params: carrier rate, amplitude, frequency, phase, batch index last)."""
+    per recording of a batch (time_params: carrier rate, amplitude, frequency, phase, batch index last):
+    lanes 0-3 in a vector, lane 4 (lane 1 again) alone, with the same bits."""
     gs, model, _ = _model(crack=0.0)
-    lanes = [(0.0, 0.0, 0.0), (0.002, 0.5, 0.7), (0.3, 7.0, -1.1), (0.0, 3.0, 0.4)]
+    lanes = [(0.0, 0.0, 0.0), (0.002, 0.5, 0.7), (0.3, 7.0, -1.1), (0.0, 3.0, 0.4), (0.002, 0.5, 0.7)]
     kins = [
         kinematic_parameters(
             gs,
@@ -120,7 +142,9 @@ def test_kinematic_time_of_the_kernel_is_the_integral_of_the_speed():
     for b, (a, f, phase) in enumerate(lanes):
         w = 2 * np.pi * f
         for t in (0.0, 0.013, 0.37, 1.0, 1.9, 7.3):
-            tau, dtau = kernels.kinematic_time(t, time_params, b, n)
+            times = _kinematic_times(t, time_params, (0,) * n)
+            tau, dtau = times[:, b]
+            assert times[0, 4] == times[0, 1] and times[1, 4] == times[1, 1]
             integral, _ = scipy.integrate.quad(_speed_ratio, 0.0, t, args=(a, w, phase), epsabs=1e-14)
             assert tau == pytest.approx(integral, rel=1e-12, abs=1e-14), (b, t)
             assert dtau == pytest.approx(1 + a * np.cos(w * t + phase), rel=1e-14), (b, t)
@@ -133,7 +157,10 @@ def test_kinematic_time_of_the_kernel_is_the_integral_of_the_speed():
             py_tau, py_dtau = kins[b].kinematic_time(np.array([t]))
             assert (py_tau[0], py_dtau[0]) == pytest.approx((tau, dtau), rel=1e-14, abs=1e-16)
     # a 30 % fluctuation at 7 Hz: τ − t is as large as a/ω·2 ≈ 13.6 ms
-    assert abs(kernels.kinematic_time(0.05, time_params, 2, n)[0] - 0.05) > 5e-3
+    assert abs(_kinematic_times(0.05, time_params, (0,) * n)[0, 2] - 0.05) > 5e-3
+    # a batch where no recording fluctuates takes the kinematic time as it is
+    steady = pack_batch([model] * 2, [kins[0], kins[3]])[18]
+    np.testing.assert_array_equal(_kinematic_times(0.37, steady, (0, 0)), [[0.37, 0.37], [1.0, 1.0]])
 
 
 def test_analytic_jacobian_matches_finite_differences():

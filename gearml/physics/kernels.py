@@ -3,12 +3,13 @@ tuple of :func:`gearml.physics.model.pack_batch`.
 
 Layout: every array with a batch index is flat with the batch index last (element (r, b) at
 ``r * L + b``, L recordings), indices are unsigned, and L is a compile-time constant (the length of
-the ``lanes`` tuple). The accelerations, the stiffness lookup and the RK4 updates take W = 4
-consecutive lanes at a time as one :class:`~gearml.physics.simd.LaneVector` (numba alone leaves these
-loops scalar) and the lanes left over one by one, through one body, so a recording's arithmetic does
-not depend on the other recordings of its batch nor on where it falls in it (bit-identical alone or
-in any batch). numba's cache tracks this file only: after editing ``simd.py`` or
-``stiffness_fit.py``, delete ``gearml/physics/__pycache__/kernels.*.nbi``/``.nbc`` to recompile.
+the ``lanes`` tuple). The accelerations, the kinematic time and mesh phases, the stiffness lookup,
+the sensors and the RK4 updates take W = 4 consecutive lanes at a time as one
+:class:`~gearml.physics.simd.LaneVector` (numba alone leaves these loops scalar) and the lanes left
+over one by one, through one body, so a recording's arithmetic does not depend on the other
+recordings of its batch nor on where it falls in it (bit-identical alone or in any batch). numba's
+cache tracks this file only: after editing ``simd.py`` or ``stiffness_fit.py``, delete
+``gearml/physics/__pycache__/kernels.*.nbi``/``.nbc`` to recompile.
 
 - :func:`rk4` classical RK4 with a fixed step. The mesh stiffness depends on time only, so it is
   evaluated twice per step (t + dt/2 serves stages 2 and 3, t + dt serves stage 4 and the next step's
@@ -35,15 +36,22 @@ _ONE_LANE = (0,)
 
 
 @numba.njit(cache=True)
-def kinematic_time(t, time_params, b, n_lanes):
-    """Kinematic time τ(t) (s at nominal speed) and dτ/dt of recording b (sinusoidal speed fluctuation)."""
-    amp = time_params[n_lanes + b]
-    freq = time_params[2 * n_lanes + b]
-    phase = time_params[3 * n_lanes + b]
-    if amp == 0.0 or freq == 0.0:
-        return t, 1.0
-    w = 2.0 * math.pi * freq
-    return t + amp / w * (math.sin(w * t + phase) - math.sin(phase)), 1.0 + amp * math.cos(w * t + phase)
+def kinematic_lanes(t, time_params, b, n_lanes, width):
+    """Kinematic time τ(t) (s at nominal speed) and dτ/dt of recordings b .. b + W (W = ``len(width)``)
+    as lane vectors: τ = t + a/ω·(sin(ωt + φ) − sin φ) for a sinusoidal speed fluctuation of amplitude
+    a at ω = 2π f (rad/s), exactly (t, 1) for a recording without one. Sines from :func:`simd.sin_cos`."""
+    amp = simd.load(time_params, n_lanes + b, width)
+    freq = simd.load(time_params, 2 * n_lanes + b, width)
+    phase = simd.load(time_params, 3 * n_lanes + b, width)
+    time, zero, one = simd.splat(t, width), simd.splat(0.0, width), simd.splat(1.0, width)
+    steady = ~((amp > zero) | (amp < zero)) | ~((freq > zero) | (freq < zero))
+    if not simd.any_lane(~steady):  # no lane fluctuates: no sines to evaluate
+        return time, one
+    w = simd.splat(2.0 * math.pi, width) * freq
+    sin_arg, cos_arg = simd.sin_cos(w * time + phase, width)
+    sin_phase, _ = simd.sin_cos(phase, width)
+    tau = time + amp / w * (sin_arg - sin_phase)
+    return simd.where(steady, time, tau), simd.where(steady, one, one + amp * cos_arg)
 
 
 @numba.njit(cache=True)
@@ -52,29 +60,40 @@ def mesh_state(t, model, k_out, te_out, dte_out, lanes):
     The phases are written to ``k_out`` first, then looked up in place, in vectors of
     :data:`~gearml.physics.simd.WIDE` meshes and the rest one by one."""
     tab_coef, tab_start, tab_n, tab_inv_period = model[7], model[8], model[9], model[10]
-    mesh_rate, mesh_offset, mesh_te_amp, time_params = model[11], model[12], model[16], model[18]
     n_lanes = np.uint64(len(lanes))
-    n_mesh = np.uint64(model[5].shape[0])
-    for b in range(n_lanes):
-        tau, dtau = kinematic_time(t, time_params, b, n_lanes)
-        for j in range(n_mesh):
-            r = j * n_lanes + b
-            phase = mesh_rate[r] * tau + mesh_offset[r]
-            k_out[r] = phase
-            amp = mesh_te_amp[r]
-            if amp != 0.0:
-                arg = 2.0 * math.pi * phase
-                te_out[r] = amp * math.sin(arg)
-                dte_out[r] = amp * 2.0 * math.pi * mesh_rate[r] * dtau * math.cos(arg)
-            else:
-                te_out[r] = 0.0
-                dte_out[r] = 0.0
-    size = n_mesh * n_lanes
+    n_wide = n_lanes - n_lanes % np.uint64(simd.WIDE)
+    for b in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        _mesh_phases_of_lanes(t, model, k_out, te_out, dte_out, n_lanes, b, _WIDE_LANES)
+    for b in range(n_wide, n_lanes):
+        _mesh_phases_of_lanes(t, model, k_out, te_out, dte_out, n_lanes, b, _ONE_LANE)
+    size = np.uint64(model[5].shape[0]) * n_lanes
     n_wide = size - size % np.uint64(simd.WIDE)
     for r in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
         simd.store(k_out, r, lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _WIDE_LANES))
     for r in range(n_wide, size):
         simd.store(k_out, r, lookup_lanes(tab_coef, tab_start, tab_n, tab_inv_period, k_out, r, _ONE_LANE))
+
+
+@numba.njit(cache=True)
+def _mesh_phases_of_lanes(t, model, phase_out, te_out, dte_out, n_lanes, b, width):
+    """Mesh phases (cycles) of recordings b .. b + W into ``phase_out``, and the transmission error
+    e = a·sin(2π phase) with its rate (sines only for meshes that have one: most gear sets do not)."""
+    mesh_rate, mesh_offset, mesh_te_amp, time_params = model[11], model[12], model[16], model[18]
+    tau, dtau = kinematic_lanes(t, time_params, b, n_lanes, width)
+    zero, two_pi = simd.splat(0.0, width), simd.splat(2.0 * math.pi, width)
+    for j in range(np.uint64(model[5].shape[0])):
+        r = j * n_lanes + b
+        rate = simd.load(mesh_rate, r, width)
+        phase = rate * tau + simd.load(mesh_offset, r, width)
+        simd.store(phase_out, r, phase)
+        amp = simd.load(mesh_te_amp, r, width)
+        if simd.any_lane((amp > zero) | (amp < zero)):
+            sin_arg, cos_arg = simd.sin_cos(two_pi * phase, width)
+            simd.store(te_out, r, amp * sin_arg)
+            simd.store(dte_out, r, amp * two_pi * rate * dtau * cos_arg)
+        else:
+            simd.store(te_out, r, zero)
+            simd.store(dte_out, r, zero)
 
 
 @numba.njit(cache=True)
@@ -148,24 +167,37 @@ def _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes,
 def sensor_values(t, q, v, acc, model, out, col, lanes):
     """Fixed-frame acceleration of each sensor body along its direction, R(θc)(a + 2Ω J v − Ω² d);
     a rotational sensor gives ü of its DOF. Writes ``out[b, s, col]``."""
-    time_params, sensor_xy, sensor_cos, sensor_sin = model[18], model[19], model[20], model[21]
     n_lanes = np.uint64(len(lanes))
-    for b in range(n_lanes):
-        tau, dtau = kinematic_time(t, time_params, b, n_lanes)
-        theta = 2.0 * math.pi * time_params[b] * tau
-        omega = 2.0 * math.pi * time_params[b] * dtau
-        c, sn = math.cos(theta), math.sin(theta)
-        for s in range(sensor_xy.shape[0]):
-            ix = np.uint64(sensor_xy[s, 0]) * n_lanes + b
-            if sensor_xy[s, 1] < 0:
-                out[b, s, col] = acc[ix]
-                continue
+    n_wide = n_lanes - n_lanes % np.uint64(simd.WIDE)
+    for b in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        _sensor_values_of_lanes(t, q, v, acc, model, out, col, n_lanes, b, _WIDE_LANES)
+    for b in range(n_wide, n_lanes):
+        _sensor_values_of_lanes(t, q, v, acc, model, out, col, n_lanes, b, _ONE_LANE)
+
+
+@numba.njit(cache=True)
+def _sensor_values_of_lanes(t, q, v, acc, model, out, col, n_lanes, b, width):
+    time_params, sensor_xy, sensor_cos, sensor_sin = model[18], model[19], model[20], model[21]
+    tau, dtau = kinematic_lanes(t, time_params, b, n_lanes, width)
+    carrier = simd.splat(2.0 * math.pi, width) * simd.load(time_params, b, width)
+    omega = carrier * dtau
+    sn, c = simd.sin_cos(carrier * tau, width)
+    two = simd.splat(2.0, width)
+    for s in range(sensor_xy.shape[0]):
+        ix = np.uint64(sensor_xy[s, 0]) * n_lanes + b
+        if sensor_xy[s, 1] < 0:
+            value = simd.load(acc, ix, width)
+        else:
             iy = np.uint64(sensor_xy[s, 1]) * n_lanes + b
-            ax = acc[ix] - 2.0 * omega * v[iy] - omega * omega * q[ix]
-            ay = acc[iy] + 2.0 * omega * v[ix] - omega * omega * q[iy]
+            qx, qy = simd.load(q, ix, width), simd.load(q, iy, width)
+            vx, vy = simd.load(v, ix, width), simd.load(v, iy, width)
+            ax = simd.load(acc, ix, width) - two * omega * vy - omega * omega * qx
+            ay = simd.load(acc, iy, width) + two * omega * vx - omega * omega * qy
             fx = c * ax - sn * ay
             fy = sn * ax + c * ay
-            out[b, s, col] = fx * sensor_cos[s] + fy * sensor_sin[s]
+            value = fx * simd.splat(sensor_cos[s], width) + fy * simd.splat(sensor_sin[s], width)
+        for lane in range(np.uint64(len(width))):
+            out[b + lane, s, col] = simd.lane(value, lane)
 
 
 @numba.njit(cache=True)

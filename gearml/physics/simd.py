@@ -3,10 +3,12 @@
 numba leaves the kernels' batch loops scalar (LLVM fully unrolls the fixed-width loops before its
 loop vectoriser, and numba turns the SLP vectoriser off), so the kernels say what they mean: a
 :class:`LaneVector` is an LLVM ``<W x double>`` loaded from W consecutive elements of an array, and
-``+``, ``-``, ``*``, ``<``, ``>`` act lane by lane. Every lane rounds exactly as the scalar operation
-does (IEEE-754, no fused multiply-add, no reassociation), so a recording's numbers do not depend on
-the width it is computed with: the kernels run their whole vectors at width 4 and the lanes left
-over at width 1 through one body.
+``+``, ``-``, ``*``, ``/``, ``<``, ``>`` and :func:`floor` act lane by lane. Every lane rounds exactly
+as the scalar operation does (IEEE-754, no fused multiply-add, no reassociation), so a recording's
+numbers do not depend on the width it is computed with: the kernels run their whole vectors at width
+4 and the lanes left over at width 1 through one body. :func:`sin_cos` is built from these
+operations (so it too gives the same bits at every width); libm's scalar sine, which it replaces in
+the kinematic time and the sensors' carrier angle, cost about 9 times as much per lane.
 
 The width comes from a tuple argument's length (``(0, 0, 0, 0)``: width 4), a compile-time constant.
 Loads and stores are unchecked, like numba's own indexing: the caller keeps ``i + W`` within the array.
@@ -14,10 +16,13 @@ Loads and stores are unchecked, like numba's own indexing: the caller keeps ``i 
 
 from __future__ import annotations
 
+import math
 import operator
 
+import numba
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.core.datamodel.models import PrimitiveModel
 from numba.extending import intrinsic, overload, register_model
 
@@ -173,6 +178,7 @@ def _lanewise(name: str, kind: type, emit, gives_mask: bool = False):
 _add = _lanewise("lanes_add", LaneVector, lambda builder, a, b: builder.fadd(a, b))
 _sub = _lanewise("lanes_sub", LaneVector, lambda builder, a, b: builder.fsub(a, b))
 _mul = _lanewise("lanes_mul", LaneVector, lambda builder, a, b: builder.fmul(a, b))
+_div = _lanewise("lanes_div", LaneVector, lambda builder, a, b: builder.fdiv(a, b))
 _gt = _lanewise("lanes_gt", LaneVector, lambda builder, a, b: builder.fcmp_ordered(">", a, b), True)
 _lt = _lanewise("lanes_lt", LaneVector, lambda builder, a, b: builder.fcmp_ordered("<", a, b), True)
 _or = _lanewise("mask_or", LaneMask, lambda builder, a, b: builder.or_(a, b))
@@ -199,7 +205,8 @@ def _register(op, implementation, kind):
     overload(op)(typer)
 
 
-for _op, _impl in ((operator.add, _add), (operator.sub, _sub), (operator.mul, _mul)):
+_ARITHMETIC = ((operator.add, _add), (operator.sub, _sub), (operator.mul, _mul), (operator.truediv, _div))
+for _op, _impl in _ARITHMETIC:
     _register(_op, _impl, LaneVector)
 for _op, _impl in ((operator.gt, _gt), (operator.lt, _lt)):
     _register(_op, _impl, LaneVector)
@@ -212,3 +219,83 @@ def _invert_overload(a):
     if isinstance(a, LaneMask):
         return lambda a: _invert(a)
     return None
+
+
+@intrinsic
+def floor(typingctx, a):
+    """Lane-wise floor (exact: LLVM's ``llvm.floor``)."""
+    if not isinstance(a, LaneVector):
+        return None
+
+    def codegen(context, builder, sig, args):
+        doubles = args[0].type
+        function = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(doubles, [doubles]), f"llvm.floor.v{doubles.count}f64"
+        )
+        return builder.call(function, [args[0]])
+
+    return a(a), codegen
+
+
+@intrinsic
+def lane(typingctx, a, index):
+    """Lane ``index`` of a :class:`LaneVector` as a float64 (unchecked, like :func:`load`)."""
+    if not (isinstance(a, LaneVector) and isinstance(index, types.Integer)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.extract_element(args[0], context.cast(builder, args[1], sig.args[1], types.uint32))
+
+    return types.float64(a, index), codegen
+
+
+# π/2 in three parts: the first two have 33 significant bits, so j·part is exact for |j| < 2^20
+_HALF_PI_1 = 1.5707963267341256
+_HALF_PI_2 = 6.077100506303966e-11
+_HALF_PI_3 = 2.0222662487959506e-21
+_SIN_TAYLOR = tuple((-1.0) ** (k + 1) / math.factorial(2 * k + 3) for k in range(8))  # z³ .. z¹⁷ terms / z³
+_COS_TAYLOR = tuple((-1.0) ** k / math.factorial(2 * k + 4) for k in range(8))  # z⁴ .. z¹⁸ terms / z⁴
+SIN_COS_EXACT_BELOW = math.ldexp(math.pi / 2, 20)
+"""|x| below which :func:`sin_cos` reduces its argument exactly (about 1.6e6 rad)."""
+
+
+@numba.njit(cache=True)
+def sin_cos(x, lanes):
+    """Lane-wise (sin x, cos x) of a :class:`LaneVector` x (rad), within about 1 ulp for
+    |x| < :data:`SIN_COS_EXACT_BELOW`. The argument is reduced by the nearest multiple j of π/2 (π/2
+    in three parts, Cody-Waite), then sin and cos of the rest |z| <= π/4 are their Taylor polynomials
+    to z¹⁷ and z¹⁸ (truncation below 1e-19), and the quadrant j mod 4 picks and signs them.
+    Lane by lane the same operations at every width; NaN and ±inf give NaN."""
+    j = floor(x * splat(2.0 / math.pi, lanes) + splat(0.5, lanes))
+    z = x - j * splat(_HALF_PI_1, lanes)
+    z = z - j * splat(_HALF_PI_2, lanes)
+    z = z - j * splat(_HALF_PI_3, lanes)
+    s = z * z
+    p = splat(_SIN_TAYLOR[7], lanes)
+    q = splat(_COS_TAYLOR[7], lanes)
+    for k in range(6, -1, -1):
+        p = p * s + splat(_SIN_TAYLOR[k], lanes)
+        q = q * s + splat(_COS_TAYLOR[k], lanes)
+    sin_z = z + z * s * p
+    cos_z = splat(1.0, lanes) - s * splat(0.5, lanes) + s * s * q
+    quadrant = j - splat(4.0, lanes) * floor(j * splat(0.25, lanes))  # 0, 1, 2 or 3
+    half, one_half, two_half = splat(0.5, lanes), splat(1.5, lanes), splat(2.5, lanes)
+    swap = ((quadrant > half) & (quadrant < one_half)) | (quadrant > two_half)
+    sin_negative = quadrant > one_half
+    cos_negative = (quadrant > half) & (quadrant < two_half)
+    zero = splat(0.0, lanes)
+    sin_x, cos_x = where(swap, cos_z, sin_z), where(swap, sin_z, cos_z)
+    return where(sin_negative, zero - sin_x, sin_x), where(cos_negative, zero - cos_x, cos_x)
+
+
+@intrinsic
+def any_lane(typingctx, mask):
+    """True when any lane of a :class:`LaneMask` is set."""
+    if not isinstance(mask, LaneMask):
+        return None
+
+    def codegen(context, builder, sig, args):
+        bits = builder.bitcast(args[0], ir.IntType(mask.width))
+        return builder.icmp_unsigned("!=", bits, ir.Constant(ir.IntType(mask.width), 0))
+
+    return types.boolean(mask), codegen
