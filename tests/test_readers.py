@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import gzip
+import json
+import os
 import re
 import struct
 import tracemalloc
@@ -456,6 +458,28 @@ def test_cli_import_reuses_only_the_same_request(tmp_path, capsys):
         main(args + ["1000", "--reuse", "--overwrite"] + pattern)
     assert "not allowed with argument" in capsys.readouterr().err
     assert manifest.read_bytes() == written
+    # files are known by their content: touched (same bytes, new time) is the same request ...
+    recording = folder / "h_load0.npz"
+    os.utime(recording, ns=(recording.stat().st_atime_ns, recording.stat().st_mtime_ns + 10**9))
+    assert main(args + ["1000", "--reuse"] + pattern) == 0
+    assert "reused" in capsys.readouterr().out
+    # ... rewritten with other samples of the same size and given back its time, it is not
+    stat = recording.stat()
+    with np.load(recording) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays["x"] = arrays["x"][::-1].copy()
+    np.savez(recording, **arrays)
+    os.utime(recording, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    assert recording.stat().st_size == stat.st_size
+    assert main(args + ["1000", "--reuse"] + pattern) == 1
+    assert "was imported from files changed since (h_load0.npz in" in capsys.readouterr().err
+    assert manifest.read_bytes() == written
+    # a dataset whose manifest knows its files by size and time only (an earlier gearml) is not reused
+    earlier = json.loads(written)
+    del earlier["config"]["request"]["file_identity"]
+    manifest.write_text(json.dumps(earlier))
+    assert main(args + ["1000", "--reuse"] + pattern) == 1
+    assert "knew its files by size and modification time only" in capsys.readouterr().err
 
 
 # size limits, MATLAB v7.3 links, repeated header names, echoed tokens --------------------------------

@@ -325,7 +325,7 @@ def import_recordings(
 
     An existing dataset ``name`` is replaced with ``overwrite``; with ``reuse`` it is returned as it is
     when it was imported from this same request (:func:`import_request`: the files with their sizes and
-    modification times, the manifest's content, every setting), and any difference is refused
+    contents (SHA-256), the manifest's content, every setting), and any difference is refused
     (``InputError`` naming it), so a changed setting never gets the stale dataset back.
     """
     if overwrite and reuse:
@@ -487,21 +487,37 @@ def import_recordings(
     )
 
 
+FILE_IDENTITY = "sha256"
+"""How an import request identifies its files: by content (a file touched or copied keeps its
+identity, one rewritten with the same size and time does not)."""
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as stream:
+        for block in iter(lambda: stream.read(2**20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def import_request(files: Sequence[Path], manifest_file: Path | None, settings: Mapping) -> dict:
     """What an import is made from, as stored in its manifest and compared on reuse: each file's
-    resolved path, size (bytes) and modification time (ns), the manifest's path and SHA-256, and the
+    resolved path, size (bytes) and SHA-256 of its content, the manifest's path and SHA-256, and the
     settings as given (JSON values)."""
 
     def described(path: Path) -> list:
-        stat = path.stat()
-        return [str(path.resolve()), int(stat.st_size), int(stat.st_mtime_ns)]
+        return [str(path.resolve()), int(path.stat().st_size), _sha256(path)]
 
     manifest = None
     if manifest_file is not None:
-        digest = hashlib.sha256(Path(manifest_file).read_bytes()).hexdigest()
-        manifest = [str(Path(manifest_file).resolve()), digest]
+        manifest = [str(Path(manifest_file).resolve()), _sha256(Path(manifest_file))]
     as_json = json.loads(json.dumps(dict(settings), default=list))
-    return {"files": sorted(described(Path(f)) for f in files), "manifest": manifest, "settings": as_json}
+    return {
+        "file_identity": FILE_IDENTITY,
+        "files": sorted(described(Path(f)) for f in files),
+        "manifest": manifest,
+        "settings": as_json,
+    }
 
 
 def _reused(target: Path, request: dict) -> Dataset:
@@ -513,6 +529,11 @@ def _reused(target: Path, request: dict) -> Dataset:
     if stored is None:
         raise InputError(
             f"dataset at {target} was imported before gearml recorded its imports' settings; {again}"
+        )
+    if stored.get("file_identity") != request["file_identity"]:
+        raise InputError(
+            f"dataset at {target} was imported by a gearml that knew its files by size and modification "
+            f"time only, not by content; {again}"
         )
     if stored["settings"] != request["settings"]:
         keys = sorted(set(stored["settings"]) | set(request["settings"]))
