@@ -287,8 +287,6 @@ def _import_config(path, **import_options):
 def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_with(tmp_path, capsys):
     """A changed import setting, source folder, exclusion or source file is refused, not answered with the
     stale dataset (the audit swapped label_map and got the old labels back)."""
-    import os
-
     from gearml.learning.experiment import provide_dataset
 
     root = tmp_path / "datasets"
@@ -320,11 +318,11 @@ def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_wi
     with pytest.raises(InputError, match=r"lacks files this import reads \(h_2.npz in "):
         provide_dataset(_import_config(src), datasets_dir=root, progress=False)
     (src / "h_2.npz").unlink()
-    stat = (src / "b_1.npz").stat()
-    os.utime(src / "b_1.npz", ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # the file was replaced
+    original = (src / "b_1.npz").read_bytes()
+    (src / "b_1.npz").write_bytes((src / "h_1.npz").read_bytes())  # the file was replaced
     with pytest.raises(InputError, match=r"was imported from files changed since \(b_1.npz in "):
         provide_dataset(_import_config(src), datasets_dir=root, progress=False)
-    os.utime(src / "b_1.npz", ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    (src / "b_1.npz").write_bytes(original)  # its content back (a new modification time): the same file
     assert provide_dataset(_import_config(src), datasets_dir=root, progress=False).n_records == 8
     assert (first.path / "manifest.json").stat().st_mtime_ns == written.st_mtime_ns  # refusals wrote nothing
     # the source gone (recordings archived, the import kept): used as imported, and said so
