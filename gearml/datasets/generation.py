@@ -335,7 +335,7 @@ def _run_local(config, work: list[list[WorkUnit]], workers: int) -> Iterable[tup
                 return
             try:
                 finished.put((batch, simulate_units(config, batch)))
-            except BaseException as exc:  # simulate_units gives a unit's failure in its place: this is worse
+            except BaseException as exc:  # a unit's own failure comes back in its place; this is the batch's
                 finished.put((batch, exc))
 
     # one BLAS thread in every worker thread, set once here (threadpool limits are process-wide)

@@ -221,18 +221,23 @@ def _invert_overload(a):
     return None
 
 
+def emit_floor(builder, value):
+    """LLVM's exact lane-wise ``llvm.floor`` of a ``<W x double>`` value (for intrinsics)."""
+    doubles = value.type
+    function = cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(doubles, [doubles]), f"llvm.floor.v{doubles.count}f64"
+    )
+    return builder.call(function, [value])
+
+
 @intrinsic
 def floor(typingctx, a):
-    """Lane-wise floor (exact: LLVM's ``llvm.floor``)."""
+    """Lane-wise floor (exact)."""
     if not isinstance(a, LaneVector):
         return None
 
     def codegen(context, builder, sig, args):
-        doubles = args[0].type
-        function = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(doubles, [doubles]), f"llvm.floor.v{doubles.count}f64"
-        )
-        return builder.call(function, [args[0]])
+        return emit_floor(builder, args[0])
 
     return a(a), codegen
 
@@ -261,7 +266,7 @@ SIN_COS_EXACT_BELOW = math.ldexp(math.pi / 2, 20)
 
 @numba.njit(cache=True)
 def sin_cos(x, lanes):
-    """Lane-wise (sin x, cos x) of a :class:`LaneVector` x (rad), within about 1 ulp for
+    """Lane-wise (sin x, cos x) of a :class:`LaneVector` x (rad), within 2 ulp of the exact values for
     |x| < :data:`SIN_COS_EXACT_BELOW`. The argument is reduced by the nearest multiple j of π/2 (π/2
     in three parts, Cody-Waite), then sin and cos of the rest |z| <= π/4 are their Taylor polynomials
     to z¹⁷ and z¹⁸ (truncation below 1e-19), and the quadrant j mod 4 picks and signs them.

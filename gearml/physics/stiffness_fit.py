@@ -27,7 +27,6 @@ import numpy as np
 import scipy.interpolate
 from llvmlite import ir
 from numba import types
-from numba.core import cgutils
 from numba.extending import intrinsic
 
 from gearml.physics import simd
@@ -244,10 +243,7 @@ def lookup_lanes(typingctx, coef, start, n_intervals, inv_period, phase, index, 
 
         first, count = load(1, ints), load(2, ints)
         u = builder.fmul(load(4, doubles), load(3, doubles))
-        floor = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(doubles, [doubles]), f"llvm.floor.v{width}f64"
-        )
-        u = builder.fsub(u, builder.call(floor, [u]))
+        u = builder.fsub(u, simd.emit_floor(builder, u))
         x = builder.fmul(u, builder.uitofp(count, doubles))
         i = builder.fptoui(x, ints)
         last = builder.sub(count, ir.Constant(ints, [1] * width))
