@@ -84,8 +84,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     existing.add_argument(
         "--reuse",
         action="store_true",
-        help="keep an existing dataset of that name imported from the same files (sizes, modification "
-        "times) and settings; any difference is refused, naming it",
+        help="keep an existing dataset of that name imported from the same files (sizes and contents, "
+        "SHA-256) and settings; any difference is refused, naming it",
     )
 
     info = sub.add_parser("info", help="summary of a dataset")
