@@ -8,6 +8,10 @@ Both generate the same sweep (one seed) into fresh temporary folders, so their s
 bit-identical (checked); local workers are threads of one process (the compiled loop releases the
 GIL). The two are run alternately ``--repeats`` times and the fastest run of each is kept (the
 machine is shared). The numba kernels are compiled (or loaded from their cache) once before timing.
+Then the two per-recording set-up steps outside the compiled loop, each side by side with the
+plain library call a user would write: the sensors' decimation (``simulate.decimate`` against
+``scipy.signal.resample_poly`` then slicing) and the stiffness fits of one crack level
+(``stiffness_fit.fit_table`` against numpy's ``Chebyshev.fit`` + ``convert`` per contact segment).
 Writes benchmarks/results/dataset.json.
 """
 
@@ -23,9 +27,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.signal
+from threadpoolctl import threadpool_limits
 
 from gearml.datasets.config import config_from_dict, load_config
 from gearml.datasets.generation import default_config_path, run_generation, simulate_unit, work_units
+from gearml.physics.presets import paper_gearset
+from gearml.physics.simulate import OperatingCondition, SimulationOptions, choose_substeps, decimate
+from gearml.physics.stiffness_fit import POLY_DEGREE, fit_table
 
 RESULTS = Path(__file__).resolve().parent / "results" / "dataset.json"
 
@@ -40,6 +49,60 @@ def bench_config(n_loads: int, duration_s: float, repeats: int = 1) -> dict:
             "repeats": repeats,
         },
         "recording": {"duration_s": duration_s, "record_duration_s": min(2.0, duration_s)},
+    }
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def fit_per_segment(table, degree: int = POLY_DEGREE) -> np.ndarray:
+    """The plain numpy fit ``fit_table`` replaced: one ``Chebyshev.fit`` and ``convert`` per segment."""
+    eps = table.contact_ratio
+    split, step = eps - np.floor(eps), table.period_cycles / len(table.phase_cycles)
+    nodes = np.cos(np.pi * (np.arange(4 * degree) + 0.5) / (4 * degree))
+    rows = []
+    for c in range(round(table.period_cycles)):
+        for lo, hi in [(c, c + split), (c + split, c + 1.0)]:
+            margin = min(1.5 * step, 0.1 * (hi - lo))
+            x = 0.5 * (lo + hi) + 0.5 * (hi - lo - 2 * margin) * nodes
+            cheb = np.polynomial.chebyshev.Chebyshev.fit(2 * (x - lo) / (hi - lo) - 1, table.at(x), degree)
+            rows.append(cheb.convert(kind=np.polynomial.Polynomial, domain=[-1, 1], window=[-1, 1]).coef)
+    return np.array(rows)
+
+
+def setup_costs(config) -> dict:
+    """Seconds per recording of the decimation (its channels) and per crack level of the stiffness
+    fits (the 15 meshes of the paper preset at 70 % crack), ours against the plain library calls,
+    on one BLAS thread as in the dataset workers."""
+    with threadpool_limits(1):
+        return _setup_costs(config)
+
+
+def _setup_costs(config) -> dict:
+    recording = config.recording
+    substeps = choose_substeps(paper_gearset(0.0), OperatingCondition(), SimulationOptions())
+    n_transient, n_record = round(0.2 * recording.fs_hz), round(recording.duration_s * recording.fs_hz)
+    signals = np.random.default_rng(0).standard_normal((3, (n_transient + n_record + 16) * substeps))
+    ours = best_of(lambda: [decimate(x, substeps, n_transient, n_record) for x in signals], 20)
+    kept = slice(n_transient, n_transient + n_record)
+    plain = best_of(lambda: [scipy.signal.resample_poly(x, 1, substeps)[kept] for x in signals], 20)
+    tables = [m.stiffness for m in paper_gearset(0.7).meshes]
+    fit_ours = best_of(lambda: [fit_table(t) for t in tables], 5)
+    fit_plain = best_of(lambda: [fit_per_segment(t) for t in tables], 5)
+    return {
+        "decimation_3_sensors_s": {"decimate": ours, "resample_poly": plain, "speedup": plain / ours},
+        "stiffness_fits_15_meshes_s": {
+            "fit_table": fit_ours,
+            "per_segment_numpy": fit_plain,
+            "speedup": fit_plain / fit_ours,
+        },
+        "substeps": substeps,
     }
 
 
@@ -93,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                 "wall_time_s": time.perf_counter() - t0,
                 "recordings_per_s": report.n_units / (time.perf_counter() - t0),
             }
+    setup = setup_costs(config)
     columns = [
         ("workers", 7),
         ("recordings", 10),
@@ -117,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
             "on 2 workers: "
             f"{default['wall_time_s']:.1f} s ({default['recordings_per_s']:.1f} recordings/s)"
         )
+    dec, fit = setup["decimation_3_sensors_s"], setup["stiffness_fits_15_meshes_s"]
+    print(f"{'set-up step':<44} {'ours ms':>8} {'library ms':>10} {'ratio':>6}")
+    print(f"{'decimation, 3 sensors of one recording':<44} {1e3 * dec['decimate']:>8.2f} "
+          f"{1e3 * dec['resample_poly']:>10.2f} {dec['speedup']:>6.1f}")  # fmt: skip
+    print(f"{'stiffness fits, 15 meshes of one crack level':<44} {1e3 * fit['fit_table']:>8.2f} "
+          f"{1e3 * fit['per_segment_numpy']:>10.2f} {fit['speedup']:>6.1f}")  # fmt: skip
     result = {
         "benchmark": "dataset generation, records per minute, 1 vs 2 local workers",
         "config": config.to_dict(),
@@ -125,6 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         "speedup_2_vs_1": ratio,
         "bit_identical": identical,
         "default_dataset_2_workers": default,
+        "setup_per_recording": setup,
         "machine": {
             "cpu_count": os.cpu_count(),
             "load_average_1min": os.getloadavg()[0],

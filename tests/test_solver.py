@@ -198,6 +198,32 @@ def test_stiffness_lookup_follows_the_tables_and_the_smooth_definition():
         assert k_grid.min() > 0
 
 
+def test_stiffness_fit_is_numpys_least_squares_fit_of_each_contact_segment():
+    """fit_table fits every cycle's double- and single-contact segment in one matrix product; each
+    segment's power-basis polynomial must be numpy's own Chebyshev least-squares fit of the table at
+    that segment's interior Chebyshev nodes, converted to the power basis."""
+    gs = paper_gearset(0.7)
+    for mesh in (gs.meshes[0], max(gs.meshes, key=lambda m: m.stiffness.period_cycles)):
+        table = mesh.stiffness
+        coef, period, split = fit_table(table)
+        assert 0 < split < 1 and coef.shape == (2 * round(period), 9)
+        nodes = np.cos(np.pi * (np.arange(32) + 0.5) / 32)
+        step = period / len(table.phase_cycles)
+        for row in (0, 1, len(coef) - 2, len(coef) - 1):
+            c = row // 2
+            lo, hi = (c, c + split) if row % 2 == 0 else (c + split, c + 1.0)
+            margin = min(1.5 * step, 0.1 * (hi - lo))
+            x = 0.5 * (lo + hi) + 0.5 * (hi - lo - 2 * margin) * nodes
+            s = 2.0 * (x - lo) / (hi - lo) - 1.0
+            fit = np.polynomial.chebyshev.Chebyshev.fit(s, table.at(x), 8, domain=[-1, 1])
+            expected = fit.convert(kind=np.polynomial.Polynomial, domain=[-1, 1], window=[-1, 1]).coef
+            s_check = np.linspace(-1, 1, 101)
+            ours = np.polynomial.polynomial.polyval(s_check, coef[row])
+            np.testing.assert_allclose(ours, np.polynomial.polynomial.polyval(s_check, expected), rtol=1e-11)
+            table_values = table.at(lo + 0.5 * (s_check + 1) * (hi - lo))
+            assert np.median(np.abs(ours - table_values)) < 1e-3 * table.mean_n_per_m
+
+
 def test_dead_zone_force_vanishes_out_of_contact():
     gs, model, kin = _model(crack=0.0)
     python = python_rhs(model, kin)

@@ -5,8 +5,8 @@ The run starts from the static equilibrium under the load (stiffness frozen at t
 ``transient_s + duration_s`` with the compiled fixed-step RK4 kernel (:mod:`gearml.physics.kernels`)
 and discards the start-up transient. DOF displacements, velocities and accelerations are sampled at
 the output rate; sensor signals (fixed-frame accelerations, m/s²) are computed at every internal
-step and decimated to the output rate with an anti-alias FIR filter (scipy ``resample_poly``), as a
-data-acquisition system would.
+step and decimated to the output rate with an anti-alias FIR filter (scipy ``resample_poly``'s:
+:func:`decimate`), as a data-acquisition system would.
 
 Example::
 
@@ -19,6 +19,7 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -43,6 +44,51 @@ change (``CONTACT_RAMP_CYCLES``). Binding only at speeds well above the paper's 
 paper preset at 5120 Hz); then the step is shortened, with a warning."""
 MAX_STEPS = 20_000_000
 """Refuse a simulation needing more steps than this (about 2 min of CPU): the inputs are out of range."""
+
+
+@functools.lru_cache(maxsize=32)
+def _decimation_blocks(factor: int) -> np.ndarray:
+    """scipy ``resample_poly(x, 1, factor)``'s filter (Kaiser β = 5, 10 output samples each side),
+    reversed and cut into rows of ``factor`` taps, the last row zero-padded: (n_blocks, factor)."""
+    half = 10 * factor
+    taps = scipy.signal.firwin(2 * half + 1, 1.0 / factor, window=("kaiser", 5.0))
+    n_blocks = -(-len(taps) // factor)
+    blocks = np.zeros(n_blocks * factor)
+    blocks[: len(taps)] = taps[::-1]
+    blocks = blocks.reshape(n_blocks, factor)
+    blocks.setflags(write=False)
+    return blocks
+
+
+def decimate(x: np.ndarray, factor: int, start: int, count: int) -> np.ndarray:
+    """Output samples ``start .. start + count`` of ``scipy.signal.resample_poly(x, 1, factor)`` (the
+    same filter and alignment, zeros outside ``x``; equal to rounding, ~1e-15 of the peak), computed
+    for those samples only: y[m] = Σ_i h[2H − i] x[m·factor − H + i], H = 10·factor, as one matrix
+    product of the filter's rows with ``x``'s rows of ``factor`` samples and a sum along diagonals."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 1 or factor < 1 or start < 0 or count < 0:
+        raise ValueError(
+            "decimate: need a 1-D signal, factor >= 1 and start, count >= 0; "
+            f"got shape {x.shape}, factor={factor}, start={start}, count={count}"
+        )
+    if factor == 1:
+        padded = np.zeros(count)
+        part = x[start : start + count]
+        padded[: len(part)] = part
+        return padded
+    blocks = _decimation_blocks(factor)
+    n_blocks = blocks.shape[0]
+    first = start * factor - 10 * factor  # x index of the first row's first sample
+    rows = count + n_blocks - 1
+    window = np.zeros(rows * factor)
+    lo, hi = max(first, 0), min(len(x), first + rows * factor)
+    if hi > lo:
+        window[lo - first : hi - first] = x[lo:hi]
+    partial = blocks @ window.reshape(rows, factor).T  # (n_blocks, rows): block b of the filter on row r
+    out = partial[0, :count].copy()
+    for b in range(1, n_blocks):
+        out += partial[b, b : b + count]
+    return out
 
 
 class SimulationDivergedError(RuntimeError):
@@ -444,10 +490,10 @@ def _describe(gearset: GearSet, condition: OperatingCondition, options: Simulati
 def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np.ndarray | None = None):
     gearset, condition, options = setup.gearset, setup.condition, setup.options
     sl = slice(setup.n_transient, setup.n_transient + setup.n_record)
-    sensors = {}
-    for s, name in enumerate(gearset.sensor_bodies):
-        decimated = scipy.signal.resample_poly(solution.sensor_signals[s], 1, setup.substeps)
-        sensors[name] = np.ascontiguousarray(decimated[sl])
+    sensors = {
+        name: decimate(solution.sensor_signals[s], setup.substeps, setup.n_transient, setup.n_record)
+        for s, name in enumerate(gearset.sensor_bodies)
+    }
     dofs = [solution.displacement, solution.velocity, solution.acceleration]
     dofs = [np.ascontiguousarray(x[sl]) if len(x) else np.zeros((0, gearset.n_dof)) for x in dofs]
     if not all(np.all(np.isfinite(x)) for x in [*dofs, *sensors.values()]):

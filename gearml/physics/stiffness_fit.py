@@ -53,20 +53,21 @@ def fit_table(stiffness, degree: int = POLY_DEGREE) -> tuple[np.ndarray, float, 
     split = eps - math.floor(eps) if math.isfinite(eps) and eps > 1.0 else 0.0
     table_step = period / max(len(stiffness.phase_cycles), 1)
     nodes = np.cos(np.pi * (np.arange(4 * degree) + 0.5) / (4 * degree))  # Chebyshev nodes in (-1, 1)
-    coefs = []
-    for c in range(n_cycles):
-        bounds = [(c, c + split), (c + split, c + 1.0)] if split > 0 else [(c, c + 1.0)]
-        for lo, hi in bounds:
-            margin = min(1.5 * table_step, 0.1 * (hi - lo))
-            a, b = lo + margin, hi - margin
-            x = 0.5 * (a + b) + 0.5 * (b - a) * nodes
-            s_local = 2.0 * (x - lo) / (hi - lo) - 1.0
-            cheb = np.polynomial.chebyshev.Chebyshev.fit(s_local, stiffness.at(x), degree, domain=[-1, 1])
-            coefs.append(cheb.convert(kind=np.polynomial.Polynomial, domain=[-1, 1], window=[-1, 1]).coef)
-    out = np.zeros((len(coefs), degree + 1))
-    for i, c_ in enumerate(coefs):
-        out[i, : len(c_)] = c_
-    return out, period, split
+    cheb_to_power = np.zeros((degree + 1, degree + 1))  # row d: T_d's power coefficients in s
+    for d in range(degree + 1):
+        power = np.polynomial.chebyshev.cheb2poly(np.eye(degree + 1)[d])
+        cheb_to_power[d, : len(power)] = power
+    segments = [(0.0, split), (split, 1.0)] if split > 0 else [(0.0, 1.0)]
+    out = np.empty((n_cycles, len(segments), degree + 1))
+    for k, (lo, hi) in enumerate(segments):  # the same interior nodes, in s, on every cycle
+        margin = min(1.5 * table_step, 0.1 * (hi - lo))
+        a, b = lo + margin, hi - margin
+        x = 0.5 * (a + b) + 0.5 * (b - a) * nodes
+        s_local = 2.0 * (x - lo) / (hi - lo) - 1.0
+        fit = np.linalg.pinv(np.polynomial.chebyshev.chebvander(s_local, degree))  # least squares
+        samples = stiffness.at(np.arange(n_cycles)[:, None] + x[None, :])  # (n_cycles, nodes)
+        out[:, k] = samples @ (fit.T @ cheb_to_power)
+    return out.reshape(n_cycles * len(segments), degree + 1), period, split
 
 
 def ramp_width(coef: np.ndarray, split: float, contact_ramp_cycles: float) -> float:
