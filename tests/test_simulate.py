@@ -164,17 +164,16 @@ def _fixed_frame(result, body, direction_rad, t):
 @pytest.mark.parametrize("factor", [1, 2, 17, 20])
 def test_decimate_is_resample_poly_at_the_samples_asked_for(factor):
     """The sensors' decimator computes only the kept output samples; they must be scipy's
-    ``resample_poly(x, 1, factor)`` (same Kaiser filter, same alignment, zeros beyond both ends) to
-    rounding, at the start, in the middle, at the end and for an empty range; and a tone well inside
-    the pass band must come through with unit gain (the filter is scipy's, not a different one)."""
+    ``resample_poly(x, 1, factor)`` bit for bit (same Kaiser filter, alignment, zeros beyond both ends
+    and summation order), at the start, in the middle, at the end and for an empty range; and a tone
+    well inside the pass band must come through with unit gain."""
     rng = np.random.default_rng(factor)
     x = rng.standard_normal(300 * factor + factor // 2)
     reference = scipy.signal.resample_poly(x, 1, factor)
-    peak = np.abs(reference).max()
     for start, count in [(0, len(reference)), (0, 7), (25, 100), (len(reference) - 5, 5), (10, 0)]:
         y = decimate(x, factor, start, count)
         assert y.shape == (count,)
-        np.testing.assert_allclose(y, reference[start : start + count], rtol=0, atol=1e-14 * peak)
+        np.testing.assert_array_equal(y, reference[start : start + count])
     n = 4000 * factor
     tone = np.sin(2 * np.pi * 0.05 / factor * np.arange(n))  # 0.1 of the output Nyquist
     y = decimate(tone, factor, 500, 2000)

@@ -47,8 +47,8 @@ Revision 2: noise added per record and channel. Revision 3: the one metadata bui
 ``load_percent``, ``load_class``, ``segment_index``, ``start_s`` columns). Revision 4: the stiffness
 lookup and the batched solver (issue 10). Revision 5: the kinematic time and the sensors' carrier
 angle from the lane-vector sine (``simd.sin_cos``; signals change at the 1e-10 level). Revision 6:
-the stiffness fits in one least-squares product per contact segment and the sensors decimated at the
-kept samples only (:func:`gearml.physics.simulate.decimate`; signals change at the 1e-11 level)."""
+the stiffness fits in one least-squares product per contact segment (``stiffness_fit.fit_table``;
+signals change at the 1e-11 level)."""
 
 
 @dataclass(frozen=True)

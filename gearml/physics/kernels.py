@@ -17,6 +17,7 @@ cache tracks this file only: after editing ``simd.py`` or ``stiffness_fit.py``, 
   worker threads.
 - :func:`rhs_state`, :func:`jac_state`, :func:`sensors_from_states`: the same equations for
   ``solve_ivp`` (one recording, first-order form) and its post-processing.
+- :func:`decimation_sums`: the sensors' anti-alias decimation (``simulate.decimate``).
 """
 
 from __future__ import annotations
@@ -403,3 +404,26 @@ def sensors_from_states(times, ys, model):
         accs[c] = acc
         sensor_values(times[c], q, v, acc, model, out, c, (0,))
     return out[0], accs, lost
+
+
+@numba.njit(cache=True, nogil=True)
+def decimation_sums(x, first, blocks, count):
+    """FIR decimation by F = ``blocks.shape[1]``: ``out[m] = Σ_b Σ_p blocks[b, p]·x[first + (m + b)·F + p]``
+    (zero outside ``x``), m < ``count``, each output summed in (b, p) order, as scipy's ``upfirdn``
+    does, in one vectorised pass per tap over the signal's polyphase rows (no BLAS: the same bits on
+    every machine and thread count)."""
+    n_blocks, factor = blocks.shape
+    rows = count + n_blocks - 1
+    phases = np.empty((factor, rows))  # phases[p, r] = x[first + r·F + p]
+    for r in range(rows):
+        for p in range(factor):
+            i = first + r * factor + p
+            phases[p, r] = x[i] if 0 <= i < x.shape[0] else 0.0
+    out = np.zeros(count)
+    for b in range(n_blocks):
+        for p in range(factor):
+            tap = blocks[b, p]
+            row = phases[p, b : b + count]
+            for m in range(count):
+                out[m] += tap * row[m]
+    return out

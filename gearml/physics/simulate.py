@@ -32,11 +32,12 @@ import scipy.linalg
 import scipy.signal
 
 from gearml.errors import InputError
-from gearml.physics import integrators
+from gearml.physics import integrators, kernels
 from gearml.physics.gearset import GearSet
 from gearml.physics.model import CompiledModel, KinematicParameters, compile_model, initial_state
 
 DEFAULT_SENSOR_DIRECTION_RAD = math.pi / 2  # fixed y
+DECIMATION_HALF_SAMPLES = 10  # the anti-alias filter's half length in output samples (resample_poly's)
 DECIMATION_TAIL_SAMPLES = 16  # extra output samples simulated so the anti-alias filter has no edge at the end
 MIN_STEPS_PER_MESH_CYCLE = 100
 """Smallest number of steps per cycle of the fastest mesh: 4 steps across each 0.04-cycle contact
@@ -48,9 +49,10 @@ MAX_STEPS = 20_000_000
 
 @functools.lru_cache(maxsize=32)
 def _decimation_blocks(factor: int) -> np.ndarray:
-    """scipy ``resample_poly(x, 1, factor)``'s filter (Kaiser β = 5, 10 output samples each side),
-    reversed and cut into rows of ``factor`` taps, the last row zero-padded: (n_blocks, factor)."""
-    half = 10 * factor
+    """scipy ``resample_poly(x, 1, factor)``'s filter (Kaiser β = 5, ``DECIMATION_HALF_SAMPLES`` output
+    samples each side), reversed and cut into rows of ``factor`` taps, the last row zero-padded:
+    (n_blocks, factor)."""
+    half = DECIMATION_HALF_SAMPLES * factor
     taps = scipy.signal.firwin(2 * half + 1, 1.0 / factor, window=("kaiser", 5.0))
     n_blocks = -(-len(taps) // factor)
     blocks = np.zeros(n_blocks * factor)
@@ -62,9 +64,10 @@ def _decimation_blocks(factor: int) -> np.ndarray:
 
 def decimate(x: np.ndarray, factor: int, start: int, count: int) -> np.ndarray:
     """Output samples ``start .. start + count`` of ``scipy.signal.resample_poly(x, 1, factor)`` (the
-    same filter and alignment, zeros outside ``x``; equal to rounding, ~1e-15 of the peak), computed
-    for those samples only: y[m] = Σ_i h[2H − i] x[m·factor − H + i], H = 10·factor, as one matrix
-    product of the filter's rows with ``x``'s rows of ``factor`` samples and a sum along diagonals."""
+    same filter, alignment and summation order: bit-identical; zeros outside ``x``), computed
+    for those samples only: y[m] = Σ_i h[2H − i] x[m·factor − H + i] with H =
+    ``DECIMATION_HALF_SAMPLES``·factor, by :func:`~gearml.physics.kernels.decimation_sums` (compiled,
+    no BLAS: the same bits on every machine). y has x's units."""
     x = np.asarray(x, dtype=np.float64)
     if x.ndim != 1 or factor < 1 or start < 0 or count < 0:
         raise ValueError(
@@ -76,19 +79,8 @@ def decimate(x: np.ndarray, factor: int, start: int, count: int) -> np.ndarray:
         part = x[start : start + count]
         padded[: len(part)] = part
         return padded
-    blocks = _decimation_blocks(factor)
-    n_blocks = blocks.shape[0]
-    first = start * factor - 10 * factor  # x index of the first row's first sample
-    rows = count + n_blocks - 1
-    window = np.zeros(rows * factor)
-    lo, hi = max(first, 0), min(len(x), first + rows * factor)
-    if hi > lo:
-        window[lo - first : hi - first] = x[lo:hi]
-    partial = blocks @ window.reshape(rows, factor).T  # (n_blocks, rows): block b of the filter on row r
-    out = partial[0, :count].copy()
-    for b in range(1, n_blocks):
-        out += partial[b, b : b + count]
-    return out
+    first = (start - DECIMATION_HALF_SAMPLES) * factor  # x index of the filter's first tap for sample start
+    return kernels.decimation_sums(x, first, _decimation_blocks(factor), count)
 
 
 class SimulationDivergedError(RuntimeError):

@@ -65,7 +65,8 @@ def fit_table(stiffness, degree: int = POLY_DEGREE) -> tuple[np.ndarray, float, 
         x = 0.5 * (a + b) + 0.5 * (b - a) * nodes
         s_local = 2.0 * (x - lo) / (hi - lo) - 1.0
         fit = np.linalg.pinv(np.polynomial.chebyshev.chebvander(s_local, degree))  # least squares
-        samples = stiffness.at(np.arange(n_cycles)[:, None] + x[None, :])  # (n_cycles, nodes)
+        grid = np.arange(n_cycles)[:, None] + x[None, :]  # (n_cycles, nodes)
+        samples = np.asarray(stiffness.at(grid.ravel())).reshape(grid.shape)
         out[:, k] = samples @ (fit.T @ cheb_to_power)
     return out.reshape(n_cycles * len(segments), degree + 1), period, split
 
