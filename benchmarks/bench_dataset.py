@@ -24,6 +24,7 @@ import platform
 import sys
 import tempfile
 import time
+import timeit
 from pathlib import Path
 
 import numpy as np
@@ -50,15 +51,6 @@ def bench_config(n_loads: int, duration_s: float, repeats: int = 1) -> dict:
         },
         "recording": {"duration_s": duration_s, "record_duration_s": min(2.0, duration_s)},
     }
-
-
-def best_of(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def fit_per_segment(table, degree: int = POLY_DEGREE) -> np.ndarray:
@@ -89,12 +81,17 @@ def _setup_costs(config) -> dict:
     substeps = choose_substeps(paper_gearset(0.0), OperatingCondition(), SimulationOptions())
     n_transient, n_record = round(0.2 * recording.fs_hz), round(recording.duration_s * recording.fs_hz)
     signals = np.random.default_rng(0).standard_normal((3, (n_transient + n_record + 16) * substeps))
-    ours = best_of(lambda: [decimate(x, substeps, n_transient, n_record) for x in signals], 20)
     kept = slice(n_transient, n_transient + n_record)
-    plain = best_of(lambda: [scipy.signal.resample_poly(x, 1, substeps)[kept] for x in signals], 20)
     tables = [m.stiffness for m in paper_gearset(0.7).meshes]
-    fit_ours = best_of(lambda: [fit_table(t) for t in tables], 5)
-    fit_plain = best_of(lambda: [fit_per_segment(t) for t in tables], 5)
+    ours, plain, fit_ours, fit_plain = (  # fastest of several runs each
+        min(timeit.repeat(fn, number=1, repeat=repeats))
+        for fn, repeats in [
+            (lambda: [decimate(x, substeps, n_transient, n_record) for x in signals], 20),
+            (lambda: [scipy.signal.resample_poly(x, 1, substeps)[kept] for x in signals], 20),
+            (lambda: [fit_table(t) for t in tables], 5),
+            (lambda: [fit_per_segment(t) for t in tables], 5),
+        ]
+    )
     return {
         "decimation_3_sensors_s": {"decimate": ours, "resample_poly": plain, "speedup": plain / ours},
         "stiffness_fits_15_meshes_s": {
