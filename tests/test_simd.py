@@ -4,11 +4,14 @@ depend on whether its lanes fall in a vector or in the tail of its batch."""
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numba
 import numpy as np
 import pytest
 
-from gearml.physics import kernels, simd
+from gearml.physics import kernels, simd, stiffness_fit
 from gearml.physics.model import pack_batch
 from gearml.physics.presets import paper_gearset
 from gearml.physics.simulate import OperatingCondition, SimulationOptions, _prepare
@@ -226,3 +229,38 @@ def test_batch_accelerations_equal_a_numpy_transcription_in_every_contact_state(
     np.testing.assert_array_equal(acc, expected.ravel())
     np.testing.assert_array_equal(contact, flags.ravel())
     assert set(contact.tolist()) == ({1} if linear else {-1, 0, 1})
+
+
+def test_the_kernels_cache_is_dropped_when_a_file_compiled_into_it_changes(tmp_path):
+    """numba checks a cached function's own file only; ``drop_stale_cache`` drops the kernels' index
+    when the content of a dependency (simd.py, stiffness_fit.py) changes, and only then: a new
+    modification time alone or another module's cache keeps it, and the compiled objects are kept
+    for numba to overwrite."""
+    dependency = tmp_path / "simd.py"
+    dependency.write_text("WIDE = 4\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+
+    def fill():
+        for name in ("kernels.rk4-240.py311.nbi", "kernels.rk4-240.py311.1.nbc", "other.f-1.py311.nbi"):
+            (cache / name).write_bytes(b"cached")
+
+    fill()
+    assert kernels.drop_stale_cache(cache, "kernels", [dependency])  # no record yet: dropped
+    assert sorted(p.name for p in cache.iterdir()) == [
+        "kernels.dependencies.sha256",
+        "kernels.rk4-240.py311.1.nbc",
+        "other.f-1.py311.nbi",
+    ]
+    fill()
+    dependency.touch()
+    assert not kernels.drop_stale_cache(cache, "kernels", [dependency])  # same content: kept
+    assert (cache / "kernels.rk4-240.py311.nbi").exists()
+    dependency.write_text("WIDE = 8\n")
+    assert kernels.drop_stale_cache(cache, "kernels", [dependency])
+    assert not (cache / "kernels.rk4-240.py311.nbi").exists()
+    assert (cache / "other.f-1.py311.nbi").exists()
+    # the real module recorded its dependencies' digest beside its cache at import
+    real = Path(kernels.rk4._cache.cache_path) / "kernels.dependencies.sha256"
+    expected = hashlib.sha256(Path(simd.__file__).read_bytes() + Path(stiffness_fit.__file__).read_bytes())
+    assert real.read_text() == expected.hexdigest()

@@ -8,8 +8,8 @@ the sensors and the RK4 updates take W = 4 consecutive lanes at a time as one
 :class:`~gearml.physics.simd.LaneVector` (numba alone leaves these loops scalar) and the lanes left
 over one by one, through one body, so a recording's arithmetic does not depend on the other
 recordings of its batch nor on where it falls in it (bit-identical alone or in any batch). numba's
-cache tracks this file only: after editing ``simd.py`` or ``stiffness_fit.py``, delete
-``gearml/physics/__pycache__/kernels.*.nbi``/``.nbc`` to recompile.
+cache checks this file only, so at import :func:`drop_stale_cache` drops the kernels' cache index
+when ``simd.py`` or ``stiffness_fit.py`` (whose lane operations and lookup are compiled in) changed.
 
 - :func:`rk4` classical RK4 with a fixed step. The mesh stiffness depends on time only, so it is
   evaluated twice per step (t + dt/2 serves stages 2 and 3, t + dt serves stage 4 and the next step's
@@ -22,12 +22,14 @@ cache tracks this file only: after editing ``simd.py`` or ``stiffness_fit.py``, 
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
 
-from gearml.physics import simd
+from gearml.physics import simd, stiffness_fit
 from gearml.physics.stiffness_fit import lookup_lanes
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
@@ -427,3 +429,30 @@ def decimation_sums(x, first, blocks, count):
             for m in range(count):
                 out[m] += tap * row[m]
     return out
+
+
+def drop_stale_cache(cache_dir: Path, module: str, dependencies: list[Path]) -> bool:
+    """Remove ``module``'s numba cache index files (``<module>.*.nbi``) in ``cache_dir`` unless the
+    SHA-256 of the ``dependencies``' contents equals the one recorded beside them
+    (``<module>.dependencies.sha256``), then record it. numba checks a cached function's own file
+    only; this makes an edit of a file compiled into it recompile it too. Returns whether the index
+    was dropped."""
+    digest = hashlib.sha256(b"".join(Path(f).read_bytes() for f in dependencies)).hexdigest()
+    stamp = Path(cache_dir) / f"{module}.dependencies.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass  # no record yet
+    for index in Path(cache_dir).glob(f"{module}.*.nbi"):
+        index.unlink(missing_ok=True)
+    try:
+        stamp.write_text(digest)
+    except OSError:
+        pass  # a read-only cache: the index is dropped again next time
+    return True
+
+
+_cache_dir = getattr(getattr(rk4, "_cache", None), "cache_path", None)
+if _cache_dir is not None:
+    drop_stale_cache(Path(_cache_dir), "kernels", [Path(simd.__file__), Path(stiffness_fit.__file__)])
