@@ -23,7 +23,6 @@ only then is anything written.
 from __future__ import annotations
 
 import glob
-import hashlib
 import json
 import math
 import os
@@ -41,7 +40,7 @@ from gearml.paths import resolved
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .readers import SUFFIXES, check_fs_hz, read_recording, recording_id_from_path
 from .segment import record_length, segment_channels, segment_starts
-from .store import Dataset, check_target, dataset_dir, load, write_dataset
+from .store import Dataset, check_target, dataset_dir, load, sha256_file, write_dataset
 
 #: Label columns a file-name pattern or manifest may provide besides ``label``.
 LABEL_FIELDS = (
@@ -492,25 +491,17 @@ FILE_IDENTITY = "sha256"
 identity, one rewritten with the same size and time does not)."""
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(2**20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def import_request(files: Sequence[Path], manifest_file: Path | None, settings: Mapping) -> dict:
     """What an import is made from, as stored in its manifest and compared on reuse: each file's
     resolved path, size (bytes) and SHA-256 of its content, the manifest's path and SHA-256, and the
     settings as given (JSON values)."""
 
     def described(path: Path) -> list:
-        return [str(path.resolve()), int(path.stat().st_size), _sha256(path)]
+        return [str(path.resolve()), int(path.stat().st_size), sha256_file(path)]
 
     manifest = None
     if manifest_file is not None:
-        manifest = [str(Path(manifest_file).resolve()), _sha256(Path(manifest_file))]
+        manifest = [str(Path(manifest_file).resolve()), sha256_file(Path(manifest_file))]
     as_json = json.loads(json.dumps(dict(settings), default=list))
     return {
         "file_identity": FILE_IDENTITY,
