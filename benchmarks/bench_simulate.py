@@ -1,8 +1,11 @@
 """Benchmark: one 2 s record of the paper preset, side by side in one run:
 
-- gearml's compiled RK4 (batched kernel, stiffness lookup) on one record, and per record in a batch;
-- the previous kernel (``gearml/physics/solver.py`` of commit a4e74bf, loaded from git): same RK4, same
-  step, degree-8 polynomial stiffness evaluated at every stage;
+- gearml's compiled fixed-step multistep kernel (fourth-order Störmer, one right-hand-side evaluation
+  per step, batched, stiffness lookup) on one record, and per record in a batch;
+- the RK4 kernel it replaced (gearml of commit e3e8e82, exported from git and run in a subprocess:
+  same batching and lookup, four evaluations per step, 17 steps per sample);
+- the kernel of issue 10's "today" (``gearml/physics/solver.py`` of commit a4e74bf, loaded from git):
+  RK4, degree-8 polynomial stiffness evaluated at every stage, run at the RK4 kernel's step;
 - scipy ``solve_ivp`` LSODA on the plain-Python right-hand side (``benchmarks/reference_rhs.py``), the
   baseline of issue 10;
 - the profile: time per right-hand-side evaluation and its parts, for both kernels;
@@ -13,7 +16,7 @@
   peak mesh stiffness), and the worst corner error at fewer substeps than the chosen ones;
 - the one-off compile time (empty numba cache, in a subprocess).
 
-    python benchmarks/bench_simulate.py               # everything (about 15 min: the baseline takes 8)
+    python benchmarks/bench_simulate.py               # everything (about 30 min: the baseline takes 15-25)
     python benchmarks/bench_simulate.py --no-baseline # skip the plain-Python LSODA run
 
 Prints tables and writes benchmarks/results/simulate.json.
@@ -39,6 +42,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "simulate.json"
 OLD_COMMIT = "a4e74bf"
+RK4_COMMIT = "e3e8e82"
 sys.path.insert(0, str(HERE))
 
 _COMPILE_PROBE = """
@@ -65,6 +69,50 @@ def compile_time_s() -> float:
             [sys.executable, "-c", _COMPILE_PROBE], env=env, capture_output=True, text=True, check=True
         )
     return float(out.stdout.strip().splitlines()[-1])
+
+
+_RK4_PROBE = """
+import json, sys, time, warnings
+warnings.simplefilter("ignore", RuntimeWarning)
+from gearml.physics.presets import paper_gearset
+from gearml.physics.simulate import simulate, simulate_batch, OperatingCondition, SimulationOptions
+duration, transient, load, batch, repeats = json.loads(sys.argv[1])
+gs, c = paper_gearset(0.0), OperatingCondition(speed_rpm=700.0, load_nm=load)
+o = SimulationOptions(duration_s=duration, transient_s=transient)
+simulate(gs, c, SimulationOptions(duration_s=0.01, transient_s=0.0))
+runs = [(paper_gearset(0.1 * (i % 8)), c,
+         SimulationOptions(duration_s=duration, transient_s=transient, seed=i, store_dofs=False))
+        for i in range(batch)]
+simulate_batch([(gs, c, SimulationOptions(duration_s=0.01, transient_s=0.0))] * batch)
+single, per_record, cpu_single, cpu_batch = [], [], [], []
+for _ in range(repeats):
+    t0, c0 = time.perf_counter(), time.process_time(); r = simulate(gs, c, o)
+    single.append(time.perf_counter() - t0); cpu_single.append(time.process_time() - c0)
+    t0, c0 = time.perf_counter(), time.process_time(); simulate_batch(runs)
+    per_record.append((time.perf_counter() - t0) / batch)
+    cpu_batch.append((time.process_time() - c0) / batch)
+print(json.dumps({"single": single, "batch_per_record": per_record, "cpu_single": cpu_single,
+                  "cpu_batch_per_record": cpu_batch, "steps": r.stats["steps"],
+                  "substeps": r.stats["substeps"], "rhs_evaluations": r.stats["rhs_evaluations"]}))
+"""
+
+
+def rk4_kernel(duration_s, transient_s, load_nm, batch, repeats) -> dict:
+    """Times of the RK4 kernel of commit e3e8e82 (its gearml exported from git, run in a subprocess
+    that imports it instead of this checkout's), same records as the multistep kernel's."""
+    with tempfile.TemporaryDirectory() as tree:
+        archive = subprocess.run(
+            ["git", "archive", RK4_COMMIT, "gearml"], cwd=HERE.parent, capture_output=True, check=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", tree], input=archive, check=True)
+        env = dict(os.environ, PYTHONPATH=tree, NUMBA_CACHE_DIR=str(Path(tree) / "numba"))
+        spec = json.dumps([duration_s, transient_s, load_nm, batch, repeats])
+        out = subprocess.run(
+            [sys.executable, "-c", _RK4_PROBE, spec], cwd=tree, env=env, capture_output=True, text=True
+        )
+    if out.returncode:
+        raise RuntimeError(f"the RK4 kernel of {RK4_COMMIT} failed:\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def old_solver():
@@ -136,7 +184,7 @@ def profile_new(setup, n_calls=100_000):
             "accelerations_ns_per_record": 1e9 * t_acc / lanes_n,
             "stiffness_15_meshes_ns_per_record": 1e9 * t_mesh / lanes_n,
             "sensors_ns_per_record": 1e9 * t_sensor / lanes_n,
-            "per_step_ns_per_record": 1e9 * (4 * t_acc + 2 * t_mesh + t_sensor) / lanes_n,
+            "per_step_ns_per_record": 1e9 * (t_acc + t_mesh + t_sensor) / lanes_n,
         }
     return rows
 
@@ -214,12 +262,17 @@ def profile_old(old, gs, load_nm, n_calls=100_000):
 
 
 def step_floor(gs, condition, options) -> dict:
-    """What sets the RK4 step: the three bounds of ``choose_substeps`` and the natural frequencies that
-    make the stability bound, with the support springs alone (the constant linear part) and with every
-    mesh at its mean and at its peak stiffness."""
+    """What sets the multistep kernel's step: the three bounds of ``choose_substeps`` and the natural
+    frequencies that make the stability bound, with the support springs alone (the constant linear
+    part) and with every mesh at its mean and at its peak stiffness."""
     import scipy.linalg
 
-    from gearml.physics.simulate import choose_substeps, highest_mesh_frequency_hz, substep_bounds
+    from gearml.physics.simulate import (
+        choose_substeps,
+        highest_mesh_frequency_hz,
+        stable_substeps,
+        substep_bounds,
+    )
 
     def top_hz(k_mesh):
         eig = scipy.linalg.eigvalsh(gs.stiffness_matrix(k_mesh), gs.mass_matrix())
@@ -233,6 +286,7 @@ def step_floor(gs, condition, options) -> dict:
     bounds = substep_bounds(gs, condition, options)
     return {
         "by_stability": bounds["stability"],
+        "stable_without_margin": stable_substeps(gs, options.fs_hz, 1.0),
         "by_accuracy": bounds["accuracy"],
         "by_mesh_cycle": bounds["mesh_cycle"],
         "chosen": choose_substeps(gs, condition, options),
@@ -247,9 +301,9 @@ def step_floor(gs, condition, options) -> dict:
 
 
 def print_corners(corners: list[dict], key: str) -> None:
-    """One line per corner case: its ``key`` mapping (name -> relative error) in %."""
+    """One line per corner case: its ``key`` mapping (name -> relative error, None: diverged) in %."""
     for c in corners:
-        errs = ", ".join(f"{k}: {100 * v:.3f}" for k, v in c[key].items())
+        errs = ", ".join(f"{k}: {'diverged' if v is None else f'{100 * v:.3f}'}" for k, v in c[key].items())
         print(f"  crack {c['crack_level']:.1f}, {c['load_nm']:g} N·m: {errs}")
 
 
@@ -270,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     from gearml.physics.presets import paper_gearset
     from gearml.physics.simulate import (
         OperatingCondition,
+        SimulationDivergedError,
         SimulationOptions,
         _prepare,
         relative_rms_error,
@@ -308,14 +363,19 @@ def main(argv: list[str] | None = None) -> int:
         batch_cpu.append((time.process_time() - c0) / args.batch)
     single_s, batch_s = min(single_runs), min(batch_times)
 
-    # the previous kernel, same model representation it had, same step
+    rk4 = rk4_kernel(args.duration_s, args.transient_s, args.load_nm, args.batch, args.repeats)
+    rk4_single_s, rk4_batch_s = min(rk4["single"]), min(rk4["batch_per_record"])
+
+    # the kernel of issue 10's "today", same model representation it had, at the RK4 kernel's step
     old = old_solver()
     old_profile, (old_model, old_kin, q0, v0) = profile_old(old, gs, args.load_nm)
     setup = _prepare(gs, condition, options)
     old_runs, old_cpu = [], []
     for _ in range(args.repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        raw = old.integrate_fixed_step(old_model, old_kin, q0, v0, options.fs_hz, setup.n_out, setup.substeps)
+        raw = old.integrate_fixed_step(
+            old_model, old_kin, q0, v0, options.fs_hz, setup.n_out, rk4["substeps"]
+        )
         old_runs.append(time.perf_counter() - t0)
         old_cpu.append(time.process_time() - c0)
     old_s = min(old_runs)
@@ -323,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # accuracy: the four corner cases against LSODA (compiled RHS, analytic Jacobian, rtol 1e-8)
     floor = step_floor(gs, condition, options)
-    floor_substeps = sorted({floor["by_stability"], 12, 14, 15, 16} - {floor["chosen"]})
+    # fewer substeps than chosen: down to one below the margin-free stability bound (which diverges)
+    floor_substeps = range(floor["stable_without_margin"] - 1, floor["chosen"])
     corners = []
     for crack in (0.0, 0.7):
         for load in (0.0, 1000.0):
@@ -333,7 +394,11 @@ def main(argv: list[str] | None = None) -> int:
             r = simulate_reference(g, c, options, method="LSODA", rtol=1e-8)
             fewer = {}  # the worst sensor's error with fewer substeps than chosen, same reference
             for sub in floor_substeps:
-                coarse = simulate(g, c, dataclasses.replace(options, substeps=sub))
+                try:
+                    coarse = simulate(g, c, dataclasses.replace(options, substeps=sub))
+                except SimulationDivergedError:
+                    fewer[str(sub)] = None
+                    continue
                 fewer[str(sub)] = max(relative_rms_error(coarse.sensors[s], r.sensors[s]) for s in f.sensors)
             corners.append(
                 {
@@ -379,6 +444,11 @@ def main(argv: list[str] | None = None) -> int:
         "single_time_per_rhs_evaluation_s": st["time_per_rhs_evaluation_s"],
         "batch_size": args.batch,
         "batch_per_record_s": batch_s,
+        "rk4_kernel": {**rk4, "commit": RK4_COMMIT},
+        "rk4_kernel_single_s": rk4_single_s,
+        "rk4_kernel_batch_per_record_s": rk4_batch_s,
+        "speedup_vs_rk4_single": rk4_single_s / single_s,
+        "speedup_vs_rk4_batch": rk4_batch_s / batch_s,
         "previous_kernel_s": old_s,
         "previous_time_per_rhs_evaluation_s": old_s / (4 * raw.stats["steps"]),
         "speedup_vs_previous_single": old_s / single_s,
@@ -404,11 +474,15 @@ def main(argv: list[str] | None = None) -> int:
         "load_average": os.getloadavg()[0],
     }
 
-    print(f"one {args.duration_s:g} s record (+{args.transient_s:g} s transient): {st['steps']} RK4 steps of "
-          f"{st['dt_s'] * 1e6:.2f} µs, {st['rhs_evaluations']} RHS evaluations")  # fmt: skip
-    print(f"{'':34s}{'s/record':>10s}{'CPU s':>8s}{'ns/RHS eval':>13s}{'vs previous':>13s}{'vs LSODA':>10s}")
+    print(f"one {args.duration_s:g} s record (+{args.transient_s:g} s transient): {st['steps']} multistep "
+          f"steps of {st['dt_s'] * 1e6:.2f} µs, {st['rhs_evaluations']} RHS evaluations (RK4 kernel: "
+          f"{rk4['steps']} steps, {rk4['rhs_evaluations']} evaluations)")  # fmt: skip
+    print(f"{'':34s}{'s/record':>10s}{'CPU s':>8s}{'ns/RHS eval':>13s}{'vs a4e74bf':>13s}{'vs LSODA':>10s}")
+    rk4_evals = rk4["rhs_evaluations"]
     rows = [
-        ("previous kernel (polynomial k)", old_s, min(old_cpu), result["previous_time_per_rhs_evaluation_s"]),
+        ("a4e74bf RK4 (polynomial k)", old_s, min(old_cpu), result["previous_time_per_rhs_evaluation_s"]),
+        (f"{RK4_COMMIT} RK4, one record", rk4_single_s, min(rk4["cpu_single"]), rk4_single_s / rk4_evals),
+        (f"{RK4_COMMIT} RK4, batch", rk4_batch_s, min(rk4["cpu_batch_per_record"]), rk4_batch_s / rk4_evals),
         ("gearml, one record", single_s, min(single_cpu), single_s / st["rhs_evaluations"]),
         (f"gearml, batch of {args.batch}", batch_s, min(batch_cpu), batch_s / st["rhs_evaluations"]),
     ]
@@ -420,18 +494,21 @@ def main(argv: list[str] | None = None) -> int:
         name, wall, cpu = "solve_ivp LSODA, python RHS", baseline["wall_s"], baseline["cpu_s"]
         print(f"{name:34s}{wall:10.1f}{cpu:8.1f}{per_eval:13.0f}"
               f"   ({baseline['rhs_evaluations']} RHS calls)")  # fmt: skip
+    print(f"multistep vs the {RK4_COMMIT} RK4 kernel: {rk4_single_s / single_s:.2f}x one record, "
+          f"{rk4_batch_s / batch_s:.2f}x per record in a batch")  # fmt: skip
     print("profile, ns per record (CPU):")
     op = old_profile
-    print(f"  previous: RHS {op['rhs_ns']:.0f} = stiffness {op['stiffness_15_meshes_ns']:.0f} "
+    print(f"  a4e74bf: RHS {op['rhs_ns']:.0f} = stiffness {op['stiffness_15_meshes_ns']:.0f} "
           f"+ linear {op['linear_part_ns']:.0f} + mesh forces {op['mesh_deflections_and_forces_ns']:.0f}; "
           f"per step {op['per_step_ns']:.0f}")  # fmt: skip
     for key, p in new_profile.items():
-        print(f"  new {key}: RHS {p['accelerations_ns_per_record']:.0f}, stiffness (15 meshes, 2 per step) "
+        print(f"  multistep {key}: RHS {p['accelerations_ns_per_record']:.0f}, stiffness (15 meshes) "
               f"{p['stiffness_15_meshes_ns_per_record']:.0f}, sensors {p['sensors_ns_per_record']:.0f}; "
               f"per step {p['per_step_ns_per_record']:.0f}")  # fmt: skip
     print("accuracy vs LSODA rtol 1e-8 (relative RMS, %):")
     print_corners(corners, "errors")
-    print(f"step bounds (substeps per sample): stability {floor['by_stability']}, band accuracy "
+    print(f"step bounds (substeps per sample): stability {floor['by_stability']} "
+          f"({floor['stable_without_margin']} without the margin), band accuracy "
           f"{floor['by_accuracy']}, mesh cycle {floor['by_mesh_cycle']}; "
           f"chosen {floor['chosen']}")  # fmt: skip
     hm, na = floor["highest_mode_hz"], floor["modes_above_nyquist"]

@@ -1,24 +1,26 @@
 """Benchmark (linear analysis, priced with measured costs): the fewest right-hand-side evaluations per
-output sample that an explicit time integrator of a given family needs on the paper preset, at RK4's
-in-band accuracy, and what one record would then take.
+output sample that an explicit time integrator of a given family needs on the paper preset, at the
+in-band accuracy of the RK4 kernel gearml had before its multistep kernel (commit e3e8e82: 17 substeps
+per sample), and what one record would then take. This study chose the product's multistep scheme.
 
 Linear analysis on the model's own modes. A scheme qualifies at ``s`` substeps per sample when:
 
-- stability: it is stable for every mode, with the product's RK4 margin (``max_omega_dt`` / 2√2).
+- stability: it is stable for every mode, with that RK4 kernel's margin (``max_omega_dt`` 2.5 / 2√2).
   It is checked on the undamped imaginary axis up to the highest mode at peak mesh stiffness, and at
   the damped eigenvalues of the first-order system at mean and at peak mesh stiffness;
 - accuracy: its relative frequency (phase) error at the top of the output band, ω = π·fs, is no larger
-  than RK4's at the substeps ``choose_substeps`` picks. RK4's measured sensor error grows as dt⁴, as
-  this phase error does (``bench_simulate``'s floor table).
+  than RK4's at 17 substeps. RK4's measured sensor error grew as dt⁴, as this phase error does.
 
-Families: RK4 (the product, as a check: it must reproduce ``choose_substeps``); the order-p Taylor
+Families: RK4 (as a check: the analysis must reproduce the 17 substeps that kernel chose); the order-p Taylor
 polynomials (the stability polynomial of every order-p method with p stages; from p = 5 on such
 methods need more than p stages, so p evaluations per step is optimistic);
 s-stage order-4 stability polynomials with the higher coefficients chosen by search (Nelder-Mead from
-fixed starts) to need the fewest evaluations; and a one-evaluation-per-step multistep scheme
+fixed starts) to need the fewest evaluations; a one-evaluation-per-step multistep scheme
 (4th-order explicit Störmer for the displacements, 4th-order Adams-Bashforth for the velocities; the
 two integrations are independent, so the scheme also carries a neutral root: a drift between the
-velocity and the displacements' rate that nothing damps).
+velocity and the displacements' rate that nothing damps); and the product's scheme (the same Störmer
+formula, the velocity from the displacements to second order: no neutral root), at the substeps
+``choose_substeps`` picks with the product's own stability margin and band bound.
 
 This is a lower bound for one-step methods: a polynomial found here is a stability polynomial, not a
 method. A Runge-Kutta tableau with it must also meet the order conditions of the nonlinear,
@@ -49,6 +51,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 RESULTS = HERE / "results" / "integrator_floor.json"
 RK4_IMAGINARY_LIMIT = 2.0 * math.sqrt(2.0)
+RK4_MAX_OMEGA_DT, RK4_SUBSTEPS = 2.5, 17  # the RK4 kernel of commit e3e8e82 on the paper preset
+PRODUCT = "Störmer-4, velocity from q (the product)"
+AB4 = "Störmer-4 + Adams-Bashforth-4 (multistep)"
 TARGET_RECORD_S = 0.15  # issue 10: one 2 s record on one core
 STORMER4 = np.array([14.0, -5.0, 4.0, -1.0]) / 12.0  # y_{n+1} - 2y_n + y_{n-1} = h² Σ β_j a_{n-j}
 ADAMS_BASHFORTH4 = np.array([55.0, -59.0, 37.0, -9.0]) / 24.0  # v_{n+1} = v_n + h Σ γ_j a_{n-j}
@@ -197,14 +202,14 @@ def main(argv: list[str] | None = None) -> int:
     fs = options.fs_hz
     chosen = choose_substeps(gs, condition, options)
     bounds = substep_bounds(gs, condition, options)
-    margin = options.max_omega_dt / RK4_IMAGINARY_LIMIT
+    margin = RK4_MAX_OMEGA_DT / RK4_IMAGINARY_LIMIT
     modes = model_modes(gs)
-    eps = polynomial_phase_error(taylor(4), math.pi / chosen)
-    max_substeps = 4 * chosen
+    eps = polynomial_phase_error(taylor(4), math.pi / RK4_SUBSTEPS)
+    max_substeps = 4 * RK4_SUBSTEPS
 
     rows = []
     rk4 = polynomial_substeps(taylor(4), modes, fs, eps, margin, max_substeps)
-    rows.append({"scheme": "RK4 (the product)", "evaluations_per_step": 4, "substeps": rk4})
+    rows.append({"scheme": "RK4 (e3e8e82)", "evaluations_per_step": 4, "substeps": rk4})
     for p in range(5, args.max_stages + 1):
         rows.append(
             {
@@ -225,11 +230,12 @@ def main(argv: list[str] | None = None) -> int:
         )
     rows.append(
         {
-            "scheme": "Störmer-4 + Adams-Bashforth-4 (multistep)",
+            "scheme": AB4,
             "evaluations_per_step": 1,
             "substeps": multistep_substeps(modes, fs, eps, margin, max_substeps),
         }
     )
+    rows.append({"scheme": PRODUCT, "evaluations_per_step": 1, "substeps": chosen})
     from bench_simulate import profile_new
 
     from gearml.physics.simulate import _prepare
@@ -244,8 +250,8 @@ def main(argv: list[str] | None = None) -> int:
         }
         for key, p in profiles.items()
     }
-    lookups = {"RK4 (the product)": 2, "Störmer-4 + Adams-Bashforth-4 (multistep)": 1}
-    rk4_evals = 4 * chosen
+    lookups = {"RK4 (e3e8e82)": 2, AB4: 1, PRODUCT: 1}
+    rk4_evals = 4 * RK4_SUBSTEPS
     for r in rows:
         if r["substeps"] is None:
             r.update(evaluations_per_sample=None, fewer_than_rk4=None, kernel_s_per_record=None)
@@ -262,15 +268,19 @@ def main(argv: list[str] | None = None) -> int:
             r["kernel_s_per_record"][key] = per_step_ns * 1e-9 * r["substeps"] * setup.n_out
     priced = [r["kernel_s_per_record"]["batch_1"] for r in rows if r["substeps"] is not None]
     parts_needed = min(priced) / TARGET_RECORD_S
-    if rk4 != chosen:
-        raise SystemExit(f"check failed: the analysis gives RK4 {rk4} substeps, choose_substeps {chosen}")
+    if rk4 != RK4_SUBSTEPS:
+        raise SystemExit(
+            f"check failed: the analysis gives RK4 {rk4} substeps, the kernel chose {RK4_SUBSTEPS}"
+        )
 
     result = {
         "preset": "paper_gearset(0.0), 700 rpm, 500 N·m",
         "fs_hz": fs,
+        "rk4_substeps": RK4_SUBSTEPS,
         "chosen_substeps": chosen,
         "substep_bounds": bounds,
-        "stability_margin": margin,
+        "rk4_stability_margin": margin,
+        "product_stability_margin": options.stability_margin,
         "phase_error_at_band_edge": eps,
         "highest_mode_hz": modes["omega_max"] / (2 * math.pi),
         "samples_per_record": setup.n_out,
@@ -278,8 +288,9 @@ def main(argv: list[str] | None = None) -> int:
         "schemes": rows,
         "parts_speedup_needed_for_target": parts_needed,
     }
-    print(f"RK4 today: {chosen} substeps per sample (bounds {bounds}), {rk4_evals} evaluations per sample;")
-    print(f"accuracy: relative phase error at pi*fs <= {eps:.3g}; stability margin {margin:.3f}, "
+    print(f"RK4 (e3e8e82): {RK4_SUBSTEPS} substeps per sample, {rk4_evals} evaluations per sample; "
+          f"the product: {chosen} substeps (bounds {bounds})")  # fmt: skip
+    print(f"accuracy: relative phase error at pi*fs <= {eps:.3g}; RK4's stability margin {margin:.3f}, "
           f"highest mode {result['highest_mode_hz']:.0f} Hz")  # fmt: skip
     for key, cost in costs_ns.items():
         print(f"priced at this run's costs (ns per record, {key.replace('_', ' ')}): "
@@ -297,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{line}{r['substeps']:10d}{r['evaluations_per_sample']:14d}{r['fewer_than_rk4']:7.2f}x"
               f"{per['batch_1']:10.3f}{per['batch_8']:9.3f}")  # fmt: skip
     print(f"to reach {TARGET_RECORD_S} s per record, the cheapest scheme needs its parts "
-          f"{parts_needed:.1f}x cheaper than today's")  # fmt: skip
+          f"{parts_needed:.1f}x cheaper than this run's")  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     print(f"wrote {args.out}")

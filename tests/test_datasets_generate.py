@@ -150,7 +150,7 @@ def test_worker_threads_and_dask_give_the_same_bits(reference, tmp_path):
     from gearml.physics import kernels
 
     # local workers are threads: they run side by side only because the compiled loop releases the GIL
-    assert kernels.rk4.targetoptions["nogil"]
+    assert kernels.multistep.targetoptions["nogil"]
     threads = run_generation(
         small_config(), datasets_dir=tmp_path / "threads", workers=2, batch_size=1, progress=False
     )

@@ -261,6 +261,6 @@ def test_the_kernels_cache_is_dropped_when_a_file_compiled_into_it_changes(tmp_p
     assert not (cache / "kernels.rk4-240.py311.nbi").exists()
     assert (cache / "other.f-1.py311.nbi").exists()
     # the real module recorded its dependencies' digest beside its cache at import
-    real = Path(kernels.rk4._cache.cache_path) / "kernels.dependencies.sha256"
+    real = Path(kernels.multistep._cache.cache_path) / "kernels.dependencies.sha256"
     expected = hashlib.sha256(Path(simd.__file__).read_bytes() + Path(stiffness_fit.__file__).read_bytes())
     assert real.read_text() == expected.hexdigest()

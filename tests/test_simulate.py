@@ -14,6 +14,7 @@ import pytest
 import scipy.signal
 
 from gearml.cli import main
+from gearml.physics import kernels
 from gearml.physics.presets import paper_gearset
 from gearml.physics.simulate import OperatingCondition, SimulationOptions, decimate, simulate
 from gearml.signals.spectrum import amplitude_spectrum, one_sided_spectrum
@@ -185,11 +186,12 @@ def test_decimate_is_resample_poly_at_the_samples_asked_for(factor):
 @pytest.mark.parametrize("direction", [np.pi / 2, 0.3], ids=["y (default)", "0.3 rad"])
 def test_housing_signal_is_the_ring_acceleration_in_the_fixed_frame(direction):
     """``housing_accel`` is the ring's acceleration in the fixed frame along the sensor direction. With
-    one RK4 step per output sample the sensor is not decimated (resample_poly by 1 is the identity) and
+    one step per output sample the sensor is not decimated (resample_poly by 1 is the identity) and
     the stored DOFs are the states of the very steps the sensor was computed at, so the two agree to
     rounding (a few float64 operations: 1e-12 of the signal's peak; the Coriolis and centripetal terms
-    alone are ~1e-3 of it, another body's motion O(1)). fs = 102.4 kHz keeps ω_max·dt = 1.2 < 2.8."""
-    fs, transient = 102_400.0, 0.01
+    alone are ~1e-3 of it, another body's motion O(1)). fs = 204.8 kHz keeps ω_max·dt = 0.59 within
+    the multistep scheme's limit (0.97 on the ζ = 0.18 mesh modes)."""
+    fs, transient = 204_800.0, 0.01
     condition = OperatingCondition(
         speed_rpm=700.0, load_nm=500.0, speed_fluctuation=0.05, speed_fluctuation_hz=30.0
     )
@@ -232,7 +234,7 @@ def test_result_object(runs, tmp_path):
     assert abs(r.dof("sun2.u", "velocity").mean()) < 0.05 * r.dof("sun2.u", "velocity").std()
     assert (
         r.stats["steps"] > 0
-        and r.stats["rhs_evaluations"] == 4 * r.stats["steps"]
+        and r.stats["rhs_evaluations"] == r.stats["steps"] + 3 * kernels.START_STEPS
         and r.stats["wall_time_s"] > 0
     )
     fig = r.plot()

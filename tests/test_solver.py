@@ -1,4 +1,4 @@
-"""Fast fixed-step RK4 kernel against scipy solve_ivp (LSODA, rtol 1e-8) on the same model, the
+"""Fast fixed-step multistep kernel against scipy solve_ivp (LSODA, rtol 1e-8) on the same model, the
 plain-Python right-hand side, the analytic Jacobian, the stiffness lookup, batches, step bounds,
 divergence."""
 
@@ -14,21 +14,25 @@ import pytest
 import scipy.integrate
 
 from gearml.errors import InputError
-from gearml.physics import kernels, simd
+from gearml.physics import integrators, kernels, simd
 from gearml.physics.model import compile_model, initial_state, pack_batch
 from gearml.physics.presets import paper_gearset
 from gearml.physics.simulate import (
     MIN_STEPS_PER_MESH_CYCLE,
+    UNDAMPED_STABILITY_LIMIT,
     OperatingCondition,
     SimulationDivergedError,
     SimulationOptions,
     _sensors,
     choose_substeps,
     kinematic_parameters,
+    modal_frequencies_and_damping,
     relative_rms_error,
     simulate,
     simulate_batch,
     simulate_reference,
+    stable_substeps,
+    substep_bounds,
 )
 from gearml.physics.stiffness_fit import fit_table, ramp_width, smooth_stiffness
 
@@ -62,8 +66,8 @@ def test_fast_solver_matches_solve_ivp_within_half_a_percent(crack, load):
     # the same contact states, and really a different integration (not the reference replayed)
     for mesh, loss in ref.contact_loss_fraction.items():
         assert fast.contact_loss_fraction[mesh] == pytest.approx(loss, abs=0.01), mesh
-    assert fast.stats["method"] == "rk4-fixed" and ref.stats["method"] == "solve_ivp-LSODA"
-    assert fast.stats["rhs_evaluations"] == 4 * fast.stats["steps"]
+    assert fast.stats["method"] == "stormer4-fixed" and ref.stats["method"] == "solve_ivp-LSODA"
+    assert fast.stats["rhs_evaluations"] == fast.stats["steps"] + 3 * kernels.START_STEPS  # RK4 start-up
     assert fast.stats["steps"] == (1536 + 102 + 16) * fast.stats["substeps"]
 
 
@@ -251,10 +255,10 @@ def test_a_recording_is_bit_identical_alone_and_in_any_batch():
             ),
             SimulationOptions(duration_s=0.02, transient_s=0.0, seed=5, store_dofs=False),
         ),
-        (
+        (  # more mesh damping asks for a shorter stable step: pinned to the others' 28 to share the batch
             paper_gearset(0.7, mesh_damping_s=3.3e-6),
             OperatingCondition(speed_rpm=690.0, load_nm=1000.0),
-            short,
+            SimulationOptions(duration_s=0.02, transient_s=0.0, seed=4, store_dofs=False, substeps=28),
         ),
         (paper_gearset(0.5), OperatingCondition(speed_rpm=705.0, load_nm=0.0), short),  # teeth separate
         (paper_gearset(0.1), OperatingCondition(speed_rpm=700.0, load_nm=300.0), short),
@@ -274,13 +278,33 @@ def test_a_recording_is_bit_identical_alone_and_in_any_batch():
     assert together[0].displacement.shape == (0, 39)  # store_dofs=False
 
 
-def test_step_is_bounded_by_the_highest_mode_the_band_and_the_mesh_period():
+def test_the_schemes_stability_radius_is_its_analytic_root_locus():
+    """Undamped, the velocity drops out and the fourth-order Störmer formula's characteristic
+    polynomial has the root −1 at ω·dt = √2 (its stability limit). On a slow damped mode the largest
+    root is the physical one, exp(−ζω·dt) in modulus to the scheme's order: the velocity is tied to
+    the displacements, so no neutral root (an undamped velocity offset) is left."""
+    assert UNDAMPED_STABILITY_LIMIT == np.sqrt(2.0)
+    r = integrators.stability_radius(np.sqrt(2.0) * np.array([0.999, 1.0, 1.001]), 0.0)
+    assert r[0] < 1.0 and r[1] == pytest.approx(1.0, abs=1e-9) and r[2] > 1.0 + 1e-3
+    x, zeta = 0.01, np.array([0.05, 0.2, 0.5])
+    radius = integrators.stability_radius(x, zeta)
+    np.testing.assert_allclose(radius, np.exp(-zeta * x), rtol=0, atol=1e-6)
+    assert np.all(radius < 1.0 - 1e-4)
+    # damping lowers the limit: about 0.97 at ζ = 0.18 (the paper set's top mesh modes)
+    assert integrators.stability_radius(0.96, 0.18) <= 1.0 + 1e-9 < integrators.stability_radius(0.99, 0.18)
+
+
+def test_step_is_bounded_by_the_modes_the_band_and_the_mesh_period():
     gs = paper_gearset(0.0)
     options = SimulationOptions()
     paper = choose_substeps(gs, OperatingCondition(speed_rpm=700.0), options)
-    assert paper == 17  # the accuracy bound π/0.19 at 700 rpm (highest mode: 120e3 rad/s -> 10)
-    dt = 1 / (5120 * paper)
-    assert 120e3 * dt < 2.5 and np.pi * 5120 * dt <= 0.19
+    assert paper == 28  # stability on the ζ ≈ 0.18 mesh modes at 19.1 kHz with margin 0.88
+    omega, zeta = modal_frequencies_and_damping(gs)
+    assert omega.max() == pytest.approx(120.1e3, rel=1e-3) and zeta.max() == pytest.approx(0.18, abs=0.01)
+    radius = {s: integrators.stability_radius(omega / (0.88 * 5120 * s), zeta).max() for s in (27, 28)}
+    assert radius[27] > 1.0 + 1e-6 and radius[28] <= 1.0 + 1e-9  # the fewest stable steps
+    assert stable_substeps(gs, 5120.0, 1.0) == 25 < paper  # no margin
+    assert substep_bounds(gs, OperatingCondition(speed_rpm=700.0), options)["accuracy"] == 25  # π/0.126
     # far above the paper's speed the mesh period binds: shortened with a warning naming the numbers
     fast = OperatingCondition(speed_rpm=30_000.0)
     with pytest.warns(RuntimeWarning, match=r"speed_rpm=30000: .* exceeds 1/100 of the mesh period"):

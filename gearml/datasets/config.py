@@ -40,7 +40,7 @@ from gearml.signals.noise import NOISE_COLORS
 DESIGNS = ("grid", "random")
 
 
-GENERATOR_REVISION = 6
+GENERATOR_REVISION = 7
 """Bump when the same config would generate different data (simulator, noise, segmentation or metadata
 change), so that an old dataset under the same name is regenerated instead of served as a cache hit.
 Revision 2: noise added per record and channel. Revision 3: the one metadata builder (``run``,
@@ -48,7 +48,8 @@ Revision 2: noise added per record and channel. Revision 3: the one metadata bui
 lookup and the batched solver (issue 10). Revision 5: the kinematic time and the sensors' carrier
 angle from the lane-vector sine (``simd.sin_cos``; signals change at the 1e-10 level). Revision 6:
 the stiffness fits in one least-squares product per contact segment (``stiffness_fit.fit_table``;
-signals change at the 1e-11 level)."""
+signals change at the 1e-11 level). Revision 7: the multistep kernel in place of RK4
+(``kernels.multistep``; signals change at the 1e-3 level, the two schemes' difference)."""
 
 
 @dataclass(frozen=True)

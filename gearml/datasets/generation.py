@@ -315,8 +315,8 @@ def batches(units: list[WorkUnit], batch_size: int, workers: int = 1) -> list[li
 
 def _run_local(config, work: list[list[WorkUnit]], workers: int) -> Iterable[tuple[WorkUnit, Any]]:
     """Batches on ``workers`` threads of this process, results in the order they finish. The compiled
-    simulation releases the GIL (``rk4`` is ``nogil``), so threads run it side by side on the cores
-    without a process pool's start-up (a forkserver importing gearml: about 1.6 s), pickling or
+    simulation releases the GIL (``kernels.multistep`` is ``nogil``), so threads run it side by side
+    on the cores without a process pool's start-up (a forkserver importing gearml: about 1.6 s), pickling or
     per-process caches. The threads are daemons: on Ctrl-C or an error the command returns at once and
     the batches still running are dropped (their units are recomputed by a rerun)."""
     if workers == 1 or len(work) <= 1:

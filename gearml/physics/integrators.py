@@ -1,7 +1,10 @@
 """The two time integrators on the same model arrays, with one result type (:class:`Solution`):
 
-- :func:`integrate_fixed_step`: the compiled fixed-step RK4 kernel over a batch of recordings
-  (:func:`gearml.physics.kernels.rk4`), one :class:`Solution` per recording;
+- :func:`integrate_fixed_step`: the compiled fixed-step multistep kernel over a batch of recordings
+  (:func:`gearml.physics.kernels.multistep`: fourth-order explicit Störmer for the displacements,
+  the velocities from them to second order, RK4 start-up), one :class:`Solution` per recording;
+  :func:`stability_radius` is its amplification on a damped mode (the step bound of
+  ``simulate.choose_substeps``);
 - :func:`integrate_reference`: scipy ``solve_ivp`` (LSODA/Radau/BDF...) on one recording, with the
   compiled right-hand side and analytic Jacobian, or any right-hand side ``f(t, y)`` given (the
   plain-Python baseline of ``benchmarks/reference_rhs.py``), evaluated on a time grid.
@@ -51,10 +54,11 @@ def integrate_fixed_step(
     limits_m: list[float] | None = None,
     store_dofs: bool = True,
 ) -> list[Solution]:
-    """RK4 with step 1/(fs_hz·substeps) from t = 0 for ``n_out`` output samples, all recordings of the
-    batch at once. A recording whose displacement leaves ±limit (default 1e-2 m) or is not finite is
-    returned with ``status = STATUS_DIVERGED``. ``stats`` of each recording: steps, RHS evaluations
-    (per recording), stiffness evaluations, the batch size and the batch's wall time shared equally."""
+    """The multistep scheme with step 1/(fs_hz·substeps) from t = 0 for ``n_out`` output samples, all
+    recordings of the batch at once. A recording whose displacement leaves ±limit (default 1e-2 m) or
+    is not finite is returned with ``status = STATUS_DIVERGED``. ``stats`` of each recording: steps, RHS
+    evaluations (per recording), stiffness evaluations, the batch size and the batch's wall time
+    shared equally."""
     n_batch = len(models)
     n = models[0].n_dof
     n_mesh = models[0].n_mesh
@@ -70,7 +74,7 @@ def integrate_fixed_step(
     contact_steps = np.zeros((n_mesh, n_batch), dtype=np.int64)
     status = np.zeros((n_batch, 2), dtype=np.int64)
     start = time.perf_counter()
-    steps = kernels.rk4(
+    steps = kernels.multistep(
         q0,
         v0,
         dt,
@@ -88,14 +92,15 @@ def integrate_fixed_step(
         tuple(range(n_batch)),
     )
     wall = time.perf_counter() - start
-    evaluations = 4 * int(steps)
+    started = min(int(steps), kernels.START_STEPS)  # RK4 start-up steps: 3 and 2 more of each
+    evaluations = int(steps) + 3 * started
     solutions = []
     for b in range(n_batch):
         stats = {
-            "method": "rk4-fixed",
+            "method": "stormer4-fixed",
             "steps": int(steps),
             "rhs_evaluations": evaluations,
-            "stiffness_evaluations": 2 * int(steps) * n_mesh,
+            "stiffness_evaluations": (int(steps) + 2 * started) * n_mesh,
             "dt_s": dt,
             "substeps": int(substeps),
             "batch_size": n_batch,
@@ -118,6 +123,25 @@ def integrate_fixed_step(
             )
         )
     return solutions
+
+
+def stability_radius(omega_dt: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+    """Spectral radius of one step of the multistep scheme on ÿ = −ω²y − 2ζωẏ (``omega_dt`` = ω·dt,
+    any shapes that broadcast): <= 1 where the step is stable. State (y_n, y_{n-1}, a_{n-1}, a_{n-2},
+    a_{n-3}), v_n = (y_n − y_{n-1}) + Σ δ_j a_{n-j} and a_n = −ω²y_n − 2ζωv_n, in units of dt = 1."""
+    x, z = np.broadcast_arrays(np.asarray(omega_dt, dtype=float), np.asarray(zeta, dtype=float))
+    eye = np.broadcast_to(np.eye(5), (*x.shape, 5, 5))
+    v_n = eye[..., 0, :] - eye[..., 1, :]
+    for j, delta in enumerate(kernels.VELOCITY):
+        v_n = v_n + delta * eye[..., 2 + j, :]
+    a_n = -(x**2)[..., None] * eye[..., 0, :] - (2.0 * z * x)[..., None] * v_n
+    history = [a_n, eye[..., 2, :], eye[..., 3, :], eye[..., 4, :]]
+    step = np.zeros((*x.shape, 5, 5))
+    stormer = sum(b * r for b, r in zip(kernels.STORMER, history, strict=True))
+    step[..., 0, :] = 2.0 * eye[..., 0, :] - eye[..., 1, :] + stormer
+    step[..., 1, :] = eye[..., 0, :]
+    step[..., 2, :], step[..., 3, :], step[..., 4, :] = a_n, eye[..., 2, :], eye[..., 3, :]
+    return np.max(np.abs(np.linalg.eigvals(step)), axis=-1)
 
 
 def integrate_reference(

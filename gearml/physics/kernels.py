@@ -4,16 +4,17 @@ tuple of :func:`gearml.physics.model.pack_batch`.
 Layout: every array with a batch index is flat with the batch index last (element (r, b) at
 ``r * L + b``, L recordings), indices are unsigned, and L is a compile-time constant (the length of
 the ``lanes`` tuple). The accelerations, the kinematic time and mesh phases, the stiffness lookup,
-the sensors and the RK4 updates take W = 4 consecutive lanes at a time as one
+the sensors and the step updates take W = 4 consecutive lanes at a time as one
 :class:`~gearml.physics.simd.LaneVector` (numba alone leaves these loops scalar) and the lanes left
 over one by one, through one body, so a recording's arithmetic does not depend on the other
 recordings of its batch nor on where it falls in it (bit-identical alone or in any batch). numba's
 cache checks this file only, so at import :func:`drop_stale_cache` drops the kernels' cache index
 when ``simd.py`` or ``stiffness_fit.py`` (whose lane operations and lookup are compiled in) changed.
 
-- :func:`rk4` classical RK4 with a fixed step. The mesh stiffness depends on time only, so it is
-  evaluated twice per step (t + dt/2 serves stages 2 and 3, t + dt serves stage 4 and the next step's
-  stage 1), from the cubic lookup. It releases the GIL (``nogil``): dataset generation runs it on
+- :func:`multistep` the fixed-step multistep scheme (:data:`STORMER` for the displacements,
+  :data:`VELOCITY` for the velocities, :data:`START_STEPS` classical RK4 steps first): one evaluation
+  of the accelerations, one stiffness lookup (the cubic lookup; the stiffness depends on time only)
+  and one sensor evaluation per step. It releases the GIL (``nogil``): dataset generation runs it on
   worker threads.
 - :func:`rhs_state`, :func:`jac_state`, :func:`sensors_from_states`: the same equations for
   ``solve_ivp`` (one recording, first-order form) and its post-processing.
@@ -33,6 +34,14 @@ from gearml.physics import simd, stiffness_fit
 from gearml.physics.stiffness_fit import lookup_lanes
 
 STATUS_OK, STATUS_DIVERGED = 0, 1
+STORMER = (14.0 / 12.0, -5.0 / 12.0, 4.0 / 12.0, -1.0 / 12.0)
+"""β_j of the explicit fourth-order Störmer formula q_{n+1} − 2 q_n + q_{n-1} = h² Σ β_j a_{n-j}."""
+VELOCITY = (0.5,)
+"""δ_j of the velocity from the displacements, v_n = (q_n − q_{n-1})/h + h Σ δ_j a_{n-j} (j from 1;
+second order). Tied to q, the velocity has no root of its own: an Adams formula integrating v apart
+from q keeps a neutral one (a velocity offset that nothing damps)."""
+START_STEPS = len(STORMER) - 1
+"""Steps taken by RK4 before the multistep formulas have their history."""
 _U1 = np.uint64(1)
 _WIDE_LANES = (0,) * simd.WIDE  # the vector width, as a tuple's length (a compile-time constant)
 _ONE_LANE = (0,)
@@ -242,10 +251,59 @@ def _advance_lanes(q, v, v2, v3, v4, a1, a2, a3, a4, sixth, i, width):
     simd.store(v, i, vi + h6 * (accel + simd.load(a4, i, width)))
 
 
+@numba.njit(cache=True)
+def _rk4_step(t, dt, q, v, a1, model, lanes, work):
+    """One classical RK4 step from (q, v) at t, in place, given a1 = a(t, q, v): the multistep
+    scheme's start-up. ``work``: the (7, size) stage buffers, plus (3, m·L) mesh state and (m·L,)
+    contact scratch."""
+    stages, mesh, contact = work
+    a2, a3, a4, qt, v2, v3, vt = stages[0], stages[1], stages[2], stages[3], stages[4], stages[5], stages[6]
+    k, te, dte = mesh[0], mesh[1], mesh[2]
+    half = 0.5 * dt
+    _stage(q, v, v, a1, half, qt, v2)
+    mesh_state(t + half, model, k, te, dte, lanes)
+    accelerations(qt, v2, a2, k, te, dte, contact, model, lanes)
+    _stage(q, v2, v, a2, half, qt, v3)
+    accelerations(qt, v3, a3, k, te, dte, contact, model, lanes)
+    _stage(q, v3, v, a3, dt, qt, vt)
+    mesh_state(t + dt, model, k, te, dte, lanes)
+    accelerations(qt, vt, a4, k, te, dte, contact, model, lanes)
+    _advance(q, v, v2, v3, vt, a1, a2, a3, a4, dt / 6.0)
+
+
+@numba.njit(cache=True)
+def _multistep(q, d, v, a0, a1, a2, a3, dt, inv_dt):
+    """The multistep update from the accelerations a0 = a_n, a1 = a_{n-1}, ... (flat (n·L,) each;
+    ``inv_dt`` = 1/dt):
+    d += h² Σ β_j a_{n-j} and q += d (explicit Störmer, summed form: d = q_{n+1} − q_n), then
+    v = d/h + h Σ δ_j a_{n+1-j} (:data:`VELOCITY`)."""
+    size = np.uint64(q.shape[0])
+    n_wide = size - size % np.uint64(simd.WIDE)
+    for i in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
+        _multistep_lanes(q, d, v, a0, a1, a2, a3, dt, inv_dt, i, _WIDE_LANES)
+    for i in range(n_wide, size):
+        _multistep_lanes(q, d, v, a0, a1, a2, a3, dt, inv_dt, i, _ONE_LANE)
+
+
+@numba.njit(cache=True)
+def _multistep_lanes(q, d, v, a0, a1, a2, a3, dt, inv_dt, i, width):
+    x0 = simd.load(a0, i, width)
+    s = simd.splat(STORMER[0], width) * x0 + simd.splat(STORMER[1], width) * simd.load(a1, i, width)
+    s = s + simd.splat(STORMER[2], width) * simd.load(a2, i, width)
+    s = s + simd.splat(STORMER[3], width) * simd.load(a3, i, width)
+    moved = simd.load(d, i, width) + simd.splat(dt * dt, width) * s
+    simd.store(d, i, moved)
+    simd.store(q, i, simd.load(q, i, width) + moved)
+    simd.store(v, i, moved * simd.splat(inv_dt, width) + simd.splat(VELOCITY[0] * dt, width) * x0)
+
+
 @numba.njit(cache=True, nogil=True)
-def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sensor, contact_steps,
-        status, model, lanes):  # fmt: skip
-    """Classical RK4, step ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from t = 0.
+def multistep(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sensor, contact_steps,
+              status, model, lanes):  # fmt: skip
+    """The fixed-step multistep scheme (:data:`STORMER` for q, :data:`VELOCITY` for v), step
+    ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from t = 0; the first
+    :data:`START_STEPS` steps by classical RK4. One acceleration evaluation, one stiffness lookup and
+    one sensor evaluation per step.
 
     q0, v0 flat (n·L,); out_q/out_v/out_a (L, n_out, n) when ``store_dofs``; out_sensor (L, S, n_out·sub);
     contact_steps (m·L,) counts steps out of contact on the loaded flank; status (L, 2): (code, step).
@@ -258,31 +316,25 @@ def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sens
     n_mesh = model[5].shape[0]
     q = q0.copy()
     v = v0.copy()
-    k1v = np.empty(size)
-    k2v = np.empty(size)
-    k3v = np.empty(size)
-    k4v = np.empty(size)
-    qt = np.empty(size)
-    vt = np.empty(size)
-    v2 = np.empty(size)
-    v3 = np.empty(size)
-    k_a = np.empty(n_mesh * n_lanes)
-    te_a = np.empty(n_mesh * n_lanes)
-    dte_a = np.empty(n_mesh * n_lanes)
-    k_m = np.empty(n_mesh * n_lanes)
-    te_m = np.empty(n_mesh * n_lanes)
-    dte_m = np.empty(n_mesh * n_lanes)
+    d = np.zeros(size)
+    a0 = np.empty(size)
+    a1 = np.zeros(size)
+    a2 = np.zeros(size)
+    a3 = np.zeros(size)
+    k = np.empty(n_mesh * n_lanes)
+    te = np.empty(n_mesh * n_lanes)
+    dte = np.empty(n_mesh * n_lanes)
     contact = np.zeros(n_mesh * n_lanes, dtype=np.int64)
-    scratch = np.zeros(n_mesh * n_lanes, dtype=np.int64)
-    mesh_state(0.0, model, k_a, te_a, dte_a, lanes)
-    half = 0.5 * dt
-    sixth = dt / 6.0
+    work = (np.empty((7, size)), np.empty((3, n_mesh * n_lanes)), np.zeros(n_mesh * n_lanes, dtype=np.int64))
+    q_before = np.empty(size)
+    inv_dt = 1.0 / dt  # once: a division per step carries ZeroDivisionError's check (1.7x slower alone)
     step = 0
     n_diverged = 0
     for o in range(n_out):
         for s_ in range(sub):
             t = step * dt
-            accelerations(q, v, k1v, k_a, te_a, dte_a, contact, model, lanes)
+            mesh_state(t, model, k, te, dte, lanes)
+            accelerations(q, v, a0, k, te, dte, contact, model, lanes)
             for r in range(n_mesh * n_lanes):
                 contact_steps[r] += contact[r] != 1
             if s_ == 0:
@@ -291,7 +343,7 @@ def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sens
                         for b in range(n_lanes):
                             out_q[b, o, i] = q[i * n_lanes + b]
                             out_v[b, o, i] = v[i * n_lanes + b]
-                            out_a[b, o, i] = k1v[i * n_lanes + b]
+                            out_a[b, o, i] = a0[i * n_lanes + b]
                 for b in range(n_lanes):
                     if status[b, 0] == STATUS_OK:
                         for i in range(n):
@@ -302,16 +354,15 @@ def rk4(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sens
                                 break
                 if n_diverged == n_lanes:
                     return step
-            sensor_values(t, q, v, k1v, model, out_sensor, step, lanes)
-            _stage(q, v, v, k1v, half, qt, v2)
-            mesh_state(t + half, model, k_m, te_m, dte_m, lanes)
-            accelerations(qt, v2, k2v, k_m, te_m, dte_m, scratch, model, lanes)
-            _stage(q, v2, v, k2v, half, qt, v3)
-            accelerations(qt, v3, k3v, k_m, te_m, dte_m, scratch, model, lanes)
-            _stage(q, v3, v, k3v, dt, qt, vt)
-            mesh_state(t + dt, model, k_a, te_a, dte_a, lanes)
-            accelerations(qt, vt, k4v, k_a, te_a, dte_a, scratch, model, lanes)
-            _advance(q, v, v2, v3, vt, k1v, k2v, k3v, k4v, sixth)
+            sensor_values(t, q, v, a0, model, out_sensor, step, lanes)
+            if step < START_STEPS:
+                q_before[:] = q
+                _rk4_step(t, dt, q, v, a0, model, lanes, work)
+                for i in range(size):
+                    d[i] = q[i] - q_before[i]
+            else:
+                _multistep(q, d, v, a0, a1, a2, a3, dt, inv_dt)
+            a0, a1, a2, a3 = a3, a0, a1, a2  # the oldest buffer takes the next step's evaluation
             step += 1
     return step
 
@@ -453,6 +504,6 @@ def drop_stale_cache(cache_dir: Path, module: str, dependencies: list[Path]) -> 
     return True
 
 
-_cache_dir = getattr(getattr(rk4, "_cache", None), "cache_path", None)
+_cache_dir = getattr(getattr(multistep, "_cache", None), "cache_path", None)
 if _cache_dir is not None:
     drop_stale_cache(Path(_cache_dir), "kernels", [Path(simd.__file__), Path(stiffness_fit.__file__)])

@@ -2,7 +2,7 @@
 ``simulate_batch`` for several recordings in one compiled loop.
 
 The run starts from the static equilibrium under the load (stiffness frozen at t = 0), integrates
-``transient_s + duration_s`` with the compiled fixed-step RK4 kernel (:mod:`gearml.physics.kernels`)
+``transient_s + duration_s`` with the compiled fixed-step multistep kernel (:mod:`gearml.physics.kernels`)
 and discards the start-up transient. DOF displacements, velocities and accelerations are sampled at
 the output rate; sensor signals (fixed-frame accelerations, m/s²) are computed at every internal
 step and decimated to the output rate with an anti-alias FIR filter (scipy ``resample_poly``'s:
@@ -45,6 +45,9 @@ change (``CONTACT_RAMP_CYCLES``). Binding only at speeds well above the paper's 
 paper preset at 5120 Hz); then the step is shortened, with a warning."""
 MAX_STEPS = 20_000_000
 """Refuse a simulation needing more steps than this (about 2 min of CPU): the inputs are out of range."""
+UNDAMPED_STABILITY_LIMIT = math.sqrt(2.0)
+"""The multistep scheme's stability limit on ω·dt for an undamped mode (damping lowers it): at
+ω·dt = √2 a root of the fourth-order Störmer formula's characteristic polynomial reaches −1."""
 
 
 @functools.lru_cache(maxsize=32)
@@ -124,12 +127,14 @@ class OperatingCondition:
 class SimulationOptions:
     """Output rate and record length (s), discarded start-up ``transient_s`` (s), sensors.
 
-    ``substeps``: internal RK4 steps per output sample (None: the largest step meeting three bounds,
-    see :func:`choose_substeps`): stability, ω_max·dt <= ``max_omega_dt`` (ω_max the highest natural
-    frequency at the stiffest mesh state; RK4's limit is 2.8); accuracy, ω_N·dt <= ``band_omega_dt``
-    (ω_N = π·fs_hz, the top of the band the anti-alias filter keeps: RK4's error on the mesh harmonics
-    up to fs/2, amplified by the lightly damped 1-3 kHz bearing modes, scales as (ω_N·dt)⁴; 0.19 keeps
-    every sensor within 0.5 % of LSODA at rtol 1e-8, 0.23 does not); and at least
+    ``substeps``: internal steps per output sample (None: the largest step meeting three bounds, see
+    :func:`choose_substeps`): stability, the multistep scheme stable on every mode of the gear set at
+    mean and at peak mesh stiffness with its frequency raised by 1/``stability_margin``
+    (:func:`gearml.physics.integrators.stability_radius`; the scheme's limit falls with the modes'
+    damping: ω·dt < √2 undamped, 0.97 at the paper set's ζ = 0.18 mesh modes); accuracy,
+    ω_N·dt <= ``band_omega_dt`` (ω_N = π·fs_hz, the top of the band the anti-alias filter keeps; 0.126
+    is the largest step checked against LSODA at rtol 1e-8: every sensor of the paper preset's four
+    corner cases within 0.1 %, at 25 substeps, stable there without the margin); and at least
     ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh.
     ``mesh_harmonics``: the highest mesh harmonic of interest; ``fs_hz`` below twice that harmonic of
     the fastest mesh is an error (the mesh content would alias) unless ``allow_aliasing``.
@@ -144,8 +149,8 @@ class SimulationOptions:
     duration_s: float = 2.0
     transient_s: float = 0.2
     substeps: int | None = None
-    max_omega_dt: float = 2.5
-    band_omega_dt: float = 0.19
+    stability_margin: float = 0.88
+    band_omega_dt: float = 0.126
     sensor_direction_rad: float = DEFAULT_SENSOR_DIRECTION_RAD
     seed: int | None = None
     random_mesh_phase: bool | None = None
@@ -164,9 +169,10 @@ class SimulationOptions:
             raise InputError(f"transient_s must be >= 0 s, got {self.transient_s!r}")
         if self.substeps is not None and (int(self.substeps) != self.substeps or self.substeps < 1):
             raise InputError(f"substeps must be a positive integer or None, got {self.substeps!r}")
-        if not 0 < self.max_omega_dt <= 2.5:
+        if not 0 < self.stability_margin <= 1.0:
             raise InputError(
-                f"max_omega_dt must be in (0, 2.5] (RK4 stability 2.8), got {self.max_omega_dt!r}"
+                "stability_margin must be in (0, 1] (1: at the stability limit), "
+                f"got {self.stability_margin!r}"
             )
         if not 0 < self.band_omega_dt <= 1.0:
             raise InputError(f"band_omega_dt must be in (0, 1], got {self.band_omega_dt!r}")
@@ -329,24 +335,83 @@ def check_sampling(gearset: GearSet, condition: OperatingCondition, options: Sim
     )
 
 
+def modal_frequencies_and_damping(gearset: GearSet) -> tuple[np.ndarray, np.ndarray]:
+    """Angular frequencies ω (rad/s) and damping ratios ζ of the gear set's modes with every mesh at
+    its mean and at its largest tabulated stiffness (both sets, concatenated): the eigenvalues of
+    the first-order system, one per conjugate pair."""
+    return _modes(*_modal_key(gearset))
+
+
+def _modal_key(gearset: GearSet) -> tuple:
+    """The matrices the modes depend on, as bytes (a cache key): M, then K and C at mean and peak."""
+    matrices = [gearset.mass_matrix()]
+    for reduce in (np.mean, np.max):
+        k_mesh = np.array(
+            [
+                float(m.stiffness)
+                if isinstance(m.stiffness, (int, float))
+                else float(reduce(m.stiffness.stiffness_n_per_m))
+                for m in gearset.meshes
+            ]
+        )
+        matrices += [gearset.stiffness_matrix(k_mesh), gearset.damping_matrix(k_mesh)]
+    return gearset.n_dof, *(np.ascontiguousarray(x, dtype=np.float64).tobytes() for x in matrices)
+
+
+@functools.lru_cache(maxsize=64)
+def _modes(n: int, *matrices: bytes) -> tuple[np.ndarray, np.ndarray]:
+    mass, k_mean, c_mean, k_peak, c_peak = (np.frombuffer(x).reshape(n, n) for x in matrices)
+    inv_mass = np.linalg.inv(mass)
+    omegas, zetas = [], []
+    for k, c in ((k_mean, c_mean), (k_peak, c_peak)):
+        system = np.block([[np.zeros((n, n)), np.eye(n)], [-inv_mass @ k, -inv_mass @ c]])
+        lam = scipy.linalg.eigvals(system)
+        lam = lam[(lam.imag >= 0) & (np.abs(lam) > 0)]
+        omegas.append(np.abs(lam))
+        zetas.append(-lam.real / np.abs(lam))
+    undamped = float(np.sqrt(max(scipy.linalg.eigvalsh(k_peak, mass).max(), 0.0)))
+    omega, zeta = np.append(np.concatenate(omegas), undamped), np.append(np.concatenate(zetas), 0.0)
+    omega.setflags(write=False)
+    zeta.setflags(write=False)
+    return omega, zeta
+
+
+def stable_substeps(gearset: GearSet, fs_hz: float, margin: float) -> int:
+    """Fewest steps per output sample at which the multistep scheme is stable on every mode of
+    :func:`modal_frequencies_and_damping` with ω raised to ω/``margin``; the modes include an
+    undamped one at the highest frequency (the time-varying mesh stiffness between the two states).
+    Cached per gear-set matrices, rate and margin."""
+    return _stable_substeps(_modal_key(gearset), float(fs_hz), float(margin))
+
+
+@functools.lru_cache(maxsize=256)
+def _stable_substeps(key: tuple, fs_hz: float, margin: float) -> int:
+    omega, zeta = _modes(*key)
+    omega = omega / margin
+    lowest = max(1, math.ceil(float(omega.max()) / (fs_hz * UNDAMPED_STABILITY_LIMIT)))
+    for substeps in range(lowest, MAX_STEPS):
+        if np.all(integrators.stability_radius(omega / (fs_hz * substeps), zeta) <= 1.0 + 1e-9):
+            return substeps
+    raise InputError("no stable step found")  # pragma: no cover (a step 1/MAX_STEPS is stable)
+
+
 def substep_bounds(
     gearset: GearSet, condition: OperatingCondition, options: SimulationOptions
 ) -> dict[str, int]:
-    """RK4 steps per output sample each bound of :func:`choose_substeps` asks for: ``stability``
-    (ω_max·dt <= ``max_omega_dt``), ``accuracy`` (π·fs_hz·dt <= ``band_omega_dt``) and ``mesh_cycle``
-    (``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh)."""
-    omega_max = highest_angular_frequency(gearset)
+    """Steps per output sample each bound of :func:`choose_substeps` asks for: ``stability``
+    (:func:`stable_substeps` with ``stability_margin``), ``accuracy`` (π·fs_hz·dt <= ``band_omega_dt``)
+    and ``mesh_cycle`` (``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh)."""
     f_mesh = highest_mesh_frequency_hz(gearset, condition)
     return {
-        "stability": math.ceil(omega_max / (options.fs_hz * options.max_omega_dt)),
+        "stability": stable_substeps(gearset, options.fs_hz, options.stability_margin),
         "accuracy": math.ceil(math.pi / options.band_omega_dt),
         "mesh_cycle": int(math.ceil(MIN_STEPS_PER_MESH_CYCLE * f_mesh / options.fs_hz)),
     }
 
 
 def choose_substeps(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> int:
-    """RK4 steps per output sample: the largest step with ω_max·dt <= ``max_omega_dt`` (highest mode,
-    stability), π·fs_hz·dt <= ``band_omega_dt`` (accuracy up to the output band's edge) and at least
+    """Steps per output sample: the largest step stable on every mode (:func:`stable_substeps`),
+    with π·fs_hz·dt <= ``band_omega_dt`` (accuracy up to the output band's edge) and at least
     ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh. Warns when the mesh bound shortens
     the step; ``InputError`` when the run would need more than ``MAX_STEPS`` steps. Given
     ``options.substeps`` are used as they are (no bounds)."""
@@ -535,7 +600,7 @@ def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np
 def simulate(
     gearset: GearSet, condition: OperatingCondition | None = None, options: SimulationOptions | None = None
 ) -> SimulationResult:
-    """Simulate ``gearset`` at ``condition`` with the compiled fixed-step RK4 solver.
+    """Simulate ``gearset`` at ``condition`` with the compiled fixed-step multistep solver.
 
     Raises ``InputError`` (a ValueError)/TypeError for bad input, :class:`SimulationDivergedError`
     (naming the parameter set) when the response blows up; warns (RuntimeWarning) on tooth separation.
@@ -587,8 +652,8 @@ def simulate_batch(
                     described = _describe(setup.gearset, setup.condition, setup.options)
                     raise SimulationDivergedError(
                         f"simulation diverged at t = {solution.failed_at_s:.4f} s (displacement beyond "
-                        f"{setup.limit_m:.3g} m or NaN): {described}; reduce max_omega_dt/raise substeps or "
-                        "check stiffness, mass and damping values"
+                        f"{setup.limit_m:.3g} m or NaN): {described}; lower stability_margin/raise "
+                        "substeps or check stiffness, mass and damping values"
                     )
                 results[i] = _finish(setup, solution)
             except Exception as exc:

@@ -168,6 +168,7 @@ def assert_close(area: str, what: str, actual, expected, labels, *, rtol: float,
     labels = list(labels)
     if a.shape != e.shape:
         raise AssertionError(mismatch(area, what, f"{a.size} values, golden {e.size}"))
+    a, e = a.ravel(), e.ravel()  # labels name the entries in C order
     excess = np.abs(a - e) - (atol + rtol * np.abs(e))
     bad = np.flatnonzero(excess > 0)
     if bad.size:
