@@ -300,18 +300,6 @@ def kinematic_parameters(gearset: GearSet, condition: OperatingCondition) -> Kin
     )
 
 
-def highest_angular_frequency(gearset: GearSet) -> float:
-    """ω_max (rad/s) with every mesh at its largest tabulated stiffness."""
-    k_max = []
-    for m in gearset.meshes:
-        if isinstance(m.stiffness, (int, float)):
-            k_max.append(float(m.stiffness))
-        else:
-            k_max.append(float(np.max(m.stiffness.stiffness_n_per_m)))
-    eig = scipy.linalg.eigvalsh(gearset.stiffness_matrix(np.array(k_max)), gearset.mass_matrix())
-    return float(np.sqrt(max(eig.max(), 0.0)))
-
-
 def highest_mesh_frequency_hz(gearset: GearSet, condition: OperatingCondition) -> float:
     """Largest mesh frequency (Hz) at the condition's peak speed (nominal × (1 + fluctuation))."""
     if not gearset.meshes:
