@@ -16,10 +16,11 @@ For every data set and scheme of the issue's target table, in one run:
 Every choice is made inside the training folds (gearml.learning.evaluation); reference records (the first
 half of every healthy recording) are never fitted or scored.
 
-    python benchmarks/bench_assessment.py [--only sim|spectraquest|phm09] [--no-train-time]
+    python benchmarks/bench_assessment.py [--only simulation|spectraquest_a4|phm09] [--no-train-time]
 
 prints the table and writes benchmarks/results/assessment.json (``{"rows": [...]}``, one row per data,
-scheme, mode, model and fold, plus the aggregate rows the targets are stated on). ``--no-train-time``
+scheme, mode, model and fold, plus the aggregate rows the targets are stated on); with ``--only``, the
+file's rows of the other data (and its train-time row) are kept. ``--no-train-time``
 skips the last row (``python -m gearml.train`` from scratch in a temporary folder).
 """
 
@@ -327,6 +328,9 @@ def main(argv: list[str] | None = None) -> int:
     _print(frame)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     clean = json.loads(frame.to_json(orient="records"))
+    if args.only and RESULTS.exists():  # a partial run replaces only the data it ran
+        kept = json.loads(RESULTS.read_text())["rows"]
+        clean += [r for r in kept if r["data"] not in args.only or r["fold"] == "wall time"]
     RESULTS.write_text(
         json.dumps(
             {"benchmark": __doc__.splitlines()[0], "cpu_count": os.cpu_count(), "rows": clean}, indent=1
