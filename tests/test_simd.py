@@ -242,23 +242,23 @@ def test_the_kernels_cache_is_dropped_when_a_file_compiled_into_it_changes(tmp_p
     cache.mkdir()
 
     def fill():
-        for name in ("kernels.rk4-240.py311.nbi", "kernels.rk4-240.py311.1.nbc", "other.f-1.py311.nbi"):
+        for name in ("kernels.multistep-300.py311.nbi", "kernels.multistep-300.py311.1.nbc", "other.f-1.py311.nbi"):
             (cache / name).write_bytes(b"cached")
 
     fill()
     assert kernels.drop_stale_cache(cache, "kernels", [dependency])  # no record yet: dropped
     assert sorted(p.name for p in cache.iterdir()) == [
         "kernels.dependencies.sha256",
-        "kernels.rk4-240.py311.1.nbc",
+        "kernels.multistep-300.py311.1.nbc",
         "other.f-1.py311.nbi",
     ]
     fill()
     dependency.touch()
     assert not kernels.drop_stale_cache(cache, "kernels", [dependency])  # same content: kept
-    assert (cache / "kernels.rk4-240.py311.nbi").exists()
+    assert (cache / "kernels.multistep-300.py311.nbi").exists()
     dependency.write_text("WIDE = 8\n")
     assert kernels.drop_stale_cache(cache, "kernels", [dependency])
-    assert not (cache / "kernels.rk4-240.py311.nbi").exists()
+    assert not (cache / "kernels.multistep-300.py311.nbi").exists()
     assert (cache / "other.f-1.py311.nbi").exists()
     # the real module recorded its dependencies' digest beside its cache at import
     real = Path(kernels.multistep._cache.cache_path) / "kernels.dependencies.sha256"
