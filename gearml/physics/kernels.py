@@ -16,6 +16,9 @@ when ``simd.py`` or ``stiffness_fit.py`` (whose lane operations and lookup are c
   of the accelerations, one stiffness lookup (the cubic lookup; the stiffness depends on time only)
   and one sensor evaluation per step. It releases the GIL (``nogil``): dataset generation runs it on
   worker threads.
+  The functions it calls once per step are inlined into its loop (numba's ``inline="always"``; the
+  arithmetic is the same): left to LLVM, they stayed calls and took 160 of the 610 ns of a one-record
+  step, and a helper crossing LLVM's inlining threshold cost 300 ns more.
 - :func:`rhs_state`, :func:`jac_state`, :func:`sensors_from_states`: the same equations for
   ``solve_ivp`` (one recording, first-order form) and its post-processing.
 - :func:`decimation_sums`: the sensors' anti-alias decimation (``simulate.decimate``).
@@ -66,7 +69,7 @@ def kinematic_lanes(t, time_params, b, n_lanes, width):
     return simd.where(steady, time, tau), simd.where(steady, one, one + amp * cos_arg)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def mesh_state(t, model, k_out, te_out, dte_out, lanes):
     """Mesh stiffness (N/m), transmission error (m) and its rate (m/s) at time t: flat (m·L,) each.
     The phases are written to ``k_out`` first, then looked up in place, in vectors of
@@ -108,7 +111,7 @@ def _mesh_phases_of_lanes(t, model, phase_out, te_out, dte_out, n_lanes, b, widt
             simd.store(dte_out, r, zero)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def accelerations(q, v, acc, k_mesh, te, dte, contact, model, lanes):
     """Accelerations ``acc`` (n·L,) at (q, v) with the mesh state (k, e, ė) of the time;
     ``contact[j·L + b]`` = 1 in contact, 0 in the dead zone, -1 on the back flank.
@@ -175,7 +178,7 @@ def _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes,
         simd.store(acc, row, simd.load(acc, row, width) * simd.load(inv_mass, row, width))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def sensor_values(t, q, v, acc, model, out, col, lanes):
     """Fixed-frame acceleration of each sensor body along its direction, R(θc)(a + 2Ω J v − Ω² d);
     a rotational sensor gives ü of its DOF. Writes ``out[b, s, col]``."""
@@ -271,7 +274,7 @@ def _rk4_step(t, dt, q, v, a1, model, lanes, work):
     _advance(q, v, v2, v3, vt, a1, a2, a3, a4, dt / 6.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _multistep(q, d, v, a0, a1, a2, a3, dt, inv_dt):
     """The multistep update from the accelerations a0 = a_n, a1 = a_{n-1}, ... (flat (n·L,) each;
     ``inv_dt`` = 1/dt):
