@@ -2,6 +2,9 @@
 
 - gearml's compiled fixed-step multistep kernel (fourth-order Störmer, one right-hand-side evaluation
   per step, batched, stiffness lookup) on one record, and per record in a batch;
+- the multistep kernel before its velocity took the accelerations' second difference (gearml of
+  commit 40bc0e9, exported from git and run in a subprocess: 28 steps per sample, per-step calls not
+  inlined);
 - the RK4 kernel it replaced (gearml of commit e3e8e82, exported from git and run in a subprocess:
   same batching and lookup, four evaluations per step, 17 steps per sample);
 - the kernel of issue 10's "today" (``gearml/physics/solver.py`` of commit a4e74bf, loaded from git):
@@ -43,6 +46,7 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "simulate.json"
 OLD_COMMIT = "a4e74bf"
 RK4_COMMIT = "e3e8e82"
+MULTISTEP_COMMIT = "40bc0e9"
 sys.path.insert(0, str(HERE))
 
 _COMPILE_PROBE = """
@@ -71,7 +75,7 @@ def compile_time_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-_RK4_PROBE = """
+_KERNEL_PROBE = """
 import json, sys, time, warnings
 warnings.simplefilter("ignore", RuntimeWarning)
 from gearml.physics.presets import paper_gearset
@@ -97,21 +101,21 @@ print(json.dumps({"single": single, "batch_per_record": per_record, "cpu_single"
 """
 
 
-def rk4_kernel(duration_s, transient_s, load_nm, batch, repeats) -> dict:
-    """Times of the RK4 kernel of commit e3e8e82 (its gearml exported from git, run in a subprocess
-    that imports it instead of this checkout's), same records as the multistep kernel's."""
+def kernel_at(commit, duration_s, transient_s, load_nm, batch, repeats) -> dict:
+    """Times of the simulator of an earlier ``commit`` (its gearml exported from git, run in a
+    subprocess that imports it instead of this checkout's), same records as this checkout's."""
     with tempfile.TemporaryDirectory() as tree:
         archive = subprocess.run(
-            ["git", "archive", RK4_COMMIT, "gearml"], cwd=HERE.parent, capture_output=True, check=True
+            ["git", "archive", commit, "gearml"], cwd=HERE.parent, capture_output=True, check=True
         ).stdout
         subprocess.run(["tar", "-x", "-C", tree], input=archive, check=True)
         env = dict(os.environ, PYTHONPATH=tree, NUMBA_CACHE_DIR=str(Path(tree) / "numba"))
         spec = json.dumps([duration_s, transient_s, load_nm, batch, repeats])
         out = subprocess.run(
-            [sys.executable, "-c", _RK4_PROBE, spec], cwd=tree, env=env, capture_output=True, text=True
+            [sys.executable, "-c", _KERNEL_PROBE, spec], cwd=tree, env=env, capture_output=True, text=True
         )
     if out.returncode:
-        raise RuntimeError(f"the RK4 kernel of {RK4_COMMIT} failed:\n{out.stderr[-2000:]}")
+        raise RuntimeError(f"the simulator of {commit} failed:\n{out.stderr[-2000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -363,8 +367,11 @@ def main(argv: list[str] | None = None) -> int:
         batch_cpu.append((time.process_time() - c0) / args.batch)
     single_s, batch_s = min(single_runs), min(batch_times)
 
-    rk4 = rk4_kernel(args.duration_s, args.transient_s, args.load_nm, args.batch, args.repeats)
+    same_records = (args.duration_s, args.transient_s, args.load_nm, args.batch, args.repeats)
+    rk4 = kernel_at(RK4_COMMIT, *same_records)
     rk4_single_s, rk4_batch_s = min(rk4["single"]), min(rk4["batch_per_record"])
+    before = kernel_at(MULTISTEP_COMMIT, *same_records)
+    before_single_s, before_batch_s = min(before["single"]), min(before["batch_per_record"])
 
     # the kernel of issue 10's "today", same model representation it had, at the RK4 kernel's step
     old = old_solver()
@@ -449,6 +456,11 @@ def main(argv: list[str] | None = None) -> int:
         "rk4_kernel_batch_per_record_s": rk4_batch_s,
         "speedup_vs_rk4_single": rk4_single_s / single_s,
         "speedup_vs_rk4_batch": rk4_batch_s / batch_s,
+        "multistep_before": {**before, "commit": MULTISTEP_COMMIT},
+        "multistep_before_single_s": before_single_s,
+        "multistep_before_batch_per_record_s": before_batch_s,
+        "speedup_vs_multistep_before_single": before_single_s / single_s,
+        "speedup_vs_multistep_before_batch": before_batch_s / batch_s,
         "previous_kernel_s": old_s,
         "previous_time_per_rhs_evaluation_s": old_s / (4 * raw.stats["steps"]),
         "speedup_vs_previous_single": old_s / single_s,
@@ -483,6 +495,18 @@ def main(argv: list[str] | None = None) -> int:
         ("a4e74bf RK4 (polynomial k)", old_s, min(old_cpu), result["previous_time_per_rhs_evaluation_s"]),
         (f"{RK4_COMMIT} RK4, one record", rk4_single_s, min(rk4["cpu_single"]), rk4_single_s / rk4_evals),
         (f"{RK4_COMMIT} RK4, batch", rk4_batch_s, min(rk4["cpu_batch_per_record"]), rk4_batch_s / rk4_evals),
+        (
+            f"{MULTISTEP_COMMIT} multistep, one record",
+            before_single_s,
+            min(before["cpu_single"]),
+            before_single_s / before["rhs_evaluations"],
+        ),
+        (
+            f"{MULTISTEP_COMMIT} multistep, batch",
+            before_batch_s,
+            min(before["cpu_batch_per_record"]),
+            before_batch_s / before["rhs_evaluations"],
+        ),
         ("gearml, one record", single_s, min(single_cpu), single_s / st["rhs_evaluations"]),
         (f"gearml, batch of {args.batch}", batch_s, min(batch_cpu), batch_s / st["rhs_evaluations"]),
     ]
@@ -496,6 +520,9 @@ def main(argv: list[str] | None = None) -> int:
               f"   ({baseline['rhs_evaluations']} RHS calls)")  # fmt: skip
     print(f"multistep vs the {RK4_COMMIT} RK4 kernel: {rk4_single_s / single_s:.2f}x one record, "
           f"{rk4_batch_s / batch_s:.2f}x per record in a batch")  # fmt: skip
+    print(f"multistep vs the {MULTISTEP_COMMIT} multistep kernel ({before['substeps']} substeps): "
+          f"{before_single_s / single_s:.2f}x one record, {before_batch_s / batch_s:.2f}x per record "
+          "in a batch")  # fmt: skip
     print("profile, ns per record (CPU):")
     op = old_profile
     print(f"  a4e74bf: RHS {op['rhs_ns']:.0f} = stiffness {op['stiffness_15_meshes_ns']:.0f} "

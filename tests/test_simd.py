@@ -242,7 +242,8 @@ def test_the_kernels_cache_is_dropped_when_a_file_compiled_into_it_changes(tmp_p
     cache.mkdir()
 
     def fill():
-        for name in ("kernels.multistep-300.py311.nbi", "kernels.multistep-300.py311.1.nbc", "other.f-1.py311.nbi"):
+        kernel_files = ("kernels.multistep-300.py311.nbi", "kernels.multistep-300.py311.1.nbc")
+        for name in (*kernel_files, "other.f-1.py311.nbi"):
             (cache / name).write_bytes(b"cached")
 
     fill()

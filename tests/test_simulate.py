@@ -190,7 +190,7 @@ def test_housing_signal_is_the_ring_acceleration_in_the_fixed_frame(direction):
     the stored DOFs are the states of the very steps the sensor was computed at, so the two agree to
     rounding (a few float64 operations: 1e-12 of the signal's peak; the Coriolis and centripetal terms
     alone are ~1e-3 of it, another body's motion O(1)). fs = 204.8 kHz keeps ω_max·dt = 0.59 within
-    the multistep scheme's limit (0.97 on the ζ = 0.18 mesh modes)."""
+    the multistep scheme's limit (√2 on the ζ = 0.18 mesh modes)."""
     fs, transient = 204_800.0, 0.01
     condition = OperatingCondition(
         speed_rpm=700.0, load_nm=500.0, speed_fluctuation=0.05, speed_fluctuation_hz=30.0

@@ -4,6 +4,7 @@ divergence."""
 
 from __future__ import annotations
 
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -255,10 +256,10 @@ def test_a_recording_is_bit_identical_alone_and_in_any_batch():
             ),
             SimulationOptions(duration_s=0.02, transient_s=0.0, seed=5, store_dofs=False),
         ),
-        (  # more mesh damping asks for a shorter stable step: pinned to the others' 28 to share the batch
+        (  # more mesh damping (ζ 0.20): pinned to the others' 19 substeps, whatever its bounds give
             paper_gearset(0.7, mesh_damping_s=3.3e-6),
             OperatingCondition(speed_rpm=690.0, load_nm=1000.0),
-            SimulationOptions(duration_s=0.02, transient_s=0.0, seed=4, store_dofs=False, substeps=28),
+            SimulationOptions(duration_s=0.02, transient_s=0.0, seed=4, store_dofs=False, substeps=19),
         ),
         (paper_gearset(0.5), OperatingCondition(speed_rpm=705.0, load_nm=0.0), short),  # teeth separate
         (paper_gearset(0.1), OperatingCondition(speed_rpm=700.0, load_nm=300.0), short),
@@ -282,7 +283,9 @@ def test_the_schemes_stability_radius_is_its_analytic_root_locus():
     """Undamped, the velocity drops out and the fourth-order Störmer formula's characteristic
     polynomial has the root −1 at ω·dt = √2 (its stability limit). On a slow damped mode the largest
     root is the physical one, exp(−ζω·dt) in modulus to the scheme's order: the velocity is tied to
-    the displacements, so no neutral root (an undamped velocity offset) is left."""
+    the displacements, so no neutral root (an undamped velocity offset) is left. The velocity's
+    second difference of the accelerations keeps the limit at √2 up to ζ = 0.18 (the paper set's top
+    mesh modes); more damping lowers it."""
     assert UNDAMPED_STABILITY_LIMIT == np.sqrt(2.0)
     r = integrators.stability_radius(np.sqrt(2.0) * np.array([0.999, 1.0, 1.001]), 0.0)
     assert r[0] < 1.0 and r[1] == pytest.approx(1.0, abs=1e-9) and r[2] > 1.0 + 1e-3
@@ -290,21 +293,28 @@ def test_the_schemes_stability_radius_is_its_analytic_root_locus():
     radius = integrators.stability_radius(x, zeta)
     np.testing.assert_allclose(radius, np.exp(-zeta * x), rtol=0, atol=1e-6)
     assert np.all(radius < 1.0 - 1e-4)
-    # damping lowers the limit: about 0.97 at ζ = 0.18 (the paper set's top mesh modes)
-    assert integrators.stability_radius(0.96, 0.18) <= 1.0 + 1e-9 < integrators.stability_radius(0.99, 0.18)
+    x = np.sqrt(2.0) * np.array([0.999, 1.001])
+    for zeta in (0.05, 0.1, 0.18):
+        r = integrators.stability_radius(x, zeta)
+        assert r[0] <= 1.0 + 1e-9 < 1.0 + 1e-3 < r[1], zeta
+    # more damping lowers it: about 1.09 at ζ = 0.3
+    assert integrators.stability_radius(1.08, 0.3) <= 1.0 + 1e-9 < integrators.stability_radius(1.10, 0.3)
+    # without the second difference (δ = (0.5,) on a_{n-1} alone) ζ = 0.18 would stop it near 0.97
 
 
 def test_step_is_bounded_by_the_modes_the_band_and_the_mesh_period():
     gs = paper_gearset(0.0)
     options = SimulationOptions()
     paper = choose_substeps(gs, OperatingCondition(speed_rpm=700.0), options)
-    assert paper == 28  # stability on the ζ ≈ 0.18 mesh modes at 19.1 kHz with margin 0.88
+    # stability on the 19.1 kHz top mode with margin 0.88: ceil(2π·19.1e3 / (0.88·5120·√2)) = 19
+    assert paper == 19
     omega, zeta = modal_frequencies_and_damping(gs)
     assert omega.max() == pytest.approx(120.1e3, rel=1e-3) and zeta.max() == pytest.approx(0.18, abs=0.01)
-    radius = {s: integrators.stability_radius(omega / (0.88 * 5120 * s), zeta).max() for s in (27, 28)}
-    assert radius[27] > 1.0 + 1e-6 and radius[28] <= 1.0 + 1e-9  # the fewest stable steps
-    assert stable_substeps(gs, 5120.0, 1.0) == 25 < paper  # no margin
-    assert substep_bounds(gs, OperatingCondition(speed_rpm=700.0), options)["accuracy"] == 25  # π/0.126
+    assert paper == math.ceil(omega.max() / (0.88 * 5120 * UNDAMPED_STABILITY_LIMIT))
+    radius = {s: integrators.stability_radius(omega / (0.88 * 5120 * s), zeta).max() for s in (18, 19)}
+    assert radius[18] > 1.0 + 1e-6 and radius[19] <= 1.0 + 1e-9  # the fewest stable steps
+    assert stable_substeps(gs, 5120.0, 1.0) == 17 < paper  # no margin
+    assert substep_bounds(gs, OperatingCondition(speed_rpm=700.0), options)["accuracy"] == 19  # ceil(π/0.17)
     # far above the paper's speed the mesh period binds: shortened with a warning naming the numbers
     fast = OperatingCondition(speed_rpm=30_000.0)
     with pytest.warns(RuntimeWarning, match=r"speed_rpm=30000: .* exceeds 1/100 of the mesh period"):

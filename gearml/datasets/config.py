@@ -40,7 +40,7 @@ from gearml.signals.noise import NOISE_COLORS
 DESIGNS = ("grid", "random")
 
 
-GENERATOR_REVISION = 7
+GENERATOR_REVISION = 8
 """Bump when the same config would generate different data (simulator, noise, segmentation or metadata
 change), so that an old dataset under the same name is regenerated instead of served as a cache hit.
 Revision 2: noise added per record and channel. Revision 3: the one metadata builder (``run``,
@@ -49,7 +49,9 @@ lookup and the batched solver (issue 10). Revision 5: the kinematic time and the
 angle from the lane-vector sine (``simd.sin_cos``; signals change at the 1e-10 level). Revision 6:
 the stiffness fits in one least-squares product per contact segment (``stiffness_fit.fit_table``;
 signals change at the 1e-11 level). Revision 7: the multistep kernel in place of RK4
-(``kernels.multistep``; signals change by up to 0.36 % relative RMS, RK4's own error)."""
+(``kernels.multistep``; signals change by up to 0.36 % relative RMS, RK4's own error). Revision 8:
+the multistep velocity with the accelerations' second difference (``kernels.VELOCITY_A``) at 19
+instead of 28 substeps (signals change by up to 0.083 % relative RMS at the four corner cases)."""
 
 
 @dataclass(frozen=True)

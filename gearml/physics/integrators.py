@@ -127,20 +127,24 @@ def integrate_fixed_step(
 
 def stability_radius(omega_dt: np.ndarray, zeta: np.ndarray) -> np.ndarray:
     """Spectral radius of one step of the multistep scheme on ÿ = −ω²y − 2ζωẏ (``omega_dt`` = ω·dt,
-    any shapes that broadcast): <= 1 where the step is stable. State (y_n, y_{n-1}, a_{n-1}, a_{n-2},
-    a_{n-3}), v_n = (y_n − y_{n-1}) + Σ δ_j a_{n-j} and a_n = −ω²y_n − 2ζωv_n, in units of dt = 1."""
+    any shapes that broadcast): <= 1 where the step is stable. State (y_n, y_{n-1}, y_{n-2}, a_{n-1},
+    a_{n-2}, a_{n-3}), v_n = Σ α_j y_{n-j} + Σ δ_j a_{n-1-j} (:data:`~gearml.physics.kernels.VELOCITY_Q`,
+    :data:`~gearml.physics.kernels.VELOCITY_A`) and a_n = −ω²y_n − 2ζωv_n, in units of dt = 1."""
     x, z = np.broadcast_arrays(np.asarray(omega_dt, dtype=float), np.asarray(zeta, dtype=float))
-    eye = np.broadcast_to(np.eye(5), (*x.shape, 5, 5))
-    v_n = eye[..., 0, :] - eye[..., 1, :]
-    for j, delta in enumerate(kernels.VELOCITY):
-        v_n = v_n + delta * eye[..., 2 + j, :]
+    n_q, n_a = len(kernels.VELOCITY_Q), len(kernels.STORMER) - 1
+    eye = np.broadcast_to(np.eye(n_q + n_a), (*x.shape, n_q + n_a, n_q + n_a))
+    v_n = sum(alpha * eye[..., j, :] for j, alpha in enumerate(kernels.VELOCITY_Q))
+    v_n = v_n + sum(delta * eye[..., n_q + j, :] for j, delta in enumerate(kernels.VELOCITY_A))
     a_n = -(x**2)[..., None] * eye[..., 0, :] - (2.0 * z * x)[..., None] * v_n
-    history = [a_n, eye[..., 2, :], eye[..., 3, :], eye[..., 4, :]]
-    step = np.zeros((*x.shape, 5, 5))
+    history = [a_n] + [eye[..., n_q + j, :] for j in range(n_a)]
+    step = np.zeros((*x.shape, n_q + n_a, n_q + n_a))
     stormer = sum(b * r for b, r in zip(kernels.STORMER, history, strict=True))
     step[..., 0, :] = 2.0 * eye[..., 0, :] - eye[..., 1, :] + stormer
-    step[..., 1, :] = eye[..., 0, :]
-    step[..., 2, :], step[..., 3, :], step[..., 4, :] = a_n, eye[..., 2, :], eye[..., 3, :]
+    for j in range(1, n_q):
+        step[..., j, :] = eye[..., j - 1, :]
+    step[..., n_q, :] = a_n
+    for j in range(n_q + 1, n_q + n_a):
+        step[..., j, :] = eye[..., j - 1, :]
     return np.max(np.abs(np.linalg.eigvals(step)), axis=-1)
 
 

@@ -12,10 +12,10 @@ cache checks this file only, so at import :func:`drop_stale_cache` drops the ker
 when ``simd.py`` or ``stiffness_fit.py`` (whose lane operations and lookup are compiled in) changed.
 
 - :func:`multistep` the fixed-step multistep scheme (:data:`STORMER` for the displacements,
-  :data:`VELOCITY` for the velocities, :data:`START_STEPS` classical RK4 steps first): one evaluation
-  of the accelerations, one stiffness lookup (the cubic lookup; the stiffness depends on time only)
-  and one sensor evaluation per step. It releases the GIL (``nogil``): dataset generation runs it on
-  worker threads.
+  :data:`VELOCITY_Q` and :data:`VELOCITY_A` for the velocities, :data:`START_STEPS` classical RK4
+  steps first): one evaluation of the accelerations, one stiffness lookup (the cubic lookup; the
+  stiffness depends on time only) and one sensor evaluation per step. It releases the GIL
+  (``nogil``): dataset generation runs it on worker threads.
   The functions it calls once per step are inlined into its loop (numba's ``inline="always"``; the
   arithmetic is the same): left to LLVM, they stayed calls and took 160 of the 610 ns of a one-record
   step, and a helper crossing LLVM's inlining threshold cost 300 ns more.
@@ -39,10 +39,17 @@ from gearml.physics.stiffness_fit import lookup_lanes
 STATUS_OK, STATUS_DIVERGED = 0, 1
 STORMER = (14.0 / 12.0, -5.0 / 12.0, 4.0 / 12.0, -1.0 / 12.0)
 """β_j of the explicit fourth-order Störmer formula q_{n+1} − 2 q_n + q_{n-1} = h² Σ β_j a_{n-j}."""
-VELOCITY = (0.5,)
-"""δ_j of the velocity from the displacements, v_n = (q_n − q_{n-1})/h + h Σ δ_j a_{n-j} (j from 1;
-second order). Tied to q, the velocity has no root of its own: an Adams formula integrating v apart
-from q keeps a neutral one (a velocity offset that nothing damps)."""
+VELOCITY_Q = (1.5, -2.0, 0.5)
+"""α_j of the velocity from the displacements, v_n = Σ α_j q_{n-j}/h + h Σ δ_j a_{n-1-j}: the
+second-order backward difference (3 q_n − 4 q_{n-1} + q_{n-2})/(2h). Tied to q, the velocity has no
+root of its own: an Adams formula integrating v apart from q keeps a neutral one (a velocity offset
+that nothing damps)."""
+VELOCITY_A = (-0.5, 1.0, -0.5)
+"""δ_j (on a_{n-1}, a_{n-2}, a_{n-3}) of the same formula: −h/2 times the second difference of the
+accelerations. A third-order term, so the velocity's error constant stays that of
+(q_n − q_{n-1})/h + h·a_{n-1}/2 (the formula before it), while damping no longer shrinks the
+scheme's stable step: ω·dt < √2 up to ζ = 0.18 (0.97 there before), 19 steps per sample on the paper
+set instead of 28."""
 START_STEPS = len(STORMER) - 1
 """Steps taken by RK4 before the multistep formulas have their history."""
 _U1 = np.uint64(1)
@@ -278,8 +285,8 @@ def _rk4_step(t, dt, q, v, a1, model, lanes, work):
 def _multistep(q, d, v, a0, a1, a2, a3, dt, inv_dt):
     """The multistep update from the accelerations a0 = a_n, a1 = a_{n-1}, ... (flat (n·L,) each;
     ``inv_dt`` = 1/dt):
-    d += h² Σ β_j a_{n-j} and q += d (explicit Störmer, summed form: d = q_{n+1} − q_n), then
-    v = d/h + h Σ δ_j a_{n+1-j} (:data:`VELOCITY`)."""
+    d += h² Σ β_j a_{n-j} and q += d (explicit Störmer, summed form: d = q_{n+1} − q_n), then v from
+    the new and the previous d and a_n, a_{n-1}, a_{n-2} (:data:`VELOCITY_Q`, :data:`VELOCITY_A`)."""
     size = np.uint64(q.shape[0])
     n_wide = size - size % np.uint64(simd.WIDE)
     for i in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
@@ -290,20 +297,26 @@ def _multistep(q, d, v, a0, a1, a2, a3, dt, inv_dt):
 
 @numba.njit(cache=True)
 def _multistep_lanes(q, d, v, a0, a1, a2, a3, dt, inv_dt, i, width):
-    x0 = simd.load(a0, i, width)
-    s = simd.splat(STORMER[0], width) * x0 + simd.splat(STORMER[1], width) * simd.load(a1, i, width)
-    s = s + simd.splat(STORMER[2], width) * simd.load(a2, i, width)
+    x0, x1, x2 = simd.load(a0, i, width), simd.load(a1, i, width), simd.load(a2, i, width)
+    s = simd.splat(STORMER[0], width) * x0 + simd.splat(STORMER[1], width) * x1
+    s = s + simd.splat(STORMER[2], width) * x2
     s = s + simd.splat(STORMER[3], width) * simd.load(a3, i, width)
-    moved = simd.load(d, i, width) + simd.splat(dt * dt, width) * s
+    bend = simd.splat(VELOCITY_A[0], width) * x0 + simd.splat(VELOCITY_A[1], width) * x1
+    bend = bend + simd.splat(VELOCITY_A[2], width) * x2
+    before = simd.load(d, i, width)
+    moved = before + simd.splat(dt * dt, width) * s
+    # Σ α_j q_{n+1-j} = α_0 d_{n+1} − α_2 d_n, as the α_j sum to zero
+    slope = simd.splat(VELOCITY_Q[0], width) * moved - simd.splat(VELOCITY_Q[2], width) * before
     simd.store(d, i, moved)
     simd.store(q, i, simd.load(q, i, width) + moved)
-    simd.store(v, i, moved * simd.splat(inv_dt, width) + simd.splat(VELOCITY[0] * dt, width) * x0)
+    simd.store(v, i, slope * simd.splat(inv_dt, width) + simd.splat(dt, width) * bend)
 
 
 @numba.njit(cache=True, nogil=True)
 def multistep(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sensor, contact_steps,
               status, model, lanes):  # fmt: skip
-    """The fixed-step multistep scheme (:data:`STORMER` for q, :data:`VELOCITY` for v), step
+    """The fixed-step multistep scheme (:data:`STORMER` for q, :data:`VELOCITY_Q`
+    and :data:`VELOCITY_A` for v), step
     ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from t = 0; the first
     :data:`START_STEPS` steps by classical RK4. One acceleration evaluation, one stiffness lookup and
     one sensor evaluation per step.

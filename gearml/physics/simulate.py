@@ -46,8 +46,8 @@ paper preset at 5120 Hz); then the step is shortened, with a warning."""
 MAX_STEPS = 20_000_000
 """Refuse a simulation needing more steps than this (about 2 min of CPU): the inputs are out of range."""
 UNDAMPED_STABILITY_LIMIT = math.sqrt(2.0)
-"""The multistep scheme's stability limit on ω·dt for an undamped mode (damping lowers it): at
-ω·dt = √2 a root of the fourth-order Störmer formula's characteristic polynomial reaches −1."""
+"""The multistep scheme's stability limit on ω·dt for an undamped mode (from ζ ≈ 0.2 damping lowers
+it): at ω·dt = √2 a root of the fourth-order Störmer formula's characteristic polynomial reaches −1."""
 
 
 @functools.lru_cache(maxsize=32)
@@ -130,11 +130,12 @@ class SimulationOptions:
     ``substeps``: internal steps per output sample (None: the largest step meeting three bounds, see
     :func:`choose_substeps`): stability, the multistep scheme stable on every mode of the gear set at
     mean and at peak mesh stiffness with its frequency raised by 1/``stability_margin``
-    (:func:`gearml.physics.integrators.stability_radius`; the scheme's limit falls with the modes'
-    damping: ω·dt < √2 undamped, 0.97 at the paper set's ζ = 0.18 mesh modes); accuracy,
-    ω_N·dt <= ``band_omega_dt`` (ω_N = π·fs_hz, the top of the band the anti-alias filter keeps; 0.126
-    is the largest step checked against LSODA at rtol 1e-8: every sensor of the paper preset's four
-    corner cases within 0.1 %, at 25 substeps, stable there without the margin); and at least
+    (:func:`gearml.physics.integrators.stability_radius`; the scheme's limit is ω·dt < √2 undamped
+    and up to ζ = 0.18, the paper set's mesh modes, and falls with more damping: 1.09 at ζ = 0.3);
+    accuracy, ω_N·dt <= ``band_omega_dt`` (ω_N = π·fs_hz, the top of the band the anti-alias filter
+    keeps; 0.17, at most 1/18.5 of the sample period, so 19 substeps at 5120 Hz: checked against LSODA
+    at rtol 1e-8, every sensor of the paper preset's four corner cases is within 0.15 % at 19 substeps,
+    0.16 % at 18 and 0.19 % at 17, the fewest stable without the margin); and at least
     ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh.
     ``mesh_harmonics``: the highest mesh harmonic of interest; ``fs_hz`` below twice that harmonic of
     the fastest mesh is an error (the mesh content would alias) unless ``allow_aliasing``.
@@ -150,7 +151,7 @@ class SimulationOptions:
     transient_s: float = 0.2
     substeps: int | None = None
     stability_margin: float = 0.88
-    band_omega_dt: float = 0.126
+    band_omega_dt: float = 0.17
     sensor_direction_rad: float = DEFAULT_SENSOR_DIRECTION_RAD
     seed: int | None = None
     random_mesh_phase: bool | None = None
