@@ -307,8 +307,12 @@ def main(argv: list[str] | None = None) -> int:
         per = r["kernel_s_per_record"]
         print(f"{line}{r['substeps']:10d}{r['evaluations_per_sample']:14d}{r['fewer_than_rk4']:7.2f}x"
               f"{per['batch_1']:10.3f}{per['batch_8']:9.3f}")  # fmt: skip
-    print(f"to reach {TARGET_RECORD_S} s per record, the cheapest scheme needs its parts "
-          f"{parts_needed:.1f}x cheaper than this run's")  # fmt: skip
+    if parts_needed <= 1.0:
+        print(f"the cheapest scheme's kernel is within {TARGET_RECORD_S} s per record "
+              f"({1 / parts_needed:.2f}x below it, before set-up and decimation)")  # fmt: skip
+    else:
+        print(f"to reach {TARGET_RECORD_S} s per record, the cheapest scheme needs its parts "
+              f"{parts_needed:.2f}x cheaper than this run's")  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2))
     print(f"wrote {args.out}")
