@@ -315,11 +315,10 @@ def _multistep_lanes(q, d, v, a0, a1, a2, a3, dt, inv_dt, i, width):
 @numba.njit(cache=True, nogil=True)
 def multistep(q0, v0, dt, n_out, sub, limit, store_dofs, out_q, out_v, out_a, out_sensor, contact_steps,
               status, model, lanes):  # fmt: skip
-    """The fixed-step multistep scheme (:data:`STORMER` for q, :data:`VELOCITY_Q`
-    and :data:`VELOCITY_A` for v), step
-    ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from t = 0; the first
-    :data:`START_STEPS` steps by classical RK4. One acceleration evaluation, one stiffness lookup and
-    one sensor evaluation per step.
+    """The fixed-step multistep scheme (:data:`STORMER` for q, :data:`VELOCITY_Q` and
+    :data:`VELOCITY_A` for v), step ``dt``, ``sub`` steps per output sample, ``n_out`` samples, from
+    t = 0; the first :data:`START_STEPS` steps by classical RK4. One acceleration evaluation, one
+    stiffness lookup and one sensor evaluation per step.
 
     q0, v0 flat (n·L,); out_q/out_v/out_a (L, n_out, n) when ``store_dofs``; out_sensor (L, S, n_out·sub);
     contact_steps (m·L,) counts steps out of contact on the loaded flank; status (L, 2): (code, step).
