@@ -326,6 +326,18 @@ def test_step_is_bounded_by_the_modes_the_band_and_the_mesh_period():
         choose_substeps(gs, OperatingCondition(speed_rpm=1e6), SimulationOptions(allow_aliasing=True))
 
 
+def test_given_substeps_below_the_stable_bound_warn():
+    """Below 17 substeps (no margin) the scheme is unstable on the paper set's top mode, yet a run there
+    need not diverge (contact loss bounds the growth: 5-21 % off LSODA at 16), so asking for it warns;
+    from the bound on it does not."""
+    gs, condition = paper_gearset(0.0), OperatingCondition(speed_rpm=700.0, load_nm=500.0)
+    with pytest.warns(RuntimeWarning, match=rf"substeps=16 is below 17, .* gear set '{gs.name}'"):
+        assert choose_substeps(gs, condition, SimulationOptions(substeps=16)) == 16
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert choose_substeps(gs, condition, SimulationOptions(substeps=17)) == 17
+
+
 def test_sampling_below_twice_the_mesh_frequency_is_refused_unless_allowed():
     gs = paper_gearset(0.0)
     short = {"duration_s": 0.05, "transient_s": 0.0}
@@ -347,6 +359,7 @@ def test_sampling_below_twice_the_mesh_frequency_is_refused_unless_allowed():
     assert r.sensors["sun2_accel"].shape == (10,) and np.all(np.isfinite(r.sensors["sun2_accel"]))
 
 
+@pytest.mark.filterwarnings("ignore:substeps=1 is below:RuntimeWarning")
 def test_divergence_is_detected_and_names_the_parameter_set():
     gs = paper_gearset(0.0)
     with pytest.raises(SimulationDivergedError, match="load_nm=500"):

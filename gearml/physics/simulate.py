@@ -403,9 +403,22 @@ def choose_substeps(gearset: GearSet, condition: OperatingCondition, options: Si
     with π·fs_hz·dt <= ``band_omega_dt`` (accuracy up to the output band's edge) and at least
     ``MIN_STEPS_PER_MESH_CYCLE`` steps per cycle of the fastest mesh. Warns when the mesh bound shortens
     the step; ``InputError`` when the run would need more than ``MAX_STEPS`` steps. Given
-    ``options.substeps`` are used as they are (no bounds)."""
+    ``options.substeps`` are used as they are (no bounds), with a warning when they are fewer than the
+    scheme needs to be stable on the gear set's modes without any margin: the top modes then grow
+    until contact loss bounds them, so the run need not diverge yet can be several % off."""
     if options.substeps is not None:
-        return int(options.substeps)
+        substeps = int(options.substeps)
+        stable = stable_substeps(gearset, options.fs_hz, 1.0)
+        if substeps < stable:
+            warnings.warn(
+                f"substeps={substeps} is below {stable}, the fewest at which the multistep scheme is "
+                f"stable on the modes of gear set {gearset.name!r} at fs_hz={options.fs_hz:g}: the "
+                "result can be several % off without diverging (paper preset at 16 instead of 17: "
+                "5-21 % against LSODA)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return substeps
     bounds = substep_bounds(gearset, condition, options)
     by_mode = max(4, bounds["stability"], bounds["accuracy"])
     by_mesh = bounds["mesh_cycle"]
