@@ -47,9 +47,15 @@ LOADED = ("load=200", "load=600", "load=1000")
 
 
 def _dataset(config, datasets_dir):
-    from gearml.learning.experiment import provide_dataset
+    from gearml.datasets.provision import provide_dataset
 
-    return provide_dataset(config, datasets_dir=datasets_dir, progress=False)
+    return provide_dataset(
+        config.dataset,
+        base_dir=config.base_dir,
+        source=config.source,
+        datasets_dir=datasets_dir,
+        progress=False,
+    )
 
 
 def _specs(config, labels):
@@ -68,7 +74,7 @@ def _specs(config, labels):
 
 
 def _paper_specs(mode: str):
-    from gearml.learning.experiment import ModelSpec
+    from gearml.learning.schema import ModelSpec
 
     features = {
         "set": "paper",
@@ -83,7 +89,7 @@ def _paper_specs(mode: str):
 def _evaluate(config, spec, dataset, channels, scheme, metadata, rows=None):
     """EvaluationResult of one model on one scheme (rows: a subset of the records, for ceilings)."""
     from gearml.learning.evaluation import evaluate, reference_mask, scheme_splits
-    from gearml.learning.experiment import build_pipeline, set_inner
+    from gearml.learning.pipelines import build_pipeline, set_inner
 
     meta = metadata if rows is None else metadata.iloc[rows].reset_index(drop=True)
     X = dataset.records(list(channels))
@@ -120,21 +126,21 @@ def _fold_recall_10_30(fold, class_names) -> float:
 
 def run_data(name, config_path, labels, scheme_targets, channels=None, ceiling=False, datasets_dir=None):
     """Rows for one data set: every scheme, both modes, the method and the best paper-indicator model."""
+    from gearml.conditions import mode_name
+    from gearml.features.transformer import record_channels
     from gearml.learning.evaluation import scheme_condition
-    from gearml.learning.experiment import load_experiment
+    from gearml.learning.schema import load_experiment
 
-    config = load_experiment(config_path)
+    config = load_experiment(config_path, datasets_dir=datasets_dir)
     if channels is not None:
         config = replace(config, dataset=replace(config.dataset, channels=tuple(channels)))
     dataset = _dataset(config, datasets_dir)
-    tach = getattr(dataset, "tachometer_channel", None)
-    chosen = tuple(config.dataset.channels or [c for c in dataset.channels if c != tach])
-    channels_all = chosen + ((tach,) if tach and tach not in chosen else ())
+    channels_all = record_channels(dataset.channels, dataset.tachometer_channel, config.dataset.channels)
     metadata = dataset.metadata.reset_index(drop=True)
     names = metadata.drop_duplicates("damage_level").sort_values("damage_level")["label"].astype(str).tolist()
     rows = []
     for spec in _specs(config, labels):
-        mode = "baseline" if config.model_features(spec).baseline != "none" else "no_baseline"
+        mode = mode_name(config.model_features(spec).baseline)
         for scheme in scheme_targets:
             start = time.perf_counter()
             method = _evaluate(config, spec, dataset, channels_all, scheme, metadata)

@@ -44,7 +44,8 @@ def _model(root: Path) -> tuple[Path, str]:
     from gearml.features.conditioned import ConditionAwareFeatures
     from gearml.features.training_envelope import TrainingEnvelope
     from gearml.learning import make_model
-    from gearml.tracking.export import AssessmentModel, log_model, save_model
+    from gearml.learning.assessment import AssessmentModel
+    from gearml.tracking.export import log_model, save_model
     from gearml.tracking.store import ensure_store, get_or_create_experiment
 
     signals, meta = example_signals(fs_hz=FS, n_samples=int(FS), channels=CHANNELS, seed=1)
@@ -117,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                 [
                     sys.executable,
                     "-c",
-                    "import gearml.tracking.apply, gearml.tracking.export, gearml.features",
+                    "import gearml.learning.apply, gearml.tracking.loading, gearml.features",
                 ],
                 None,
             ),

@@ -6,8 +6,10 @@ that turns failures into what a user sees, the same for every command:
 
 - exit 0: done; exit 2: usage error (argparse: unknown option, missing argument; or
   :class:`~gearml.errors.UsageError`: options that do not go together), usage and one error line;
-- exit 1: an expected failure (bad value, missing or unreadable file, unusable store): one line
-  ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises);
+- exit 1: an expected failure (:func:`gearml.errors.is_expected`: gearml's own error types for bad
+  input and unusable stores, a missing or unreadable file): one line
+  ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises); any
+  other exception (a ``ValueError`` or ``KeyError`` of a bug among them) keeps its traceback;
 - exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``;
 - stdout closed by its reader (``| head``): exit 1 quietly (another broken pipe is an error line);
 - warnings: one line each, ``gearml <command>: warning: <message>`` (no source line).
@@ -20,12 +22,11 @@ import gc
 import importlib
 import os
 import select
-import sqlite3
 import sys
 import warnings
 from typing import NoReturn
 
-from gearml.errors import GearmlError, UsageError
+from gearml.errors import UsageError, is_expected
 
 COMMANDS: dict[str, str] = {
     "stiffness": "time-varying mesh stiffness of the paper preset vs the paper's values",
@@ -38,9 +39,6 @@ COMMANDS: dict[str, str] = {
 }
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-
-#: Failures a user can act on: reported in one line. Anything else is a bug and keeps its traceback.
-EXPECTED_ERRORS = (GearmlError, ValueError, OSError, KeyError, sqlite3.Error)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -106,8 +104,8 @@ def _run(module, args: argparse.Namespace, parser: argparse.ArgumentParser, prog
         parser.print_usage(sys.stderr)
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except EXPECTED_ERRORS as exc:
-        if os.environ.get("GEARML_DEBUG"):
+    except Exception as exc:
+        if os.environ.get("GEARML_DEBUG") or not is_expected(exc):
             raise
         first, *rest = _message(exc).splitlines() or [""]
         print(f"{prog}: error: {first}", file=sys.stderr)

@@ -1,12 +1,20 @@
 """Exceptions for expected failures: what the command line turns into one line on stderr and exit 1.
 
-Library code raises these (or plain ``ValueError`` / ``OSError`` for bad values and missing files);
-anything else reaching the command line is a bug and keeps its traceback.
+Library code raises these for bad input (:class:`InputError` and its kinds, a ``ValueError`` too, so
+callers and scikit-learn's checks that expect one still get one), :class:`StoreError` for an unusable
+store or dataset folder, ``OSError`` for missing and unreadable files. :func:`is_expected` says which
+failures are expected; anything else reaching the command line is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import reprlib
+import sqlite3
+
+#: Stages whose own code still reports some bad input with a plain ``ValueError`` or ``KeyError``: such an
+#: error raised by their code itself (not by a library they call) is expected too. A stage leaves this
+#: list once it raises :class:`InputError` for every bad input.
+VALUE_ERROR_STAGES = ("gearml.physics", "gearml.datasets", "gearml.signals", "gearml.configfile")
 
 _QUOTE = reprlib.Repr()
 _QUOTE.maxlevel, _QUOTE.maxstring, _QUOTE.maxother = 1, 60, 60
@@ -90,3 +98,18 @@ class UsageError(GearmlError):
 
 class StoreError(GearmlError):
     """A tracking store or dataset folder exists but cannot be used (corrupt, unwritable, foreign)."""
+
+
+def is_expected(exc: BaseException) -> bool:
+    """Whether ``exc`` is an expected failure (bad input, an unusable file, store or database) rather than
+    a bug: a :class:`GearmlError`, an ``OSError``, an ``sqlite3.Error``, or a ``ValueError`` / ``KeyError``
+    raised by the code of a stage of :data:`VALUE_ERROR_STAGES` itself."""
+    if isinstance(exc, GearmlError | OSError | sqlite3.Error):
+        return True
+    if not isinstance(exc, ValueError | KeyError) or exc.__traceback__ is None:
+        return False
+    last = exc.__traceback__
+    while last.tb_next is not None:
+        last = last.tb_next
+    module = str(last.tb_frame.f_globals.get("__name__", ""))
+    return any(module == stage or module.startswith(stage + ".") for stage in VALUE_ERROR_STAGES)

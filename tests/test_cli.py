@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from gearml import cli
+from gearml.errors import InputError
 
 
 def _run(capsys, *argv):
@@ -47,7 +48,7 @@ def test_usage_errors_exit_2(capsys):
             1,
             "gearml stiffness: error: [Errno 13] Permission denied: '/x/y'",
         ),
-        (ValueError("bad value"), 1, "gearml stiffness: error: bad value"),
+        (InputError("bad value"), 1, "gearml stiffness: error: bad value"),
     ],
 )
 def test_interrupts_and_expected_errors_are_one_line(monkeypatch, capsys, exc, rc, line):
@@ -65,23 +66,46 @@ def test_debug_keeps_the_traceback(monkeypatch):
     import gearml.commands.stiffness as stiffness
 
     def fail(args):
-        raise ValueError("bad value")
+        raise InputError("bad value")
 
     monkeypatch.setattr(stiffness, "run", fail)
     monkeypatch.setenv("GEARML_DEBUG", "1")
-    with pytest.raises(ValueError, match="bad value"):
+    with pytest.raises(InputError, match="bad value"):
         cli.main(["stiffness"])
 
 
-def test_a_bug_is_not_hidden(monkeypatch):
+@pytest.mark.parametrize("exc", [ZeroDivisionError("a bug"), ValueError("a bug"), KeyError("a bug")])
+def test_a_bug_is_not_hidden(monkeypatch, exc):
+    """Only gearml's own error types are expected: a ValueError or KeyError of a bug (here raised by code
+    outside gearml's stages) keeps its traceback."""
     import gearml.commands.stiffness as stiffness
 
     def fail(args):
-        raise ZeroDivisionError("a bug")
+        raise exc
 
     monkeypatch.setattr(stiffness, "run", fail)
-    with pytest.raises(ZeroDivisionError):
+    with pytest.raises(type(exc)):
         cli.main(["stiffness"])
+
+
+def test_a_stage_that_reports_bad_input_with_value_error_is_one_line(monkeypatch, capsys):
+    """A stage of gearml.errors.VALUE_ERROR_STAGES (here gearml.signals) still reports some bad input with
+    a plain ValueError raised by its own code: that stays one line; the same error raised by a library it
+    calls (numpy) is a bug."""
+    import numpy as np
+
+    import gearml.commands.stiffness as stiffness
+    from gearml.errors import VALUE_ERROR_STAGES, is_expected
+    from gearml.signals.spectrum import one_sided_spectrum
+
+    assert "gearml.signals" in VALUE_ERROR_STAGES
+    monkeypatch.setattr(stiffness, "run", lambda args: one_sided_spectrum(np.ones((1, 8)), 8.0, spectrum="x"))
+    code, out, err = _run(capsys, "stiffness")
+    assert code == 1 and err.startswith("gearml stiffness: error: spectrum must be one of")
+    try:
+        np.reshape(np.ones(3), (2, 2))
+    except ValueError as from_numpy:
+        assert not is_expected(from_numpy)
 
 
 def test_warnings_are_one_line_and_restored_after_the_command(monkeypatch, capsys):

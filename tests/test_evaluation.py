@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from factories import example_problem
 from scipy.stats import rankdata, spearmanr
 from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 from sklearn.dummy import DummyClassifier
@@ -22,7 +23,6 @@ from gearml.learning.evaluation import (
     check_disjoint_groups,
     confusion,
     evaluate,
-    example_problem,
     grouped_cv_splits,
     leave_one_group_out_splits,
     ordinal_mae,

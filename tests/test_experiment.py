@@ -6,13 +6,26 @@ condition out, so a tuned model's choice never uses a record of its validation g
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 import sklearn
+from factories import example_config
 
 from gearml.errors import InputError
-from gearml.learning.experiment import build_pipeline, config_from_dict, example_config
+from gearml.learning.pipelines import build_pipeline
+from gearml.learning.schema import config_from_dict
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _provide(config, **kwargs):
+    """The experiment's dataset, provided as a training run provides it."""
+    from gearml.datasets.provision import provide_dataset
+
+    return provide_dataset(config.dataset, base_dir=config.base_dir, source=config.source, **kwargs)
 
 
 def _twin_problem(n_groups=40, seed=0):
@@ -28,7 +41,7 @@ def _twin_problem(n_groups=40, seed=0):
 
 
 def test_grouped_grid_search_groups_by_recording():
-    from gearml.learning.baselines import make_tuned_model
+    from gearml.learning.models import make_tuned_model
 
     X, y, conditions = _twin_problem()
     grid = {"n_neighbors": [1, 15]}
@@ -113,7 +126,7 @@ def test_grouped_grid_search_inner_leave_one_load_out():
 def test_tuning_grids_are_equally_sized_for_the_kernel_pair():
     from itertools import product
 
-    from gearml.learning.baselines import TUNING_GRIDS, make_tuned_model
+    from gearml.learning.models import TUNING_GRIDS, make_tuned_model
 
     sizes = {name: len(list(product(*grid.values()))) for name, grid in TUNING_GRIDS.items()}
     assert sizes["kfda"] == sizes["kpca_lda"] == 20
@@ -263,6 +276,86 @@ def test_bad_config_names_the_key(raw, match):
         config_from_dict(raw)
 
 
+#: Bad keys only the data can refuse: every model's pipeline is built against what the dataset will hold.
+DATA_CHECKED = [
+    (
+        {"models": [{"name": "lda", "params": {"alpha": 1.0}}]},
+        r"\[\[models\]\] lda \(models\[0\]\) params: unknown",
+    ),
+    ({"features": {"set": "classical"}}, r"\[\[models\]\] lda \(models\[0\]\) features: .*need gear"),
+    (
+        {"features": {"set": "angle", "gearbox": "experiments/gearboxes/none.toml"}},
+        "none.toml: no such config",
+    ),
+    ({"features": {"set": "angle"}}, "need a gearbox"),
+    ({"features": {"spectrum": "loud"}}, "spectrum must be 'amplitude' or 'power'"),
+    (
+        {"features": {"set": "hz_bands", "family_params": {"hz_bands": {"width": 2}}}},
+        r"family_params\['hz_bands'\]",
+    ),
+    ({"dataset": {"channels": ["sun2_accel", "nope"]}}, r"\[dataset\] channels \['nope'\] not among"),
+    (
+        {"models": [{"name": "kfda", "tune": {"gammma": [1.0]}}]},
+        r"kfda \(models\[0\]\) tune: .*\['clf__gammma'\]",
+    ),
+    ({"features": {"tachometer_channel": "x"}}, "tachometer_channel 'x' is not one of the channels"),
+]
+
+
+@pytest.mark.parametrize(("change", "match"), DATA_CHECKED)
+def test_keys_are_checked_against_the_data_before_any_work(tmp_path, change, match):
+    """The default experiment with one bad key: refused in seconds by the config check, naming the file and
+    the key, with no dataset generated (the data facts come from the dataset config alone)."""
+    import time
+
+    from gearml.configfile import read_file
+    from gearml.learning.pipelines import check_experiment
+    from gearml.learning.schema import DEFAULT_CONFIG, REPO_ROOT
+
+    raw = read_file(DEFAULT_CONFIG)
+    raw["models"] = [{"name": "lda"}]
+    for table, values in change.items():
+        raw[table] = values if table == "models" else {**raw[table], **values}
+    start = time.perf_counter()
+    with pytest.raises(InputError, match=match) as refused:
+        check_experiment(config_from_dict(raw, "bad.toml", REPO_ROOT), datasets_dir=tmp_path / "datasets")
+    assert time.perf_counter() - start < 5.0
+    assert str(refused.value).startswith("bad.toml: ")
+    assert not (tmp_path / "datasets").exists()
+
+
+def test_train_refuses_a_bad_config_before_the_dataset_and_the_store(tmp_path, capsys):
+    """``gearml train`` with a classifier parameter its data cannot take: exit 1 in under 5 s, one line
+    naming the file and key, neither the dataset nor the tracking store made."""
+    import time
+
+    from gearml.cli import main
+
+    config = tmp_path / "bad.toml"
+    text = (REPO / "experiments" / "default.toml").read_text()
+    text = text.replace('name = "kfda"\n', 'name = "kfda"\nparams = { regg = 1.0 }\n', 1)
+    config.write_text(text.replace('"experiments/datasets/', f'"{REPO}/experiments/datasets/'))
+    start = time.perf_counter()
+    code = main(
+        [
+            "train",
+            "--config",
+            str(config),
+            "--datasets-dir",
+            str(tmp_path / "datasets"),
+            "--tracking-uri",
+            f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}",
+        ]
+    )
+    assert time.perf_counter() - start < 5.0 and code == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(
+        f"gearml train: error: {config}: [[models]] kfda (models[0]) params: unknown parameter"
+    )
+    assert len(err.splitlines()) == 1
+    assert not (tmp_path / "datasets").exists() and not (tmp_path / "mlruns").exists()
+
+
 def _recordings(folder, seed=0):
     rng = np.random.default_rng(seed)
     folder.mkdir(parents=True, exist_ok=True)
@@ -287,14 +380,12 @@ def _import_config(path, **import_options):
 def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_with(tmp_path, capsys):
     """A changed import setting, source folder, exclusion or source file is refused, not answered with the
     stale dataset (the audit swapped label_map and got the old labels back)."""
-    from gearml.learning.experiment import provide_dataset
-
     root = tmp_path / "datasets"
     src = _recordings(tmp_path / "rig")
-    first = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    first = _provide(_import_config(src), datasets_dir=root, progress=False)
     assert sorted(first.metadata["label"].unique()) == ["broken", "healthy"]
     written = (first.path / "manifest.json").stat()
-    again = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    again = _provide(_import_config(src), datasets_dir=root, progress=False)
     assert again.n_records == first.n_records == 8  # the same settings: reused, not imported again
     now = (again.path / "manifest.json").stat()
     assert (now.st_ino, now.st_mtime_ns) == (written.st_ino, written.st_mtime_ns)
@@ -310,25 +401,25 @@ def test_an_imported_dataset_is_reused_only_with_the_settings_it_was_imported_wi
     }
     for message, change in refused.items():
         with pytest.raises(InputError, match=message):
-            provide_dataset(_import_config(src, **change), datasets_dir=root, progress=False)
+            _provide(_import_config(src, **change), datasets_dir=root, progress=False)
     other = _recordings(tmp_path / "other_rig", seed=1)
     with pytest.raises(InputError, match=r"holds files this import leaves out \(b_1.npz, h_1.npz in .*rig\)"):
-        provide_dataset(_import_config(other), datasets_dir=root, progress=False)
+        _provide(_import_config(other), datasets_dir=root, progress=False)
     (src / "h_2.npz").write_bytes((src / "h_1.npz").read_bytes())
     with pytest.raises(InputError, match=r"lacks files this import reads \(h_2.npz in "):
-        provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+        _provide(_import_config(src), datasets_dir=root, progress=False)
     (src / "h_2.npz").unlink()
     original = (src / "b_1.npz").read_bytes()
     (src / "b_1.npz").write_bytes((src / "h_1.npz").read_bytes())  # the file was replaced
     with pytest.raises(InputError, match=r"was imported from files changed since \(b_1.npz in "):
-        provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+        _provide(_import_config(src), datasets_dir=root, progress=False)
     (src / "b_1.npz").write_bytes(original)  # its content back (a new modification time): the same file
-    assert provide_dataset(_import_config(src), datasets_dir=root, progress=False).n_records == 8
+    assert _provide(_import_config(src), datasets_dir=root, progress=False).n_records == 8
     assert (first.path / "manifest.json").stat().st_mtime_ns == written.st_mtime_ns  # refusals wrote nothing
     # the source gone (recordings archived, the import kept): used as imported, and said so
     capsys.readouterr()
     moved = src.rename(tmp_path / "archived")
-    assert provide_dataset(_import_config(src), datasets_dir=root, progress=False).n_records == 8
+    assert _provide(_import_config(src), datasets_dir=root, progress=False).n_records == 8
     assert "is not here; using it as imported, unchecked" in capsys.readouterr().err
     moved.rename(src)
 
@@ -352,16 +443,14 @@ def test_an_import_with_a_manifest_is_reused_only_while_the_manifest_is_unchange
 def test_a_dataset_imported_before_requests_were_recorded_is_not_reused(tmp_path):
     import json
 
-    from gearml.learning.experiment import provide_dataset
-
     root = tmp_path / "datasets"
     src = _recordings(tmp_path / "rig")
-    first = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    first = _provide(_import_config(src), datasets_dir=root, progress=False)
     manifest = json.loads((first.path / "manifest.json").read_text())
     del manifest["config"]["request"]
     (first.path / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(InputError, match="was imported before gearml recorded its imports' settings"):
-        provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+        _provide(_import_config(src), datasets_dir=root, progress=False)
 
 
 def test_a_training_run_never_replaces_a_dataset_of_another_kind(tmp_path):
@@ -369,11 +458,10 @@ def test_a_training_run_never_replaces_a_dataset_of_another_kind(tmp_path):
     replace a simulation): refused, the folder untouched."""
     from gearml.datasets import write_dataset
     from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
-    from gearml.learning.experiment import provide_dataset
 
     root = tmp_path / "datasets"
     src = _recordings(tmp_path / "rig")
-    imported = provide_dataset(_import_config(src), datasets_dir=root, progress=False)
+    imported = _provide(_import_config(src), datasets_dir=root, progress=False)
     before = (imported.path / "manifest.json").read_bytes()
     generation = tmp_path / "rig_generation.toml"
     generation.write_text('name = "rig"\n[grid]\ncrack_levels = [0.0, 0.5]\n')
@@ -382,7 +470,7 @@ def test_a_training_run_never_replaces_a_dataset_of_another_kind(tmp_path):
     with pytest.raises(
         InputError, match="is of kind 'import', and this experiment would generate it as kind 'simulation'"
     ):
-        provide_dataset(config_from_dict(raw), datasets_dir=root, progress=False)
+        _provide(config_from_dict(raw), datasets_dir=root, progress=False)
     assert (imported.path / "manifest.json").read_bytes() == before
     meta = metadata_table([record_metadata(RecordingInfo("r0", "healthy", 0, "simulation"), [0.0, 1.0])])
     write_dataset(root / "sim", {"x": np.zeros((2, 8))}, meta, 1000.0, extra={"kind": "simulation"})
@@ -392,4 +480,4 @@ def test_a_training_run_never_replaces_a_dataset_of_another_kind(tmp_path):
         InputError,
         match="is of kind 'simulation', and this experiment would import --data into it as kind 'import'",
     ):
-        provide_dataset(config_from_dict(raw), datasets_dir=root, data_dir=src, progress=False)
+        _provide(config_from_dict(raw), datasets_dir=root, data_dir=src, progress=False)

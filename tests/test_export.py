@@ -38,16 +38,10 @@ from gearml.datasets.examples import example_signals
 from gearml.errors import InputError
 from gearml.features import FeatureExtractor
 from gearml.learning import MODEL_NAMES, RankingSelector, make_model, make_tuned_model
-from gearml.tracking import export
-from gearml.tracking.export import (
-    TRUSTED_TYPES,
-    AssessmentModel,
-    _PyfuncModel,
-    load_model,
-    log_model,
-    model_signature,
-    save_model,
-)
+from gearml.learning.assessment import AssessmentModel
+from gearml.tracking import export, loading
+from gearml.tracking.export import _PyfuncModel, log_model, model_signature, save_model
+from gearml.tracking.loading import TRUSTED_TYPES, load_model
 from gearml.tracking.store import registered_model_folder
 
 FS = 1024.0
@@ -104,7 +98,31 @@ def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
         for i, n in enumerate(("lda", "knn"))
     ]
     out["ensemble"] = (SoftVoteClassifier(members), (), "none")
+    # every other feature family (the speed from the routed conditions), so their state is covered too
+    families = _extractor(
+        channels, features=["rms", "order_bands", "hz_bands", "angle", "spectral_kurtosis"], gearbox=PAIR
+    )
+    out["lda_families"] = (
+        Pipeline([("features", ConditionAwareFeatures(families)), ("model", make_model("lda"))]),
+        (),
+        "none",
+    )
     return out
+
+
+#: A one-pair gearbox turning at the example signals' 600 rpm.
+PAIR = {
+    "name": "pair",
+    "input_shaft": "input",
+    "speed_min_rpm": 300.0,
+    "speed_max_rpm": 900.0,
+    "shafts": [{"name": "input"}, {"name": "output"}],
+    "gears": [
+        {"name": "pinion", "teeth": 12, "shaft": "input"},
+        {"name": "wheel", "teeth": 12, "shaft": "output"},
+    ],
+    "meshes": [{"name": "stage", "gears": ["pinion", "wheel"]}],
+}
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +133,7 @@ def saved(data, tmp_path_factory):
     out = {}
     for name, (pipeline, inputs, baseline) in _pipelines(channels).items():
         routed = {}
-        if inputs or baseline == "change":
+        if inputs or baseline == "change" or name == "lda_families":
             from gearml.features.conditioned import ReferenceRecords
 
             routed["conditions"] = meta
@@ -133,10 +151,12 @@ def saved(data, tmp_path_factory):
 
 
 def _pipeline_file(folder):
-    return folder / "data" / export.DATA_SUBDIR / export.PIPELINE_FILE
+    return folder / "data" / loading.DATA_SUBDIR / loading.PIPELINE_FILE
 
 
-@pytest.mark.parametrize("name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change", "ensemble"])
+@pytest.mark.parametrize(
+    "name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change", "ensemble", "lda_families"]
+)
 def test_every_model_round_trips_with_identical_predictions(saved, data, name):
     model, folder, before, routed = saved[name]
     loaded = load_model(folder)
@@ -151,7 +171,7 @@ def test_every_model_round_trips_with_identical_predictions(saved, data, name):
 
 
 def test_trusted_types_are_exactly_what_the_models_need(saved):
-    skops_io = export._skops_io()  # imported as gearml loads models: without skops' scikit-learn list
+    skops_io = loading.skops_io()  # imported as gearml loads models: without skops' scikit-learn list
 
     needed = set()
     for _, folder, _, _ in saved.values():
@@ -477,7 +497,7 @@ def _padded_skops(path, schema_padding: int = 0, extra: int = 0):
 
 
 def test_oversized_pipeline_file_is_refused_before_skops_reads_it(saved, tmp_path, monkeypatch):
-    skops_io = export._skops_io()
+    skops_io = loading.skops_io()
 
     def never(*args, **kwargs):
         raise AssertionError("skops read the file")
@@ -490,18 +510,18 @@ def test_oversized_pipeline_file_is_refused_before_skops_reads_it(saved, tmp_pat
     with pytest.raises(
         InputError,
         match=r"pipeline\.skops has a schema\.json of 64\.\d MiB, more than a gearml model may have "
-        r"\(64 MiB, gearml\.tracking\.export\.MAX_SCHEMA_BYTES\); refusing to read it$",
+        r"\(64 MiB, gearml\.tracking\.loading\.MAX_SCHEMA_BYTES\); refusing to read it$",
     ):
         load_model(folder)
     shutil.rmtree(folder)
     _padded_skops(_pipeline_file(shutil.copytree(saved["lda"][1], folder)), extra=1 << 20)
-    limit = export.MAX_PIPELINE_BYTES
-    monkeypatch.setattr(export, "MAX_PIPELINE_BYTES", 1 << 20)  # a smaller limit: no 256 MiB file needed
+    limit = loading.MAX_PIPELINE_BYTES
+    monkeypatch.setattr(loading, "MAX_PIPELINE_BYTES", 1 << 20)  # a smaller limit: no 256 MiB file needed
     with pytest.raises(
         InputError, match=r"pipeline\.skops unpacks to \d+\.\d MiB, .* \(1 MiB, gearml\.tracking"
     ):
         load_model(folder)
-    monkeypatch.setattr(export, "MAX_PIPELINE_BYTES", limit)
+    monkeypatch.setattr(loading, "MAX_PIPELINE_BYTES", limit)
     many = _pipeline_file(folder)
     with zipfile.ZipFile(many, "w") as archive:  # 90,000 empty members: 4.5 MB of zip directory
         for i in range(90_000):
@@ -753,7 +773,7 @@ def test_log_model_and_load_by_uri(saved, data, tmp_path, monkeypatch):
     assert registered_model_folder(store.uri, "nothing", version=1) is None
     assert registered_model_folder("http://127.0.0.1:1", "export-test", alias="champion") is None
     probe = (
-        "import sys; from gearml.tracking.export import load_model; "
+        "import sys; from gearml.tracking.loading import load_model; "
         f"load_model('models:/export-test@champion', tracking_uri={store.uri!r}); "
         "print('mlflow' in sys.modules)"
     )
@@ -771,7 +791,9 @@ def test_mlflow_models_predict_cli(saved, tmp_path):
     request = tmp_path / "in.json"
     request.write_text(json.dumps({"inputs": x.tolist(), "params": {"fs_hz": FS}}))
     out = tmp_path / "out.json"
-    cmd = ["mlflow", "models", "predict", "-m", str(folder), "-t", "json", "--env-manager", "local"]
+    # this interpreter's mlflow (the gearml it imports is this one, not another on the PATH)
+    cmd = [sys.executable, "-m", "mlflow", "models", "predict", "-m", str(folder), "-t", "json"]
+    cmd += ["--env-manager", "local"]
     subprocess.run([*cmd, "-i", str(request), "-o", str(out)], check=True, capture_output=True, timeout=180)
     predictions = json.loads(out.read_text())["predictions"]
     assert [p["label"] for p in predictions] == ["damage2", "damage2"]

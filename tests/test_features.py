@@ -15,6 +15,13 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.stats
+from factories import (
+    square_wave,
+    synthetic_fault_metadata,
+    synthetic_fault_sweep,
+    two_tones,
+    whole_period_sine,
+)
 from scipy.special import gamma
 from sklearn.linear_model import LogisticRegression
 from sklearn.pipeline import make_pipeline
@@ -35,13 +42,6 @@ from gearml.features import (
     tsa_components,
 )
 from gearml.features.classical import CLASSICAL_FEATURES, STATELESS_CLASSICAL_FEATURES
-from gearml.features.examples import (
-    square_wave,
-    synthetic_fault_metadata,
-    synthetic_fault_sweep,
-    two_tones,
-    whole_period_sine,
-)
 from gearml.signals.spectrum import one_sided_spectrum
 
 FS = 5120.0
@@ -263,7 +263,7 @@ def test_fm4_m6a_m8a_are_the_gaussian_moments_on_noise():
     assert v[2] == pytest.approx(105.0, rel=0.3)
 
 
-def test_na4_history_is_carried_across_calls_and_na4_star_uses_the_baseline():
+def test_na4_history_is_carried_across_calls_and_na4_star_uses_the_healthy_variances():
     rng = np.random.default_rng(2)
     n = 5120
     X = rng.standard_normal((6, n)) * np.array([1, 1, 1, 2, 2, 2])[:, None]
@@ -284,7 +284,7 @@ def test_na4_history_is_carried_across_calls_and_na4_star_uses_the_baseline():
     assert one[0, 0] == pytest.approx(m4[0] / var[0] ** 2)  # first record: its own kurtosis
     assert one[4, 0] == pytest.approx(m4[4] / var[:5].mean() ** 2)
     assert one[3, 0] > 2 * one[2, 0]  # variance doubles: NA4 jumps above the residual kurtosis
-    star = classical_indicators(X, FS, GEAR, features=["na4_star"], baseline=(var[:3].mean(), 1.0))
+    star = classical_indicators(X, FS, GEAR, features=["na4_star"], healthy_variances=(var[:3].mean(), 1.0))
     np.testing.assert_allclose(star[:, 0], m4 / var[:3].mean() ** 2)
 
 
@@ -307,7 +307,7 @@ def test_classical_indicators_of_constant_and_zero_records_are_nan_with_warning(
     X[3] = 0.0  # all zero (sensor drop-out)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        out = classical_indicators(X, FS, GEAR, features=all_classical, baseline=(1.0, 1.0))
+        out = classical_indicators(X, FS, GEAR, features=all_classical, healthy_variances=(1.0, 1.0))
     messages = [str(w.message) for w in caught if issubclass(w.category, FeatureWarning)]
     assert len(messages) == 2
     assert "record(s) [1] are constant" in messages[0] and "record(s) [3] are all zero" in messages[1]
@@ -318,7 +318,7 @@ def test_classical_indicators_of_constant_and_zero_records_are_nan_with_warning(
     cols = [all_classical.index(f) for f in stateless]
     with warnings.catch_warnings():
         warnings.simplefilter("error", FeatureWarning)  # healthy records alone warn nothing
-        ref = classical_indicators(good, FS, GEAR, features=stateless, baseline=(1.0, 1.0))
+        ref = classical_indicators(good, FS, GEAR, features=stateless, healthy_variances=(1.0, 1.0))
     np.testing.assert_allclose(out[[0, 2, 4]][:, cols], ref, rtol=1e-12)
     with pytest.warns(FeatureWarning, match=r"record\(s\) \[11\] are constant"):
         classical_indicators(X[:2], FS, GEAR, features=["fm0"], record_offset=10)
@@ -331,7 +331,8 @@ def test_transformer_classical_features_of_degenerate_records_are_nan_with_warni
     X[3] = 0.0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ext = FeatureExtractor(features=features, gear=GEAR)
+        # cache=False: the memo remembers a family's rows, not the warnings of their first computation
+        ext = FeatureExtractor(features=features, gear=GEAR, cache=False)
         out = pd.DataFrame(ext.fit(X[:2]).transform(X), columns=ext.get_feature_names_out())
     messages = [str(w.message) for w in caught if issubclass(w.category, FeatureWarning)]
     assert any("record(s) [2] are constant" in m and "'fm0'" in m for m in messages)
@@ -413,8 +414,8 @@ def test_the_feature_memo_keys_cannot_be_predicted_from_the_input():
     (as they were), anyone could build a record in their null space that collides with another record
     and gets its features. Two interpreters must key the same record differently."""
     code = (
-        "import numpy as np; from gearml.features.transformer import _fingerprints; "
-        "print(_fingerprints(np.arange(64.0).reshape(1, 64))[0].hex())"
+        "import numpy as np; from gearml.features.memo import fingerprints; "
+        "print(fingerprints(np.arange(64.0).reshape(1, 64))[0].hex())"
     )
     keys = [
         subprocess.run(

@@ -18,10 +18,10 @@ import urllib.parse
 import urllib.request
 
 import pytest
+from factories import example_config, example_dataset
 
-from gearml.datasets.examples import example_dataset
-from gearml.learning.experiment import config_from_dict, example_config
-from gearml.tracking.runs import train
+from gearml.learning.schema import config_from_dict
+from gearml.train import train
 
 START_TIMEOUT_S = 120
 

@@ -16,12 +16,14 @@ import subprocess
 import numpy as np
 import pandas as pd
 import pytest
+from factories import example_config
 
 from gearml import predict
 from gearml.datasets.examples import example_signals
 from gearml.errors import OutOfRangeError
-from gearml.learning.experiment import example_config
-from gearml.tracking.export import AssessmentModel, load_model, save_model
+from gearml.learning.assessment import AssessmentModel
+from gearml.tracking.export import save_model
+from gearml.tracking.loading import load_model
 from gearml.tracking.store import LegacyFileStoreError, ensure_store
 
 FS = 1024.0
@@ -315,7 +317,10 @@ def test_conditions_read_follow_what_predicts():
     from gearml.features import FeatureExtractor
     from gearml.features.conditioned import ConditionAwareFeatures
     from gearml.learning.ensemble import SoftVoteClassifier
-    from gearml.tracking.export import _condition_readers
+    from gearml.learning.walk import find
+
+    def readers(model):
+        return find(model, (ConditionAwareFeatures, FeatureExtractor))
 
     class FittedSearch(ClassifierMixin, BaseEstimator):  # what a fitted GroupedGridSearch exposes
         def __init__(self, estimator=None):
@@ -328,11 +333,11 @@ def test_conditions_read_follow_what_predicts():
 
     search = FittedSearch(estimator=features("per_torque2"))
     search.best_estimator_ = features("log")
-    reads = [step.conditions_read() for step in _condition_readers(Pipeline([("tune", search)]))]
+    reads = [step.conditions_read() for step in readers(Pipeline([("tune", search)]))]
     assert reads == [()]
     vote = SoftVoteClassifier([("a", features("per_torque2"))])
     vote.estimators_ = [features("log")]
-    assert [step.conditions_read() for step in _condition_readers(vote)] == [()]
+    assert [step.conditions_read() for step in readers(vote)] == [()]
 
 
 def test_conditions_read_by_each_feature_step():
@@ -411,7 +416,7 @@ def test_a_condition_far_beyond_the_training_range_is_refused(recordings):
     from gearml.features.conditioned import ConditionAwareFeatures
     from gearml.features.training_envelope import TrainingEnvelope
     from gearml.learning import make_model
-    from gearml.tracking.apply import assess_recordings
+    from gearml.learning.apply import assess_recordings
 
     signals, meta = example_signals(fs_hz=FS, seed=1)
     channels = tuple(signals)
@@ -458,8 +463,8 @@ def model_dir_of(condition_models):
 def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, monkeypatch):
     """KFDA trained on nine SpectraQuest recordings (leave-one-load-out >= 0.98 there) predicts most
     records of the held-out broken recording at 40 % load as broken."""
-    from gearml.learning.experiment import config_from_dict
-    from gearml.tracking.runs import train
+    from gearml.learning.schema import config_from_dict
+    from gearml.train import train
 
     held_out = "b30hz40.csv.gz"
     raw = example_config(models=("kfda",), name="sq-holdout")
@@ -491,7 +496,7 @@ def test_spectraquest_held_out_recording(spectraquest_dir, tmp_path, capsys, mon
 
 def test_a_file_with_many_long_column_names_is_named_not_dumped():
     from gearml.errors import InputError
-    from gearml.tracking.apply import map_channels
+    from gearml.learning.apply import map_channels
 
     signals = {"secret-" + "x" * 500 + str(i): np.zeros(4) for i in range(200)}
     with pytest.raises(InputError) as refused:
@@ -510,7 +515,7 @@ def test_a_dead_tachometer_is_named_by_file_and_record(tmp_path):
     from gearml.errors import UndefinedRecordsError
     from gearml.features import FeatureExtractor
     from gearml.learning import make_model
-    from gearml.tracking.apply import assess_recordings
+    from gearml.learning.apply import assess_recordings
 
     fs, n = 10000.0, 5000  # 0.5 s records; the PHM gearbox: 10 pulses per input revolution
     gearbox = str(Path(__file__).resolve().parents[1] / "experiments" / "gearboxes" / "phm09_spur.toml")

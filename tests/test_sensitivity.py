@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from factories import synthetic_fault_metadata, synthetic_fault_sweep
 
 from gearml.features import GearSpec, feature_frame
-from gearml.features.examples import synthetic_fault_metadata, synthetic_fault_sweep
 from gearml.features.sensitivity import FIG11_FEATURES, change_percentage, sensitivity_analysis
 
 LEVELS = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])

@@ -129,7 +129,7 @@ def test_read_only_tracking_directory(tmp_path, monkeypatch, writable_again):
 
 
 def test_predict_never_creates_a_store(tmp_path, recording, capsys, monkeypatch):
-    from gearml.tracking.export import load_model
+    from gearml.tracking.loading import load_model
 
     db = tmp_path / "new" / "mlruns" / "mlflow.db"
     with pytest.raises(InputError, match=rf"no tracking store at {db}, train first"):

@@ -12,9 +12,9 @@ import json
 
 import numpy as np
 import pytest
+from factories import example_dataset
 
-from gearml.datasets.examples import example_dataset
-from gearml.learning.experiment import DEFAULT_CONFIG, REPO_ROOT, load_experiment
+from gearml.learning.schema import DEFAULT_CONFIG, REPO_ROOT, load_experiment
 
 TINY_GRID = {"gamma": [0.01, 0.1], "reg": [1e-3, 1e-1]}
 
@@ -66,7 +66,7 @@ schemes = ["leave_one_load_out"]
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    from gearml.train import main
+    from gearml.commands.train import main
 
     root = tmp_path_factory.mktemp("train")
     dataset = example_dataset(root / "datasets")
@@ -179,7 +179,7 @@ def test_champion_is_the_best_run_and_predicts(runs):
     import mlflow
     from mlflow.tracking import MlflowClient
 
-    from gearml.tracking.export import load_model
+    from gearml.tracking.loading import load_model
 
     dataset, uri, lines = runs
     version = MlflowClient(tracking_uri=uri).get_model_version_by_alias("gearml-example", "champion")
@@ -277,3 +277,71 @@ def test_shipped_experiments_load():
         if config.dataset.generate:
             assert config.resolve(config.dataset.generate).is_file(), path
     assert load_experiment(DEFAULT_CONFIG).primary == "leave_one_load_out"
+
+
+SPECTRAL_KURTOSIS = """
+[experiment]
+name = "gearml-sk"
+seed = 0
+
+[dataset]
+name = "example"
+
+[features]
+set = "spectral_kurtosis"
+family_params = { spectral_kurtosis = { window_samples = 32 } }
+
+[evaluation]
+schemes = ["grouped_cv", "leave_one_load_out"]
+cv_folds = 3
+
+[[models]]
+name = "lda"
+
+[[models]]
+name = "lda"
+run_name = "lda_paper_and_sk"
+features = { set = ["kurtosis", "crest", "spectral_kurtosis"] }
+"""
+
+
+def test_a_new_feature_family_trains_exports_and_predicts(tmp_path, capsys):
+    """The spectral kurtosis family, added as one module and one registry line, goes through a training
+    config, MLflow export and ``gearml predict``; it reads no operating condition, so predict asks for
+    none and refuses one given."""
+    import pandas as pd
+
+    from gearml.commands.predict import main as predict
+    from gearml.commands.train import main as train
+    from gearml.datasets.examples import example_signals
+
+    dataset = example_dataset(tmp_path / "datasets")
+    config = tmp_path / "experiments" / "sk.toml"
+    config.parent.mkdir()
+    config.write_text(SPECTRAL_KURTOSIS)
+    uri = f"sqlite:///{tmp_path / 'mlruns' / 'mlflow.db'}"
+    argv = ["--config", str(config), "--tracking-uri", uri, "--datasets-dir", str(tmp_path / "datasets")]
+    assert train([*argv, "--no-progress", "--json"]) == 0
+    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert {line["model"] for line in lines} == {"lda", "lda_paper_and_sk"}
+    # the example's bursts come every 125 ms: a 31 ms STFT window sees them as impulsive (chance is 1/3)
+    accuracy = {line["model"]: line["metrics"]["leave_one_load_out"]["accuracy"] for line in lines}
+    assert accuracy["lda"] > 0.7 and accuracy["lda_paper_and_sk"] > 0.9
+    signals, meta = example_signals(fs_hz=dataset.fs_hz, seed=11, records_per_recording=2)
+    rows = np.flatnonzero((meta["damage_level"] == 2).to_numpy())[:2]
+    recording = tmp_path / "damaged.csv"
+    pd.DataFrame({c: signals[c][rows].ravel() for c in dataset.channels}).to_csv(recording, index=False)
+    base = [
+        str(recording),
+        "--fs-hz",
+        f"{dataset.fs_hz:g}",
+        "--model-name",
+        "gearml-sk",
+        "--tracking-uri",
+        uri,
+    ]
+    assert predict([*base, "--json"]) == 0
+    predicted = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert len(predicted) == 2 and all(p["label"] == "damage2" for p in predicted)
+    assert predict([*base, "--speed-rpm", "600"]) == 1
+    assert "the model does not read speed_rpm" in capsys.readouterr().err

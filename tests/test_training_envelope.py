@@ -89,7 +89,7 @@ def test_a_model_takes_only_the_envelope_of_its_own_records():
 
     from gearml.features import FeatureExtractor
     from gearml.learning import make_model
-    from gearml.tracking.export import AssessmentModel
+    from gearml.learning.assessment import AssessmentModel
 
     X, y = np.vstack([sines([1.0, 1.2]), sines([2.0, 2.2], cycles=60)]), np.array([0, 0, 1, 1])
     pipe = Pipeline(

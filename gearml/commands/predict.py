@@ -18,6 +18,8 @@ import argparse
 import json
 import sys
 
+from gearml.conditions import LOAD_CONDITIONS, OPERATING_CONDITIONS, option
+
 DEFAULT_MODEL_NAME = "gearml-default"
 
 
@@ -81,7 +83,7 @@ def conditions_of(args: argparse.Namespace) -> dict:
     conditions = {}
     if args.speed_rpm is not None or args.speed_hz is not None:
         conditions["speed_rpm"] = args.speed_rpm if args.speed_rpm is not None else 60.0 * args.speed_hz
-    for name in ("load_nm", "load_percent", "load_class"):
+    for name in LOAD_CONDITIONS:
         if getattr(args, name) is not None:
             conditions[name] = getattr(args, name)
     return conditions
@@ -97,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from gearml.errors import MissingConditionError, UnreadConditionError
-    from gearml.tracking.apply import assess_recordings, parse_channel_map
-    from gearml.tracking.export import load_model
+    from gearml.learning.apply import assess_recordings, parse_channel_map
+    from gearml.tracking.loading import load_model
 
     uri = model_uri(args)
     channel_map = parse_channel_map(args.channel_map)
@@ -143,29 +145,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: The command-line options giving each condition column.
-CONDITION_OPTIONS = {
-    "speed_rpm": "--speed-rpm",
-    "load_nm": "--load-nm",
-    "load_percent": "--load-percent",
-    "load_class": "--load-class",
-}
-
-
 def _given_option(column: str, args: argparse.Namespace) -> str:
     """The option that gave the condition ``column``."""
     if column == "speed_rpm" and args.speed_hz is not None:
         return "--speed-hz"
-    return CONDITION_OPTIONS.get(column, column)
+    return option(column) if column in OPERATING_CONDITIONS else column
 
 
 def _condition_hint(columns: tuple[str, ...]) -> str:
     """The command-line options giving the condition ``columns`` a model asked for (any one of them)."""
     hints = list(
         dict.fromkeys(
-            "--speed-rpm or --speed-hz" if c == "speed_rpm" else CONDITION_OPTIONS[c]
+            "--speed-rpm or --speed-hz" if c == "speed_rpm" else option(c)
             for c in columns
-            if c in CONDITION_OPTIONS
+            if c in OPERATING_CONDITIONS
         )
     )
     return f" (on the command line: {' or '.join(hints)})" if hints else ""

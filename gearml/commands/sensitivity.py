@@ -24,13 +24,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--channel", action="append", default=None, dest="channel_list", help=argparse.SUPPRESS
     )
+    sets = feature_sets_here()
     parser.add_argument(
         "--features",
         default="paper",
-        choices=("paper", "classical", "all"),
-        help="'paper': the 11 indicators of Table 1; 'classical': the TSA indicators (FM0, FM4, NA4*, "
-        "sideband level, ...) synchronised to the paper's sun gear s2 at each record's speed_rpm "
-        "(simulated paper-preset datasets); 'all': both",
+        choices=list(sets),
+        help="the feature set: "
+        + "; ".join(f"{name!r}: {text}" for name, text in sets.items())
+        + " (a set with the classical indicators takes the paper's sun gear s2 at each record's speed_rpm: "
+        "simulated paper-preset datasets)",
     )
     parser.add_argument("--spectrum", default="amplitude", choices=("amplitude", "power"))
     parser.add_argument("--window", default="boxcar", help="scipy window name for the spectrum")
@@ -39,6 +41,18 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--datasets-dir", default=None, help="folder holding the datasets")
     parser.add_argument("--overwrite", action="store_true", help="replace output files that exist in --out")
+
+
+def feature_sets_here() -> dict[str, str]:
+    """The feature sets this command offers (those needing no gearbox file), each with its description."""
+    from gearml.features.families import family_class, feature_sets
+    from gearml.features.families.base import GEARBOX
+
+    return {
+        name: family_class(name).description if families == (name,) else " + ".join(families)
+        for name, families in feature_sets().items()
+        if not any(GEARBOX in family_class(f).reads() for f in families)
+    }
 
 
 def run(args) -> int:
@@ -51,6 +65,8 @@ def run(args) -> int:
     from gearml.datasets import load
     from gearml.errors import InputError
     from gearml.features import feature_frame
+    from gearml.features.families import family_class, feature_sets
+    from gearml.features.families.base import GEAR
     from gearml.features.sensitivity import (
         FIG11_FEATURES,
         default_level_column,
@@ -68,7 +84,7 @@ def run(args) -> int:
     if unknown:
         raise InputError(f"--channels {unknown} not in dataset {dataset.name!r} ({list(dataset.channels)})")
     gear = None
-    if args.features != "paper":
+    if any(GEAR in family_class(f).reads() for f in feature_sets()[args.features]):
         from gearml.features import GearSpec
 
         if dataset.metadata["speed_rpm"].isna().any():

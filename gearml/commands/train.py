@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 
-from gearml.learning.experiment import DEFAULT_CONFIG
+from gearml.learning.schema import DEFAULT_CONFIG
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -46,12 +46,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gearml.learning.experiment import load_experiment, with_gearbox
-    from gearml.tracking.runs import train
+    from gearml.learning.schema import load_experiment
+    from gearml.train import train
 
-    config = load_experiment(args.config)
-    if args.gearbox is not None:
-        config = with_gearbox(config, args.gearbox)
+    config = load_experiment(  # checked against its data before any work
+        args.config, gearbox=args.gearbox, datasets_dir=args.datasets_dir, data_dir=args.data
+    )
 
     def on_run(model, run):
         if not args.json and args.no_progress:

@@ -1,4 +1,4 @@
-"""Small synthetic examples for tests and docs: gear-like recordings and a dataset in the gearml format.
+"""Small synthetic examples for docs, benchmarks and tests: gear-like recordings over levels and loads.
 
 One generator, :func:`example_recording`, makes every piece of synthetic example data in gearml:
 gear-like records whose impulse amplitude grows with the damage level: a mesh tone with a
@@ -6,19 +6,16 @@ load-dependent amplitude plus one decaying resonance burst per fault period of h
 ``impulse_amplitude * level`` (times the load factor), on one or more channels, then white noise
 added per record and channel at that record's labelled ``snr_db`` by
 :func:`gearml.signals.noise.add_noise` (``SNR_dB = 10·log10(mean(x²) / noise variance)`` of the
-record), so the ``snr_db`` column is the SNR the record really has. :func:`example_signals` and
-:func:`example_dataset` lay recordings out over levels × loads; ``gearml.learning.evaluation.example_problem``
-computes a small feature table from the same recordings. Levels are separable from the
+record), so the ``snr_db`` column is the SNR the record really has. :func:`example_signals` lays
+recordings out over levels × loads (with their metadata: write them with
+:func:`gearml.datasets.write_dataset`). Levels are separable from the
 crest/impulse/kurtosis indicators at every load, so a correct pipeline reaches an accuracy near 0.9-1
 under leave-one-load-out.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -131,20 +128,3 @@ def example_signals(
                 starts = np.arange(records_per_recording) * n_samples / fs_hz
                 rows.append(record_metadata(info, starts, snr_db=record_snr))
     return {c: np.concatenate(v, axis=0) for c, v in signals.items()}, metadata_table(rows)
-
-
-def example_dataset(
-    datasets_dir: str | os.PathLike, name: str = "example", fs_hz: float = 1024.0, **kwargs: Any
-):
-    """Write :func:`example_signals` as dataset ``<datasets_dir>/<name>`` and return it loaded."""
-    from .store import write_dataset
-
-    signals, metadata = example_signals(fs_hz=fs_hz, **kwargs)
-    return write_dataset(
-        Path(datasets_dir) / name,
-        signals,
-        metadata,
-        fs_hz,
-        units={c: "m/s^2" for c in signals},
-        overwrite=True,
-    )

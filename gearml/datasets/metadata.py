@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gearml.conditions import CONDITION_ALIASES, NUMERIC_CONDITIONS
 from gearml.errors import InputError
 
 #: Columns every dataset's metadata has, in this order (then the extra columns).
@@ -50,16 +51,6 @@ METADATA_COLUMNS = (
     "segment_index",
     "start_s",
 )
-
-#: Load columns, in the order a "load" condition is looked up (the first complete one is used).
-LOAD_COLUMNS = ("load_nm", "load_percent", "load_class")
-#: Condition names an evaluation scheme or a baseline may refer to, and the columns they stand for.
-CONDITION_ALIASES: dict[str, tuple[str, ...]] = {
-    "load": LOAD_COLUMNS,
-    "speed": ("speed_rpm",),
-    "run": ("run",),
-    "recording": ("recording_id",),
-}
 
 
 @dataclass(frozen=True)
@@ -89,7 +80,7 @@ class RecordingInfo:
             raise InputError(
                 f"{self.recording_id}: damage_level must be an integer >= 0, got {self.damage_level!r}"
             )
-        for name in ("speed_rpm", "load_nm", "load_percent"):
+        for name in NUMERIC_CONDITIONS:
             value = float(getattr(self, name))
             if not (math.isnan(value) or (math.isfinite(value) and value >= 0)):
                 raise InputError(f"{self.recording_id}: {name} must be >= 0 or unknown (NaN), got {value!r}")
@@ -151,8 +142,9 @@ def check_metadata(metadata: pd.DataFrame) -> None:
 
 
 def condition_column(metadata: pd.DataFrame, condition: str) -> str:
-    """The metadata column holding ``condition``: an alias of :data:`CONDITION_ALIASES` (``"load"`` -> the
-    first complete load column) or a column name itself; ``InputError`` when there is none."""
+    """The metadata column holding ``condition``: an alias of :data:`gearml.conditions.CONDITION_ALIASES`
+    (``"load"`` -> the first complete load column) or a column name itself; ``InputError`` when there is
+    none."""
     candidates = CONDITION_ALIASES.get(condition, (condition,))
     for column in candidates:
         if column in metadata and _complete(metadata[column]):

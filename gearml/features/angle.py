@@ -37,6 +37,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from gearml.errors import InputError
 from gearml.physics.gearbox import BEARING_FAULTS
 from gearml.signals.envelope import check_band, squared_envelope_order_spectrum
 from gearml.signals.kurtogram import kurtogram
@@ -54,7 +55,7 @@ def _gear_list(gearbox, gears) -> list[str]:
     out = list(lines) if gears is None else list(gears)
     unknown = [g for g in out if g not in lines]
     if unknown:
-        raise ValueError(f"gearbox {gearbox.name!r} has no gear(s) {unknown}; gears are {list(lines)}")
+        raise InputError(f"gearbox {gearbox.name!r} has no gear(s) {unknown}; gears are {list(lines)}")
     return out
 
 
@@ -97,7 +98,7 @@ def angle_features(
     fault_harmonics: int = 3,
     tolerance_orders: float | None = None,
     classical=STATELESS_CLASSICAL_FEATURES,
-    baselines: dict | None = None,
+    healthy_variances: dict | None = None,
     gears=None,
 ) -> pd.DataFrame:
     """Angle-domain features of each record (module docstring): DataFrame (n_records, n_features).
@@ -105,20 +106,22 @@ def angle_features(
     records: (n_records, n_samples) of one channel at ``fs_hz``; ``speed_rpm`` (input shaft, scalar
     or one per record, checked against the gearbox's range) or ``angle_rev`` (input shaft angle in
     revolutions at every sample, (n_samples,) or (n_records, n_samples)); ``band_hz`` (f_lo, f_hi)
-    for the envelope (None: the whole band); ``baselines``: gear -> NA4*/NB4* baseline variances;
+    for the envelope (None: the whole band); ``healthy_variances``: gear -> the healthy variances that
+    normalise NA4*/NB4*;
     ``gears``: the gears to describe (default all; a gear turning less than once a record cannot be
     time-synchronously averaged and raises ``InputError`` naming it, so leave such gears out).
     """
     X = check_records(records)
     band = check_band(band_hz, fs_hz)
     if (speed_rpm is None) == (angle_rev is None):
-        raise ValueError("give exactly one of speed_rpm (input shaft) and angle_rev (input shaft angle)")
+        raise InputError("give exactly one of speed_rpm (input shaft) and angle_rev (input shaft angle)")
     classical = tuple(classical)
     cols = {}
     if classical:
         cls = gear_indicators(
             X, fs_hz, gearbox, _gear_list(gearbox, gears), speed_rpm=speed_rpm, angle_rev=angle_rev,
-            features=classical, baselines=baselines, n_harmonics=n_harmonics, n_sidebands=n_sidebands,
+            features=classical, healthy_variances=healthy_variances, n_harmonics=n_harmonics,
+            n_sidebands=n_sidebands,
         )  # fmt: skip
         cols.update({c: cls[c].to_numpy() for c in cls.columns})
     kw = (
@@ -193,7 +196,7 @@ def choose_band(
         & np.isfinite(table["kurtosis"])
     ]
     if table.empty:
-        raise ValueError(
+        raise InputError(
             f"no kurtogram band starts at or above min_frequency_hz={min_frequency_hz:g} with a width of "
             f"at least min_bandwidth_hz={min_bandwidth_hz:g}"
         )

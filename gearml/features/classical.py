@@ -12,7 +12,7 @@ spacing q (fault frequency / rotation frequency):
 - difference d = residual − sidebands h·Z ± m·q (m = 1..``n_sidebands``);
 - FM0 = peak-to-peak(TSA) / Σ_h A(h·Z);  FM4, M6A, M8A = normalised 4th/6th/8th moments of d;
 - NA4 = N Σ(r − r̄)⁴ / [(1/M) Σ_{j≤M} Σ_i (r_ij − r̄_j)²]², M records of the run so far
-  (stateful: ``RunHistory``); NA4* uses a fixed baseline variance (the healthy run) instead;
+  (stateful: ``RunHistory``); NA4* uses a fixed variance, the healthy run's, instead;
 - NB4: as NA4 on the envelope of the TSA band-passed around the mesh fundamental (Z ± Z/2);
 - energy ratio = RMS(d) / RMS(regular);
 - sideband level = Σ_h Σ_m [A(h·Z − m·q) + A(h·Z + m·q)] / Σ_h A(h·Z)  (dimensionless);
@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from gearml.errors import InputError, is_expected
 from gearml.signals import tsa as _tsa
 from gearml.signals.order_tracking import default_samples_per_rev
 from gearml.signals.tsa import TSAComponents
@@ -71,7 +72,7 @@ CLASSICAL_FEATURES = (
     "sideband_level_factor",
 )
 # What a stateless transformer may compute per record (NA4/NB4 need the run's history; their
-# baseline-normalised forms use the variance learnt at fit).
+# normalised forms use the healthy variance learnt at fit).
 STATELESS_CLASSICAL_FEATURES = (
     "fm0",
     "fm4",
@@ -106,13 +107,13 @@ class GearSpec:
 
     def __post_init__(self):
         if not (np.isfinite(self.rotation_frequency_hz) and self.rotation_frequency_hz > 0):
-            raise ValueError(f"rotation_frequency_hz must be > 0, got {self.rotation_frequency_hz!r}")
+            raise InputError(f"rotation_frequency_hz must be > 0, got {self.rotation_frequency_hz!r}")
         for name in ("mesh_order", "sideband_order", "n_harmonics", "n_sidebands"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
-                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+                raise InputError(f"{name} must be a positive integer, got {v!r}")
         if int(self.shaft_orders) != self.shaft_orders or self.shaft_orders < 0:
-            raise ValueError(f"shaft_orders must be a non-negative integer, got {self.shaft_orders!r}")
+            raise InputError(f"shaft_orders must be a non-negative integer, got {self.shaft_orders!r}")
 
     @property
     def mesh_frequency_hz(self) -> float:
@@ -135,7 +136,7 @@ class GearSpec:
         def order(f, name):
             o = f / rotation_frequency_hz
             if abs(o - round(o)) > 1e-6 * max(1.0, o) or round(o) < 1:
-                raise ValueError(f"{name} / rotation_frequency_hz = {o:.6g} is not a positive integer order")
+                raise InputError(f"{name} / rotation_frequency_hz = {o:.6g} is not a positive integer order")
             return int(round(o))
 
         fault = rotation_frequency_hz if fault_frequency_hz is None else fault_frequency_hz
@@ -163,7 +164,7 @@ class GearSpec:
         planetary gears), mesh order = its teeth, sideband order = its local-fault order over that."""
         lines = gearbox.gear_lines
         if gear not in lines:
-            raise ValueError(f"gearbox {gearbox.name!r} has no gear {gear!r}; gears are {list(lines)}")
+            raise InputError(f"gearbox {gearbox.name!r} has no gear {gear!r}; gears are {list(lines)}")
         g = lines[gear]
         speed_hz = float(gearbox.check_speed(speed_rpm)) / 60.0
         return cls(g.sync_order * speed_hz, g.teeth, g.sideband_order, **kwargs)
@@ -256,8 +257,8 @@ def _fourth(x, var):
         return np.where(var > 0, (c**4).mean(axis=1) / np.asarray(var) ** 2, np.nan)
 
 
-def baseline_variances(comps: TSAComponents) -> tuple[float, float]:
-    """Mean residual and envelope variance over a batch (the NA4*/NB4* baseline)."""
+def tsa_variances(comps: TSAComponents) -> tuple[float, float]:
+    """Mean residual and envelope variance over a batch (of healthy records: what normalises NA4*/NB4*)."""
     return float(_sum_sq(comps.residual).mean()), float(_sum_sq(comps.envelope).mean())
 
 
@@ -268,7 +269,7 @@ def classical_indicators(
     *,
     features=STATELESS_CLASSICAL_FEATURES,
     history: RunHistory | None = None,
-    baseline: tuple[float, float] | None = None,
+    healthy_variances: tuple[float, float] | None = None,
     record_offset: int = 0,
     angle_rev=None,
     speed_hz=None,
@@ -276,7 +277,7 @@ def classical_indicators(
     """Classical indicators of each record: (n_records, len(features)).
 
     X records in time order when ``na4``/``nb4`` are asked for (``history`` carries the run over
-    calls; a fresh one is used otherwise). ``baseline`` = (residual variance, envelope variance)
+    calls; a fresh one is used otherwise). ``healthy_variances`` = (residual variance, envelope variance)
     for ``na4_star``/``nb4_star``; default: the batch's own mean (the batch as the reference run).
     Constant and all-zero records get NaN for every indicator and a ``FeatureWarning`` naming
     them (indices plus ``record_offset``). ``angle_rev`` / ``speed_hz``: the rotation's sampled angle
@@ -286,11 +287,11 @@ def classical_indicators(
     allowed = set(CLASSICAL_FEATURES) | set(STATELESS_CLASSICAL_FEATURES)
     unknown = [f for f in features if f not in allowed]
     if unknown:
-        raise ValueError(f"unknown classical feature(s) {unknown}; allowed: {sorted(allowed)}")
+        raise InputError(f"unknown classical feature(s) {unknown}; allowed: {sorted(allowed)}")
     X = check_records(X)
     if not np.isfinite(X).all():
         rows = np.flatnonzero(~np.isfinite(X).all(axis=1))
-        raise ValueError(f"X contains NaN or inf in record(s) {rows[:10].tolist()}")
+        raise InputError(f"X contains NaN or inf in record(s) {rows[:10].tolist()}")
     comps = tsa_components(
         time_synchronous_average(X, fs_hz, spec, angle_rev=angle_rev, speed_hz=speed_hz), spec
     )
@@ -314,7 +315,7 @@ def classical_indicators(
     if "na4" in features or "nb4" in features:
         res["na4"], res["nb4"] = (history or RunHistory()).update(comps)
     if "na4_star" in features or "nb4_star" in features:
-        rv, ev = baseline if baseline is not None else baseline_variances(comps)
+        rv, ev = healthy_variances if healthy_variances is not None else tsa_variances(comps)
         res["na4_star"] = _fourth(comps.residual, rv)
         res["nb4_star"] = _fourth(comps.envelope, ev)
     out = np.column_stack([res[f] for f in features]) if features else np.empty((len(X), 0))
@@ -339,7 +340,7 @@ def gear_indicators(
     speed_rpm=None,
     angle_rev=None,
     features=STATELESS_CLASSICAL_FEATURES,
-    baselines: dict | None = None,
+    healthy_variances: dict | None = None,
     **spec_options,
 ) -> pd.DataFrame:
     """Classical indicators of several gears of a ``Gearbox``: columns ``<gear>__<indicator>``.
@@ -348,16 +349,16 @@ def gear_indicators(
     of the gearbox); the input shaft's speed ``speed_rpm`` (scalar or one per record, checked
     against the gearbox's range) or its angle ``angle_rev`` (revolutions at every sample, e.g.
     ``gearml.signals.shaft_angle_from_tachometer``); each gear's TSA follows its own rotation
-    (sync order × the input's). ``baselines``: gear -> (residual, envelope variance) for
+    (sync order × the input's). ``healthy_variances``: gear -> (residual, envelope variance) for
     NA4*/NB4* (default: the batch's own); ``spec_options``: ``GearSpec`` fields (n_harmonics, ...).
     """
     lines = gearbox.gear_lines
     gears = list(lines) if gears is None else list(gears)
     unknown = [g for g in gears if g not in lines]
     if unknown:
-        raise ValueError(f"gearbox {gearbox.name!r} has no gear(s) {unknown}; gears are {list(lines)}")
+        raise InputError(f"gearbox {gearbox.name!r} has no gear(s) {unknown}; gears are {list(lines)}")
     if (speed_rpm is None) == (angle_rev is None):
-        raise ValueError("give exactly one of speed_rpm (input shaft) and angle_rev (input shaft angle)")
+        raise InputError("give exactly one of speed_rpm (input shaft) and angle_rev (input shaft angle)")
     X = check_records(X)
     if speed_rpm is not None:
         speed_hz = np.broadcast_to(gearbox.check_speed(speed_rpm), (len(X),)) / 60.0
@@ -378,9 +379,11 @@ def gear_indicators(
         )
         try:
             vals = classical_indicators(
-                X, fs_hz, spec, features=features, baseline=(baselines or {}).get(g), **kw
+                X, fs_hz, spec, features=features, healthy_variances=(healthy_variances or {}).get(g), **kw
             )
-        except ValueError as exc:
-            raise type(exc)(f"gear {g!r}: {exc}") from None
+        except ValueError as exc:  # naming the gear: a gear turning less than once a record, ...
+            if not is_expected(exc):
+                raise
+            raise InputError(f"gear {g!r}: {exc}") from None
         cols.update({f"{g}__{f}": vals[:, i] for i, f in enumerate(features)})
     return pd.DataFrame(cols)

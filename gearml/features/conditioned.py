@@ -43,13 +43,13 @@ import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin, clone
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from gearml.conditions import BASELINE_MODES, NUMERIC_LOADS, OPERATING_CONDITIONS
 from gearml.datasets.metadata import known
 from gearml.errors import InputError, MissingConditionError, MissingReferenceError
 
 from .sensitivity import change_percentage
 from .transformer import FeatureExtractor
 
-BASELINE_MODES = ("none", "change")
 REPRESENTATIONS = ("linear", "log", "per_torque2")
 #: Relative tolerance under which two numeric condition values are the same condition.
 SAME_CONDITION_RTOL = 1e-6
@@ -103,7 +103,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         baseline: str = "none",
         representation: str = "linear",
         condition_inputs=(),
-        match_on=("speed_rpm", "load_nm", "load_percent", "load_class"),
+        match_on=OPERATING_CONDITIONS,
         reference_tolerance: float = 0.05,
     ):
         self.extractor = extractor
@@ -120,7 +120,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         extractor = self.extractor if self.extractor is not None else FeatureExtractor()
         read = list(extractor.conditions_read()) + list(self.condition_inputs)
         if self.representation == "per_torque2":
-            read += ["load_nm", "load_percent"]
+            read += list(NUMERIC_LOADS)
         if self.baseline == "change":
             read += list(self.match_on)
         return tuple(dict.fromkeys(read))
@@ -149,14 +149,20 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         tags.input_tags.allow_nan = extractor.__sklearn_tags__().input_tags.allow_nan
         return tags
 
+    def check_params(self) -> None:
+        """``ValueError`` for a parameter that cannot work, the extractor's included, before a record is
+        read (what an experiment's config check calls)."""
+        if self.baseline not in BASELINE_MODES:
+            raise InputError(f"baseline must be one of {BASELINE_MODES}, got {self.baseline!r}")
+        if self.representation not in REPRESENTATIONS:
+            raise InputError(f"representation must be one of {REPRESENTATIONS}, got {self.representation!r}")
+        if not (np.isfinite(self.reference_tolerance) and self.reference_tolerance >= 0):
+            raise InputError(f"reference_tolerance must be >= 0, got {self.reference_tolerance!r}")
+        (self.extractor if self.extractor is not None else FeatureExtractor()).check_params()
+
     # -- internals ----------------------------------------------------------------------------------
     def _fit(self, X, y, conditions, reference):
-        if self.baseline not in BASELINE_MODES:
-            raise ValueError(f"baseline must be one of {BASELINE_MODES}, got {self.baseline!r}")
-        if self.representation not in REPRESENTATIONS:
-            raise ValueError(f"representation must be one of {REPRESENTATIONS}, got {self.representation!r}")
-        if not (np.isfinite(self.reference_tolerance) and self.reference_tolerance >= 0):
-            raise ValueError(f"reference_tolerance must be >= 0, got {self.reference_tolerance!r}")
+        self.check_params()
         X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=1)
         self.extractor_ = clone(self.extractor if self.extractor is not None else FeatureExtractor())
         self.extractor_.fit(X, y, conditions=conditions)
@@ -202,7 +208,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
     def _torque(self, conditions, n: int) -> np.ndarray:
         if conditions is None:
             raise InputError("representation 'per_torque2' needs the records' load (conditions)")
-        for column in ("load_nm", "load_percent"):
+        for column in NUMERIC_LOADS:
             if column in conditions and known(conditions[column]).all():
                 torque = conditions[column].to_numpy(dtype=float)
                 if len(torque) != n:
@@ -212,7 +218,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                 return np.maximum(torque, 1.0)
         raise MissingConditionError(
             "representation 'per_torque2' needs a numeric load (load_nm or load_percent) per record",
-            ("load_nm", "load_percent"),
+            NUMERIC_LOADS,
         )
 
     def _excess(self, features, conditions, reference, X) -> np.ndarray:

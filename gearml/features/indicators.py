@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import get_window
 
+from gearml.errors import InputError
+
 __all__ = [
     "PAPER_FEATURES",
     "TIME_FEATURES",
@@ -69,17 +71,17 @@ class IndicatorConventions:
 
     def __post_init__(self):
         if self.spectrum not in ("amplitude", "power"):
-            raise ValueError(f"spectrum must be 'amplitude' or 'power', got {self.spectrum!r}")
+            raise InputError(f"spectrum must be 'amplitude' or 'power', got {self.spectrum!r}")
         if self.kurtosis not in ("pearson", "excess"):
-            raise ValueError(f"kurtosis must be 'pearson' or 'excess', got {self.kurtosis!r}")
+            raise InputError(f"kurtosis must be 'pearson' or 'excess', got {self.kurtosis!r}")
         if self.std_frequency not in ("weighted", "lei2008"):
-            raise ValueError(f"std_frequency must be 'weighted' or 'lei2008', got {self.std_frequency!r}")
+            raise InputError(f"std_frequency must be 'weighted' or 'lei2008', got {self.std_frequency!r}")
         if not isinstance(self.ddof, int | np.integer) or self.ddof < 0:
-            raise ValueError(f"ddof must be a non-negative integer, got {self.ddof!r}")
+            raise InputError(f"ddof must be a non-negative integer, got {self.ddof!r}")
         try:
             get_window(self.window, 8)
         except (ValueError, TypeError) as exc:
-            raise ValueError(f"window {self.window!r} is not a scipy.signal.get_window name: {exc}") from None
+            raise InputError(f"window {self.window!r} is not a scipy.signal.get_window name: {exc}") from None
 
 
 def _indices_text(idx, limit: int = 10) -> str:
@@ -99,9 +101,9 @@ def check_records(X, *, min_samples: int = 2, name: str = "X") -> np.ndarray:
     if X.ndim == 1:
         X = X[None, :]
     if X.ndim != 2:
-        raise ValueError(f"{name} must be 2-D (n_records, n_samples), got shape {X.shape}")
+        raise InputError(f"{name} must be 2-D (n_records, n_samples), got shape {X.shape}")
     if X.shape[1] < min_samples:
-        raise ValueError(
+        raise InputError(
             f"{name} has {X.shape[1]} feature(s) (samples per record); the indicators need at least "
             f"{min_samples} samples per record"
         )
@@ -129,13 +131,13 @@ def paper_indicators(
     features = tuple(features)
     unknown = [f for f in features if f not in PAPER_FEATURES]
     if unknown:
-        raise ValueError(f"unknown feature(s) {unknown}; allowed: {list(PAPER_FEATURES)}")
+        raise InputError(f"unknown feature(s) {unknown}; allowed: {list(PAPER_FEATURES)}")
     if on_invalid not in ("raise", "nan"):
-        raise ValueError(f"on_invalid must be 'raise' or 'nan', got {on_invalid!r}")
+        raise InputError(f"on_invalid must be 'raise' or 'nan', got {on_invalid!r}")
     if not np.isfinite(fs_hz) or fs_hz <= 0:
-        raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz!r}")
+        raise InputError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz!r}")
     if int(chunk_size) < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size!r}")
+        raise InputError(f"chunk_size must be >= 1, got {chunk_size!r}")
     X = check_records(X, min_samples=max(2, conv.ddof + 1))
     n_rec, n = X.shape
     out = np.empty((n_rec, len(features)))
@@ -157,7 +159,7 @@ def paper_indicators(
         if not finite.all():
             rows = np.flatnonzero(~finite) + start + record_offset
             if on_invalid == "raise":
-                raise ValueError(f"X contains NaN or inf in record(s) {_indices_text(rows)}")
+                raise InputError(f"X contains NaN or inf in record(s) {_indices_text(rows)}")
             bad["non-finite"].append(rows)
             x = np.where(finite[:, None], x, 0.0)
         res: dict[str, np.ndarray] = {}

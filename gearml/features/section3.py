@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from gearml.errors import InputError
+
 from .sensitivity import SensitivityResult, sensitivity_analysis
 
 __all__ = [
@@ -74,7 +76,7 @@ class CrackSweep:
         table = self.result.mean_change()
         cols = [c for c in table.columns if str(c).startswith(f"{channel}__")]
         if not cols:
-            raise KeyError(f"channel {channel!r} not in the sweep; channels: {list(self.channels)}")
+            raise InputError(f"channel {channel!r} not in the sweep; channels: {list(self.channels)}")
         return table[cols].rename(columns=lambda c: c.split("__", 1)[1])
 
     def to_dataframe(self) -> pd.DataFrame:
@@ -115,11 +117,11 @@ def section3_config(
     levels = tuple(float(v) for v in levels)
     channels = (channels,) if isinstance(channels, str) else tuple(channels)
     if len(levels) < 2 or min(levels) != 0.0:
-        raise ValueError(f"levels must include the healthy level 0.0 and one crack level, got {levels}")
+        raise InputError(f"levels must include the healthy level 0.0 and one crack level, got {levels}")
     if int(runs) != runs or runs < 1:
-        raise ValueError(f"runs must be a whole number >= 1 (simulations per level), got {runs!r}")
+        raise InputError(f"runs must be a whole number >= 1 (simulations per level), got {runs!r}")
     if snr_db is not None and not np.isfinite(snr_db):
-        raise ValueError(f"snr_db must be a finite SNR in dB or None (noise-free), got {snr_db!r}")
+        raise InputError(f"snr_db must be a finite SNR in dB or None (noise-free), got {snr_db!r}")
     base = load_config(default_config_path(SECTION3_CONFIG))
     config = dataclasses.replace(
         base,
@@ -220,7 +222,7 @@ def section3_conclusions(change: pd.DataFrame) -> pd.DataFrame:
     need = {0.0, 0.5, 0.7, *EARLY_LEVELS}
     idx = np.round(change.index.to_numpy(dtype=float), 6)
     if not need <= set(idx.tolist()):
-        raise ValueError(f"change needs the crack levels {sorted(need)}, got {idx.tolist()}")
+        raise InputError(f"change needs the crack levels {sorted(need)}, got {idx.tolist()}")
     c = change.set_axis(idx)
     pct = lambda v: f"{100 * v:+.1f} %"  # noqa: E731
     rows = []

@@ -16,7 +16,9 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
+from gearml.conditions import LOAD_CONDITIONS
 from gearml.datasets.metadata import known
+from gearml.errors import InputError
 
 __all__ = [
     "change_percentage",
@@ -26,8 +28,8 @@ __all__ = [
     "FIG11_FEATURES",
 ]
 
-#: Metadata columns that define an operating condition (the healthy baseline is taken per condition).
-CONDITION_COLUMNS = ("load_nm", "load_percent", "load_class", "speed_rpm", "snr_db")
+#: Metadata columns that define an operating condition (the healthy state is taken per condition).
+CONDITION_COLUMNS = (*LOAD_CONDITIONS, "speed_rpm", "snr_db")
 #: The four indicators of the paper's Fig. 11.
 FIG11_FEATURES = ("kurtosis", "crest", "clearance", "impulse")
 
@@ -70,7 +72,7 @@ def _feature_columns(frame: pd.DataFrame, features) -> list[str]:
     if features is None:
         cols = [c for c in frame.columns if "__" in str(c)]
         if not cols:
-            raise ValueError("no feature columns (named '<channel>__<feature>') in the frame; pass features=")
+            raise InputError("no feature columns (named '<channel>__<feature>') in the frame; pass features=")
         return cols
     cols = []
     for f in features:
@@ -79,7 +81,7 @@ def _feature_columns(frame: pd.DataFrame, features) -> list[str]:
         else:
             hits = [c for c in frame.columns if str(c).endswith(f"__{f}")]
             if not hits:
-                raise KeyError(f"feature {f!r} not in the frame; columns: {list(frame.columns)}")
+                raise InputError(f"feature {f!r} not in the frame; columns: {list(frame.columns)}")
             cols.extend(hits)
     return cols
 
@@ -246,13 +248,13 @@ def sensitivity_analysis(
     if level_column is None:
         level_column = default_level_column(frame)
     if level_column not in frame:
-        raise KeyError(f"level column {level_column!r} not in the frame")
+        raise InputError(f"level column {level_column!r} not in the frame")
     if condition_columns is None:
         condition_columns = tuple(c for c in CONDITION_COLUMNS if c in frame and known(frame[c]).any())
     condition_columns = tuple(condition_columns)
     levels = np.sort(frame[level_column].dropna().unique())
     if len(levels) < 2:
-        raise ValueError(
+        raise InputError(
             f"{level_column} needs at least two levels (healthy + damaged), got {levels.tolist()}"
         )
     healthy_level = levels[0]
@@ -266,7 +268,7 @@ def sensitivity_analysis(
         cond = cond if isinstance(cond, tuple) else (cond,)
         healthy = part.loc[part[level_column] == healthy_level, cols]
         if healthy.empty:
-            raise ValueError(
+            raise InputError(
                 f"no healthy ({level_column} = {healthy_level}) records for condition "
                 f"{dict(zip(condition_columns, cond, strict=True))}"
             )

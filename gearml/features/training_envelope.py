@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from gearml.conditions import NUMERIC_CONDITIONS
 from gearml.errors import InputError
 
 #: How far beyond the training range a record's indicator or a condition may lie (see the module doc).
@@ -43,8 +44,6 @@ ENVELOPE_FACTOR = 4.0
 IMPULSE_INDICATORS = ("kurtosis", "crest", "clearance", "shape", "impulse")
 #: Indicators left out: skewness takes either sign and grows with asymmetric impulses (damage).
 UNBOUNDED_INDICATORS = ("skewness",)
-#: Numeric operating conditions whose training range is kept.
-ENVELOPE_CONDITIONS = ("speed_rpm", "load_nm", "load_percent")
 
 
 @dataclass(frozen=True)
@@ -91,7 +90,7 @@ class TrainingEnvelope:
         kept = [n.rsplit("__", 1)[-1] not in UNBOUNDED_INDICATORS for n in names]
         keep = np.isfinite(low) & np.isfinite(high) & np.asarray(kept)
         ranges = {}
-        for column in ENVELOPE_CONDITIONS:
+        for column in NUMERIC_CONDITIONS:
             if conditions is not None and column in conditions:
                 known = pd.to_numeric(conditions[column], errors="coerce").dropna()
                 if len(known):

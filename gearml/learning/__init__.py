@@ -1,5 +1,6 @@
-"""learning stage of the gearml pipeline: feature ranking, kernel Fisher discriminant, torch MLP, baselines,
-evaluation on raw records and the experiment runner.
+"""learning stage of the gearml pipeline: feature ranking, kernel Fisher discriminant, torch MLP, the model
+registry, evaluation on raw records, the experiment schema and runner, and the assessment model that
+predicts from new recordings.
 
 Names are imported lazily, so importing :mod:`gearml.learning` (or the experiment schema) does not load
 torch; :class:`TorchMLPClassifier` loads it on first use.
@@ -10,12 +11,12 @@ from __future__ import annotations
 import importlib
 
 _LAZY = {
-    "MODEL_NAMES": "gearml.learning.baselines",
-    "TUNING_GRIDS": "gearml.learning.baselines",
-    "GroupedGridSearch": "gearml.learning.baselines",
-    "describe_models": "gearml.learning.baselines",
-    "make_model": "gearml.learning.baselines",
-    "make_tuned_model": "gearml.learning.baselines",
+    "MODEL_NAMES": "gearml.learning.models",
+    "TUNING_GRIDS": "gearml.learning.models",
+    "GroupedGridSearch": "gearml.learning.models",
+    "describe_models": "gearml.learning.models",
+    "make_model": "gearml.learning.models",
+    "make_tuned_model": "gearml.learning.models",
     "KernelFisherDiscriminant": "gearml.learning.kfda",
     "TorchMLPClassifier": "gearml.learning.mlp",
     "FeatureRanking": "gearml.learning.ranking",
@@ -25,10 +26,12 @@ _LAZY = {
     "kendall_w": "gearml.learning.ranking",
     "mean_pairwise_spearman": "gearml.learning.ranking",
     "rank_features": "gearml.learning.ranking",
-    "ExperimentConfig": "gearml.learning.experiment",
+    "ExperimentConfig": "gearml.learning.schema",
+    "load_experiment": "gearml.learning.schema",
     "ExperimentResult": "gearml.learning.experiment",
-    "load_experiment": "gearml.learning.experiment",
     "run_experiment": "gearml.learning.experiment",
+    "AssessmentModel": "gearml.learning.assessment",
+    "assess_recordings": "gearml.learning.apply",
 }
 
 __all__ = sorted(_LAZY)

@@ -15,7 +15,9 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import _num_samples, check_is_fitted, check_X_y
 
-from .baselines import routed_kwargs
+from gearml.errors import InputError
+
+from .models import routed_kwargs
 
 
 class SoftVoteClassifier(ClassifierMixin, BaseEstimator):
@@ -40,12 +42,12 @@ class SoftVoteClassifier(ClassifierMixin, BaseEstimator):
     def _members(self):
         members = list(self.estimators or [])
         if not members or not all(isinstance(m, tuple) and len(m) == 2 for m in members):
-            raise ValueError(
+            raise InputError(
                 f"estimators must be a non-empty list of (name, estimator) pairs, got {self.estimators!r}"
             )
         names = [name for name, _ in members]
         if len(set(names)) != len(names):
-            raise ValueError(f"estimator names must be unique, got {names}")
+            raise InputError(f"estimator names must be unique, got {names}")
         return members
 
     def fit(self, X, y, conditions=None, reference=None):
@@ -54,7 +56,7 @@ class SoftVoteClassifier(ClassifierMixin, BaseEstimator):
         check_classification_targets(y)
         self.classes_ = np.unique(y)
         if len(self.classes_) < 2:
-            raise ValueError(f"SoftVoteClassifier needs at least 2 classes, got 1 class ({self.classes_})")
+            raise InputError(f"SoftVoteClassifier needs at least 2 classes, got 1 class ({self.classes_})")
         with config_context(enable_metadata_routing=True):
             self.estimators_ = []
             for _, estimator in members:

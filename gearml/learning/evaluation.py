@@ -19,7 +19,6 @@ the recall of every level are reported.
 - :func:`evaluate`: fit/predict a pipeline on splits -> :class:`EvaluationResult`.
 - :func:`accuracy_by_noise`: accuracy of the out-of-fold predictions per SNR -> :class:`NoiseCurve`.
 - :func:`noise_robustness`: accuracy when white noise is added to the test records -> :class:`NoiseCurve`.
-- :func:`example_problem`: a small raw-record problem from the example generator of ``gearml.datasets``.
 """
 
 from __future__ import annotations
@@ -35,10 +34,11 @@ from sklearn import config_context
 from sklearn.base import clone
 from sklearn.model_selection import StratifiedGroupKFold
 
-from gearml.datasets.metadata import LOAD_COLUMNS, condition_column
+from gearml.conditions import OPERATING_CONDITIONS
+from gearml.datasets.metadata import condition_column
 from gearml.errors import InputError, MissingReferenceError
 
-from .baselines import routed_kwargs
+from .models import routed_kwargs
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,11 @@ def check_disjoint_groups(splits: Sequence[Split], groups) -> None:
     for split in splits:
         both = np.intersect1d(split.train_index, split.test_index)
         if both.size:
-            raise ValueError(f"split {split.name!r}: records {both[:5].tolist()} are in train and test")
+            raise InputError(f"split {split.name!r}: records {both[:5].tolist()} are in train and test")
         shared = np.intersect1d(groups[split.train_index], groups[split.test_index])
         if shared.size:
             more = f" and {shared.size - 5} more" if shared.size > 5 else ""
-            raise ValueError(
+            raise InputError(
                 f"split {split.name!r}: recordings {shared[:5].tolist()}{more} have records in train and "
                 "test (records of one recording must all be on one side)"
             )
@@ -76,13 +76,13 @@ def grouped_cv_splits(labels, groups, n_splits: int = 5, seed: int = 0) -> list[
     labels = np.asarray(labels)
     groups = np.asarray(groups)
     if labels.shape != groups.shape:
-        raise ValueError(f"labels and groups must have equal length, got {labels.shape} and {groups.shape}")
+        raise InputError(f"labels and groups must have equal length, got {labels.shape} and {groups.shape}")
     if n_splits < 2:
-        raise ValueError(f"n_splits must be >= 2, got {n_splits}")
+        raise InputError(f"n_splits must be >= 2, got {n_splits}")
     per_label = pd.DataFrame({"y": labels, "g": groups}).groupby("y")["g"].nunique()
     n_splits = int(min(n_splits, max(per_label.min(), 2), len(np.unique(groups))))
     if len(np.unique(groups)) < 2:
-        raise ValueError("grouped cross-validation needs at least 2 recordings (distinct recording_id)")
+        raise InputError("grouped cross-validation needs at least 2 recordings (distinct recording_id)")
     splitter = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     splits = [
         Split(f"fold{i}", np.sort(train), np.sort(test))
@@ -102,10 +102,10 @@ def leave_one_group_out_splits(values, groups, name: str = "group") -> list[Spli
     values = np.asarray(values)
     groups = np.asarray(groups)
     if values.shape != groups.shape:
-        raise ValueError(f"values and groups must have equal length, got {values.shape} and {groups.shape}")
+        raise InputError(f"values and groups must have equal length, got {values.shape} and {groups.shape}")
     distinct = pd.unique(values)
     if len(distinct) < 2:
-        raise ValueError(f"leave-one-{name}-out needs at least 2 distinct values, got {list(distinct)}")
+        raise InputError(f"leave-one-{name}-out needs at least 2 distinct values, got {list(distinct)}")
     distinct = sorted(distinct, key=lambda v: (isinstance(v, str), v))
     index = np.arange(values.size)
     splits = [Split(f"{name}={_fmt(v)}", index[values != v], index[values == v]) for v in distinct]
@@ -123,7 +123,7 @@ def scheme_condition(scheme: str) -> str | None:
         return None
     if scheme.startswith("leave_one_") and scheme.endswith("_out") and len(scheme) > len("leave_one__out"):
         return scheme[len("leave_one_") : -len("_out")]
-    raise ValueError(
+    raise InputError(
         f"scheme {scheme!r}: use 'grouped_cv' or 'leave_one_<condition>_out' (load, speed, run, a column)"
     )
 
@@ -147,11 +147,11 @@ def reference_mask(metadata: pd.DataFrame, fraction: float = 0.5, healthy_level:
     records are never scored: they stand for the baseline taken at commissioning.
     """
     if not 0.0 < fraction < 1.0:
-        raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+        raise InputError(f"fraction must be in (0, 1), got {fraction!r}")
     meta = metadata.reset_index(drop=True)
     mask = np.zeros(len(meta), dtype=bool)
     healthy = meta.index[meta["damage_level"].to_numpy() == healthy_level]
-    condition = [c for c in ("speed_rpm", *LOAD_COLUMNS) if c in meta]
+    condition = [c for c in OPERATING_CONDITIONS if c in meta]
     for _, rows in meta.loc[healthy].groupby("recording_id", sort=False):
         order = rows.sort_values([c for c in ("start_s", "segment_index") if c in rows]).index
         if len(order) >= 2:
@@ -179,7 +179,7 @@ def confusion(y_true, y_pred, levels: Sequence[int]) -> np.ndarray:
     out = np.zeros((len(levels), len(levels)), dtype=np.int64)
     for t, p in zip(np.asarray(y_true).tolist(), np.asarray(y_pred).tolist(), strict=True):
         if t not in pos or p not in pos:
-            raise ValueError(f"level {t if t not in pos else p!r} not in levels {levels}")
+            raise InputError(f"level {t if t not in pos else p!r} not in levels {levels}")
         out[pos[t], pos[p]] += 1
     return out
 
@@ -191,10 +191,10 @@ def ordinal_mae(confusion_matrix, levels: Sequence[int] | None = None) -> float:
     """
     cm = np.asarray(confusion_matrix, dtype=float)
     if cm.ndim != 2 or cm.shape[0] != cm.shape[1]:
-        raise ValueError(f"confusion_matrix must be square, got shape {cm.shape}")
+        raise InputError(f"confusion_matrix must be square, got shape {cm.shape}")
     lv = np.arange(cm.shape[0]) if levels is None else np.asarray(levels, dtype=float)
     if lv.shape != (cm.shape[0],):
-        raise ValueError(f"levels must have {cm.shape[0]} entries, got {lv.shape}")
+        raise InputError(f"levels must have {cm.shape[0]} entries, got {lv.shape}")
     total = cm.sum()
     if total == 0:
         return float("nan")
@@ -487,22 +487,22 @@ def evaluate(
 
     y = np.asarray(y)
     if len(y) != len(X):
-        raise ValueError(f"X has {len(X)} rows but y has {len(y)}")
+        raise InputError(f"X has {len(X)} rows but y has {len(y)}")
     if not splits:
-        raise ValueError("splits: at least one split needed")
+        raise InputError("splits: at least one split needed")
     if conditions is not None:
         if len(conditions) != len(y):
-            raise ValueError(f"conditions have {len(conditions)} rows for {len(y)} records")
+            raise InputError(f"conditions have {len(conditions)} rows for {len(y)} records")
         conditions = conditions.reset_index(drop=True)
         if "recording_id" in conditions:
             check_disjoint_groups(splits, conditions["recording_id"].to_numpy())
     levels = sorted(np.unique(y).tolist()) if levels is None else list(levels)
     class_names = [str(v) for v in levels] if class_names is None else [str(c) for c in class_names]
     if len(class_names) != len(levels):
-        raise ValueError(f"class_names has {len(class_names)} entries for {len(levels)} levels")
+        raise InputError(f"class_names has {len(class_names)} entries for {len(levels)} levels")
     ref = None if reference is None else np.asarray(reference, dtype=bool)
     if ref is not None and (ref.shape != y.shape or conditions is None):
-        raise ValueError("reference must be a boolean mask over the records, with conditions given")
+        raise InputError("reference must be a boolean mask over the records, with conditions given")
     result = EvaluationResult(
         scheme=scheme,
         levels=levels,
@@ -530,7 +530,7 @@ def evaluate(
             )
             train, test = train[~ref[train]], test[~ref[test]]
             if not len(train_ref):
-                raise ValueError(f"split {split.name!r}: no healthy reference records in the train part")
+                raise InputError(f"split {split.name!r}: no healthy reference records in the train part")
         model = clone(estimator)
         start = time.perf_counter()
         with config_context(enable_metadata_routing=True):
@@ -650,55 +650,6 @@ def accuracy_by_noise(result: EvaluationResult, snr_db) -> NoiseCurve:
     return NoiseCurve(scheme=result.scheme, table=table)
 
 
-def example_problem(
-    n_recordings_per_level: int = 4,
-    records_per_recording: int = 6,
-    n_levels: int = 3,
-    n_loads: int = 3,
-    seed: int = 0,
-    snr_db=(10.0, 20.0),
-    fs_hz: float = 1024.0,
-) -> tuple[np.ndarray, pd.DataFrame]:
-    """A small raw-record problem for tests and docs, from the one example generator.
-
-    Recording ``r`` of each damage level runs at load ``(0, 20, 40, 60, 80)[r % n_loads]`` % and is made
-    by :func:`gearml.datasets.examples.example_recording` (one channel ``ch`` of 1 s records at
-    ``fs_hz``: mesh tone + resonance bursts growing with the level + white noise at each record's
-    labelled ``snr_db``, records cycling through ``snr_db``). Returns ``(records (n, n_samples), metadata)``.
-    """
-    from gearml.datasets.examples import example_recording
-    from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
-
-    loads = (0, 20, 40, 60, 80)
-    if not 1 <= n_loads <= len(loads):
-        raise ValueError(f"n_loads must be in 1..{len(loads)}, got {n_loads}")
-    if n_levels < 1 or n_recordings_per_level < 1:
-        raise ValueError(
-            f"n_levels and n_recordings_per_level must be >= 1, got {n_levels}, {n_recordings_per_level}"
-        )
-    rng = np.random.default_rng(seed)
-    rows, blocks = [], []
-    for level in range(n_levels):
-        for r in range(n_recordings_per_level):
-            load = loads[r % n_loads]
-            records, record_snr = example_recording(
-                level,
-                float(load),
-                rng,
-                snr_db=snr_db,
-                records_per_recording=records_per_recording,
-                n_samples=int(fs_hz),
-                fs_hz=fs_hz,
-                channels=("ch",),
-            )
-            blocks.append(records["ch"])
-            info = RecordingInfo(
-                f"rec{len(rows) + 1:03d}", f"level{level}", level, "example", load_percent=float(load), run=r
-            )
-            rows.append(record_metadata(info, np.arange(records_per_recording), snr_db=record_snr))
-    return np.concatenate(blocks, axis=0), metadata_table(rows)
-
-
 def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Generator) -> np.ndarray:
     """``records`` (n, n_channels * n_samples, channel-major) plus white noise at ``snr_db`` (dB) against
     each record's own power per channel: :func:`gearml.signals.noise.add_noise` on the
@@ -707,7 +658,7 @@ def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Gene
 
     x = np.asarray(records, dtype=float)
     if x.ndim != 2 or n_channels < 1 or x.shape[1] % n_channels:
-        raise ValueError(
+        raise InputError(
             f"records must be 2-D with a width divisible by n_channels={n_channels}, got shape {x.shape}"
         )
     blocks = x.reshape(x.shape[0], n_channels, -1)
@@ -743,7 +694,7 @@ def noise_robustness(
         correct, abs_error, n = 0, 0.0, 0
         for fold in result.folds:
             if fold.model is None:
-                raise ValueError(f"fold {fold.name!r} kept no fitted model")
+                raise InputError(f"fold {fold.name!r} kept no fitted model")
             test = fold.test_index
             x = (
                 records[test]
@@ -754,7 +705,7 @@ def noise_robustness(
             if ref is not None:
                 test_ref = fold.test_reference_index
                 if test_ref is None:
-                    raise ValueError(
+                    raise InputError(
                         f"fold {fold.name!r} of {result.scheme} was not evaluated in baseline mode"
                     )
                 kwargs["reference"] = ReferenceRecords(records[test_ref], conditions.iloc[test_ref])

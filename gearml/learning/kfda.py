@@ -27,6 +27,8 @@ from sklearn.utils.extmath import softmax
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from gearml.errors import InputError
+
 _KERNELS = ("linear", "rbf", "poly")
 
 
@@ -126,26 +128,26 @@ class KernelFisherDiscriminant(
     # -- parameter checks -------------------------------------------------------------------
     def _check_params(self, X):
         if self.kernel not in _KERNELS:
-            raise ValueError(f"kernel must be one of {_KERNELS}, got {self.kernel!r}")
+            raise InputError(f"kernel must be one of {_KERNELS}, got {self.kernel!r}")
         if isinstance(self.gamma, str):
             if self.gamma != "scale":
-                raise ValueError(f"gamma must be 'scale' or a float > 0, got {self.gamma!r}")
+                raise InputError(f"gamma must be 'scale' or a float > 0, got {self.gamma!r}")
             variance = X.var()
             gamma = 1.0 / (X.shape[1] * variance) if variance > 0 else 1.0
         elif isinstance(self.gamma, numbers.Real) and self.gamma > 0:
             gamma = float(self.gamma)
         else:
-            raise ValueError(f"gamma must be 'scale' or a float > 0, got {self.gamma!r}")
+            raise InputError(f"gamma must be 'scale' or a float > 0, got {self.gamma!r}")
         if not (isinstance(self.degree, numbers.Integral) and self.degree >= 1):
-            raise ValueError(f"degree must be an integer >= 1, got {self.degree!r}")
+            raise InputError(f"degree must be an integer >= 1, got {self.degree!r}")
         if not isinstance(self.coef0, numbers.Real):
-            raise ValueError(f"coef0 must be a real number, got {self.coef0!r}")
+            raise InputError(f"coef0 must be a real number, got {self.coef0!r}")
         if not (isinstance(self.reg, numbers.Real) and self.reg > 0):
-            raise ValueError(f"reg must be a float > 0, got {self.reg!r}")
+            raise InputError(f"reg must be a float > 0, got {self.reg!r}")
         if self.nystroem is not None and not (
             isinstance(self.nystroem, numbers.Integral) and self.nystroem >= 1
         ):
-            raise ValueError(f"nystroem must be None or an integer >= 1, got {self.nystroem!r}")
+            raise InputError(f"nystroem must be None or an integer >= 1, got {self.nystroem!r}")
         return gamma
 
     def _kernel_params(self):
@@ -169,14 +171,14 @@ class KernelFisherDiscriminant(
         self.classes_, y_index = np.unique(y, return_inverse=True)
         n_classes = len(self.classes_)
         if n_classes < 2:
-            raise ValueError(f"KernelFisherDiscriminant needs at least 2 classes in y, got {n_classes} class")
+            raise InputError(f"KernelFisherDiscriminant needs at least 2 classes in y, got {n_classes} class")
         max_components = n_classes - 1
         if self.n_components is None:
             n_components = max_components
         elif isinstance(self.n_components, numbers.Integral) and 1 <= self.n_components <= max_components:
             n_components = int(self.n_components)
         else:
-            raise ValueError(
+            raise InputError(
                 f"n_components must be None or an integer in [1, n_classes - 1 = {max_components}], "
                 f"got {self.n_components!r}"
             )
@@ -223,7 +225,7 @@ class KernelFisherDiscriminant(
         else:
             priors = np.asarray(self.priors, dtype=float)
             if priors.shape != (n_classes,) or np.any(priors <= 0):
-                raise ValueError(
+                raise InputError(
                     f"priors must be {n_classes} positive numbers (one per class), got {self.priors!r}"
                 )
             self.priors_ = priors / priors.sum()

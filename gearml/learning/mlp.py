@@ -8,7 +8,7 @@ no StandardScaler in front of it.
 Persistence holds no torch object: ``__getstate__`` replaces the fitted ``module_`` by its weights as
 plain float64 numpy arrays (``module_weights_``: parameter name -> array) and ``__setstate__``
 rebuilds the network from the estimator's parameters and loads them, so pickle, ``copy.deepcopy`` and
-skops (``gearml.tracking.export``) never serialise a ``torch.nn.Module``.
+skops (``gearml.tracking.export``, ``gearml.tracking.loading``) never serialise a ``torch.nn.Module``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 from torch import nn
 
-from gearml.errors import quoted
+from gearml.errors import InputError, quoted
 
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "gelu": nn.GELU}
 _WEIGHTS_KEY = "module_weights_"  # the persisted form of module_ (see __getstate__)
@@ -134,26 +134,26 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
             sizes = (sizes,)
         sizes = tuple(sizes)
         if not all(isinstance(s, numbers.Integral) and s > 0 for s in sizes):
-            raise ValueError(f"hidden_layer_sizes must be positive integers, got {self.hidden_layer_sizes!r}")
+            raise InputError(f"hidden_layer_sizes must be positive integers, got {self.hidden_layer_sizes!r}")
         if self.activation not in _ACTIVATIONS:
-            raise ValueError(f"activation must be one of {tuple(_ACTIVATIONS)}, got {self.activation!r}")
+            raise InputError(f"activation must be one of {tuple(_ACTIVATIONS)}, got {self.activation!r}")
         if not (isinstance(self.dropout, numbers.Real) and 0 <= self.dropout < 1):
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout!r}")
+            raise InputError(f"dropout must be in [0, 1), got {self.dropout!r}")
         for name in ("learning_rate",):
             value = getattr(self, name)
             if not (isinstance(value, numbers.Real) and value > 0):
-                raise ValueError(f"{name} must be a float > 0, got {value!r}")
+                raise InputError(f"{name} must be a float > 0, got {value!r}")
         if not (isinstance(self.weight_decay, numbers.Real) and self.weight_decay >= 0):
-            raise ValueError(f"weight_decay must be a float >= 0, got {self.weight_decay!r}")
+            raise InputError(f"weight_decay must be a float >= 0, got {self.weight_decay!r}")
         for name in ("batch_size", "max_epochs", "patience"):
             value = getattr(self, name)
             if not (isinstance(value, numbers.Integral) and value > 0):
-                raise ValueError(f"{name} must be an integer > 0, got {value!r}")
+                raise InputError(f"{name} must be an integer > 0, got {value!r}")
         if not (isinstance(self.validation_fraction, numbers.Real) and 0 < self.validation_fraction < 1):
-            raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
+            raise InputError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
         threads = self.n_threads
         if threads is not None and not (isinstance(threads, numbers.Integral) and threads > 0):
-            raise ValueError(f"n_threads must be None or an integer > 0, got {self.n_threads!r}")
+            raise InputError(f"n_threads must be None or an integer > 0, got {self.n_threads!r}")
         return sizes
 
     def _weight_shapes(self, n_features, n_classes, sizes) -> dict[str, tuple[int, ...]]:
@@ -198,7 +198,7 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
         """The network of this estimator's parameters (and fitted ``n_features_in_``, ``classes_``) with
         ``weights``; ``ValueError`` when they do not fit that architecture."""
         if not isinstance(weights, dict) or not all(isinstance(v, np.ndarray) for v in weights.values()):
-            raise ValueError("TorchMLPClassifier state: module weights must be a dict of numpy arrays")
+            raise InputError("TorchMLPClassifier state: module weights must be a dict of numpy arrays")
         sizes = self._check_params()
         n_features, n_classes = int(self.n_features_in_), len(self.classes_)
         # shapes first, from the parameters alone: the network is built only for weights that fit it
@@ -215,7 +215,7 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
                 detail = f"{quoted(name)} is not a weight of that network"
             else:
                 detail = f"{quoted(name)} is {quoted(given[name])}, the network needs {expected[name]}"
-            raise ValueError(
+            raise InputError(
                 "TorchMLPClassifier state: weights do not fit the network of its parameters "
                 f"(hidden_layer_sizes={quoted(sizes)}, {n_features} features, {n_classes} classes): {detail}"
             )
@@ -235,7 +235,7 @@ class TorchMLPClassifier(ClassifierMixin, BaseEstimator):
         self.classes_, y_index = np.unique(y, return_inverse=True)
         n_classes = len(self.classes_)
         if n_classes < 2:
-            raise ValueError(f"TorchMLPClassifier needs at least 2 classes in y, got {n_classes} class")
+            raise InputError(f"TorchMLPClassifier needs at least 2 classes in y, got {n_classes} class")
         seed = int(check_random_state(self.random_state).randint(np.iinfo(np.int32).max))
         if self.standardize:
             self.mean_ = X.mean(axis=0)

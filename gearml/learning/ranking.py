@@ -24,6 +24,7 @@ from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold, check
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from gearml.errors import InputError
 from gearml.features.sensitivity import change_percentage
 
 METHODS = ("fisher", "mutual_info", "change_percentage", "wrapper")
@@ -33,11 +34,11 @@ def check_ranking_values(method, k) -> None:
     """``ValueError`` unless ``method`` is one of :data:`METHODS` and ``k`` a positive integer or
     ``"all"`` (what :class:`RankingSelector` checks in ``fit``; experiment configs check it when read)."""
     if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        raise InputError(f"method must be one of {METHODS}, got {method!r}")
     if isinstance(k, str) and k == "all":
         return
     if not (isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1):
-        raise ValueError(f"k must be a positive integer or 'all', got {k!r}")
+        raise InputError(f"k must be a positive integer or 'all', got {k!r}")
 
 
 def fisher_score(X, y) -> np.ndarray:
@@ -81,7 +82,7 @@ def change_percentage_score(X, y, healthy_label=None) -> np.ndarray:
     classes = np.unique(y)
     healthy = default_healthy_label(classes) if healthy_label is None else healthy_label
     if healthy not in set(classes.tolist()):
-        raise ValueError(f"healthy_label {healthy!r} is not one of the classes {classes.tolist()}")
+        raise InputError(f"healthy_label {healthy!r} is not one of the classes {classes.tolist()}")
     damaged = [c for c in classes if c != healthy]
     healthy_mean = X[y == healthy].mean(axis=0)
     damaged_means = np.array([X[y == c].mean(axis=0) for c in damaged])
@@ -176,7 +177,7 @@ class RankingSelector(SelectorMixin, BaseEstimator):
         check_ranking_values(self.method, self.k)
         n_classes = len(np.unique(y))
         if n_classes < 2:
-            raise ValueError(f"RankingSelector needs at least 2 classes in y, got {n_classes} class")
+            raise InputError(f"RankingSelector needs at least 2 classes in y, got {n_classes} class")
         self.k_ = self._check_k(X.shape[1])
         if self.method == "fisher":
             self.scores_ = fisher_score(X, y)
@@ -198,7 +199,7 @@ class RankingSelector(SelectorMixin, BaseEstimator):
         if isinstance(cv, numbers.Integral):
             smallest = np.unique(y, return_counts=True)[1].min()
             if smallest < 2:
-                raise ValueError("method='wrapper' needs at least 2 samples of every class for its CV")
+                raise InputError("method='wrapper' needs at least 2 samples of every class for its CV")
             cv = StratifiedKFold(n_splits=int(min(cv, smallest)))
         cv = check_cv(cv, y, classifier=True)
         n_features = X.shape[1]
@@ -350,7 +351,7 @@ def rank_features(
     X = np.asarray(X, dtype=float)
     y = np.asarray(y)
     if len(feature_names) != X.shape[1]:
-        raise ValueError(f"feature_names has {len(feature_names)} names for {X.shape[1]} features")
+        raise InputError(f"feature_names has {len(feature_names)} names for {X.shape[1]} features")
     if isinstance(cv, numbers.Integral):
         if groups is not None:
             cv = StratifiedGroupKFold(n_splits=int(cv), shuffle=True, random_state=random_state)

@@ -2,8 +2,9 @@
 
 :class:`ExperimentTracker` opens (or creates) the tracking store and the experiment once, logs each
 :class:`~gearml.learning.experiment.ModelResult` as it finishes (``run_experiment(...,
-on_model_done=tracker.log_model)``), and :meth:`ExperimentTracker.register_champion` registers the best
-run's exported model and gives it the alias ``champion``.
+on_model_done=tracker.log_model)``, what :func:`gearml.train.train` does), and
+:meth:`ExperimentTracker.register_champion` registers the best run's exported model and gives it the
+alias ``champion``. It reads the results it is given and imports no model code.
 
 Every run holds: parameters (dataset, layout, features, ranking, model, tuning), the dataset as an MLflow
 input, per-fold and mean metrics of every scheme (accuracy, MAE in levels, recall per level, the noise
@@ -193,7 +194,6 @@ class ExperimentTracker:
 
     def _params(self, result, model) -> dict[str, Any]:
         config = result.config
-        features_steps = _features_steps(model.exported)
         params = {
             "dataset": result.dataset_name,
             "dataset_path": str(result.dataset_path),
@@ -202,7 +202,7 @@ class ExperimentTracker:
             "fs_hz": result.fs_hz,
             "channels": ",".join(result.channels),
             "record_length": result.record_length,
-            "n_features": sum(len(f.get_feature_names_out()) for f in features_steps),
+            "n_features": model.n_features,
             "levels": ",".join(result.class_names),
             "schemes": ",".join(config.model_schemes(model.spec)),
             "cv_folds": config.evaluation.cv_folds,
@@ -237,7 +237,7 @@ class ExperimentTracker:
     def _log_exported(self, result, model) -> str:
         from gearml.tracking.export import log_model
 
-        exported = exported_model(result, model)
+        exported = result.assessment_model(model)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             example = _self_sufficient_example(exported, result.input_example)
@@ -345,74 +345,3 @@ def ui_link(tracked: TrackedExperiment, port: int = 5000) -> str:
         f"http://127.0.0.1:{port}/#/experiments/{tracked.experiment_id}/runs"
         f"?workflowType=machine_learning&viewStateShareKey={SAVED_VIEW_KEY}"
     )
-
-
-def _features_steps(pipeline) -> list:
-    """The fitted feature steps of an exported pipeline (one per member of an ensemble)."""
-    members = getattr(pipeline, "estimators_", [pipeline])
-    out = []
-    for member in members:
-        steps = dict(getattr(member, "steps", []))
-        if "tune" in steps:
-            steps = dict(steps["tune"].best_estimator_.steps)
-        if "features" in steps:
-            out.append(steps["features"])
-    return out
-
-
-def exported_model(result, model):
-    """The :class:`gearml.tracking.export.AssessmentModel` of one model of an experiment."""
-    from gearml.tracking.export import AssessmentModel
-
-    return AssessmentModel(
-        pipeline=model.exported,
-        fs_hz=result.fs_hz,
-        channel_names=result.channels,
-        record_length=result.record_length,
-        levels=result.levels,
-        class_names=result.class_names,
-        condition_inputs=tuple(model.features.condition_inputs),
-        baseline=model.features.baseline,
-        tachometer_channel=result.tachometer_channel,
-        envelope=result.envelope,
-    )
-
-
-def train(
-    config,
-    *,
-    tracking_uri: str | None = None,
-    datasets_dir=None,
-    data_dir=None,
-    models: list[str] | None = None,
-    workers: int | None = None,
-    progress: bool = True,
-    on_run: Any = None,
-):
-    """Run ``config`` (:func:`gearml.learning.experiment.run_experiment`), log every model as it finishes
-    and register the champion; returns ``(ExperimentResult, TrackedExperiment)``. ``on_run(model, run)``
-    is called after each model is logged."""
-    from gearml.learning.experiment import run_experiment, select_models
-    from gearml.tracking.store import check_store
-
-    select_models(config, models)  # a misspelt model or a bad store fails before anything is made
-    check_store(tracking_uri)
-    trackers: list[ExperimentTracker] = []
-
-    def on_model_done(result, model):
-        if not trackers:  # the store and experiment are made when there is a first run to log
-            trackers.append(ExperimentTracker(config.name, tracking_uri))
-        run = trackers[0].log_model(result, model)
-        if on_run is not None:
-            on_run(model, run)
-
-    result = run_experiment(
-        config,
-        datasets_dir=datasets_dir,
-        data_dir=data_dir,
-        models=models,
-        workers=workers,
-        progress=progress,
-        on_model_done=on_model_done,
-    )
-    return result, trackers[0].register_champion(result)

@@ -40,6 +40,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, check_X_y
 
 from gearml.datasets.metadata import condition_column
+from gearml.errors import InputError
 
 from .kfda import KernelFisherDiscriminant
 
@@ -111,7 +112,7 @@ def classifier(name: str, random_state=None, **params):
     """The classifier step (``"clf"``) of the named model, e.g. for a grid over classifiers; ``params``
     are routed like ``make_model``'s plain keywords (``n_estimators=50`` for random_forest)."""
     if any(key.split("__")[0] != "clf" for key in params if "__" in key):
-        raise ValueError(f"classifier {name!r}: parameters must be its own, got {sorted(params)}")
+        raise InputError(f"classifier {name!r}: parameters must be its own, got {sorted(params)}")
     return dict(make_model(name, random_state=random_state, **params).steps)["clf"]
 
 
@@ -137,7 +138,7 @@ def make_model(name: str, *, features=None, selector=None, random_state=None, **
         names with ``__`` are pipeline parameters (``scale__with_mean=False``, ``clf__n_components=1``).
     """
     if name not in _REGISTRY:
-        raise ValueError(f"model name must be one of {MODEL_NAMES}, got {name!r}")
+        raise InputError(f"model name must be one of {MODEL_NAMES}, got {name!r}")
     factory, prefix, _ = _REGISTRY[name]
     steps = factory(random_state)
     if selector is not None:
@@ -149,7 +150,7 @@ def make_model(name: str, *, features=None, selector=None, random_state=None, **
     valid = pipeline.get_params(deep=True)
     unknown = sorted(key for key in routed if key not in valid)
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown parameter(s) {unknown} for model {name!r}; plain names go to step {prefix!r}, "
             f"valid pipeline parameters are {sorted(k for k in valid if '__' in k)}"
         )
@@ -253,11 +254,11 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
                     break
             inner = chosen
         if not isinstance(inner, str) or not inner:
-            raise ValueError(f"inner must be {INNER_SCHEMES_HELP}, got {self.inner!r}")
+            raise InputError(f"inner must be {INNER_SCHEMES_HELP}, got {self.inner!r}")
         self.inner_ = inner
         if inner != "recording":
             if conditions is None:
-                raise ValueError(f"inner={inner!r} needs conditions (metadata routing) to leave one out")
+                raise InputError(f"inner={inner!r} needs conditions (metadata routing) to leave one out")
             column = condition_column(conditions, inner)
             self.inner_ = column
             values = conditions[column].astype(str).to_numpy()
@@ -265,22 +266,22 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
                 per_recording = pd.Series(values).groupby(conditions["recording_id"].to_numpy()).nunique()
                 spanning = per_recording.index[per_recording > 1].tolist()
                 if spanning:
-                    raise ValueError(f"inner={inner!r}: recordings {spanning[:5]} span several {column}")
+                    raise InputError(f"inner={inner!r}: recordings {spanning[:5]} span several {column}")
             if len(np.unique(values)) < 2:
-                raise ValueError(f"inner={inner!r} needs at least 2 values of {column}, got 1")
+                raise InputError(f"inner={inner!r} needs at least 2 values of {column}, got 1")
             return list(LeaveOneGroupOut().split(X, y, values)), True
         grouped = conditions is not None and "recording_id" in conditions
         groups = conditions["recording_id"].astype(str).to_numpy() if grouped else np.arange(len(y))
         groups_per_class = pd.Series(groups).groupby(y).nunique().min()
         n_splits = int(min(self.n_splits, groups_per_class))
         if n_splits < 2:
-            raise ValueError("GroupedGridSearch needs at least 2 groups (recordings) of every class")
+            raise InputError("GroupedGridSearch needs at least 2 groups (recordings) of every class")
         splitter = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=self.random_state)
         return list(splitter.split(X, y, groups)), grouped
 
     def fit(self, X, y, conditions=None, reference=None):
         if not isinstance(self.n_splits, int | np.integer) or self.n_splits < 2:
-            raise ValueError(f"n_splits must be an int >= 2, got {self.n_splits!r}")
+            raise InputError(f"n_splits must be an int >= 2, got {self.n_splits!r}")
         grids = self.param_grid if isinstance(self.param_grid, list | tuple) else [self.param_grid]
         if not grids or not all(isinstance(g, Mapping) and g for g in grids):
             raise TypeError(
@@ -291,9 +292,9 @@ class GroupedGridSearch(ClassifierMixin, BaseEstimator):
         X, y = check_X_y(X, y, accept_sparse=False, dtype=None, ensure_all_finite=False)
         check_classification_targets(y)  # "Unknown label type" for continuous / object-number targets
         if len(np.unique(y)) < 2:
-            raise ValueError(f"GroupedGridSearch needs at least 2 classes, got 1 class ({np.unique(y)})")
+            raise InputError(f"GroupedGridSearch needs at least 2 classes, got 1 class ({np.unique(y)})")
         if conditions is not None and len(conditions) != len(y):
-            raise ValueError(f"conditions have {len(conditions)} rows for {len(y)} records")
+            raise InputError(f"conditions have {len(conditions)} rows for {len(y)} records")
         splits, grouped = self._splits(X, y, conditions)
         candidates = list(ParameterGrid(self.param_grid))
         scores = np.zeros((len(candidates), len(splits)))
@@ -353,7 +354,7 @@ def check_step_candidates(name: str, param_grid: Mapping[str, Any]) -> None:
     try:
         _step_candidates(dict(make_model(name).steps), param_grid, None)
     except ValueError as exc:
-        raise ValueError(f"tune.{exc}") from None
+        raise InputError(f"tune.{exc}") from None
 
 
 def _step_candidates(steps: dict, param_grid: Mapping[str, Any], random_state) -> dict[str, list]:
@@ -367,7 +368,7 @@ def _step_candidates(steps: dict, param_grid: Mapping[str, Any], random_state) -
                 try:
                     grid[key].append(_step_candidate(value, random_state))
                 except ValueError as exc:
-                    raise ValueError(f"{key} candidate {value!r}: {exc}") from None
+                    raise InputError(f"{key} candidate {value!r}: {exc}") from None
     return grid
 
 
@@ -378,7 +379,7 @@ def _step_candidate(value, random_state):
         params = dict(value)
         name = params.pop("name", None)
         if not isinstance(name, str):
-            raise ValueError(f"a classifier table needs a registry 'name', got {dict(value)!r}")
+            raise InputError(f"a classifier table needs a registry 'name', got {dict(value)!r}")
         return classifier(name, random_state, **params)
     return value
 
@@ -402,7 +403,7 @@ def make_tuned_model(
     :class:`GroupedGridSearch`."""
     if param_grid is None:
         if name not in TUNING_GRIDS:
-            raise ValueError(f"model {name!r} has no default tuning grid; tuned: {sorted(TUNING_GRIDS)}")
+            raise InputError(f"model {name!r} has no default tuning grid; tuned: {sorted(TUNING_GRIDS)}")
         param_grid = TUNING_GRIDS[name]
     model = make_model(name, features=features, selector=selector, random_state=random_state, **params)
     prefix = _REGISTRY[name][1]
@@ -418,7 +419,7 @@ def make_tuned_model(
     valid = model.get_params(deep=True)
     unknown = sorted(key for key in grid if key not in valid)
     if unknown:
-        raise ValueError(f"param_grid: unknown parameter(s) {unknown} for model {name!r}")
+        raise InputError(f"param_grid: unknown parameter(s) {unknown} for model {name!r}")
     inner = tuple(inner) if isinstance(inner, list | tuple) else inner
     search = GroupedGridSearch(model, grid, n_splits=n_splits, random_state=random_state, inner=inner)
     return Pipeline([("tune", search)])

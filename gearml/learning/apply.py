@@ -1,11 +1,11 @@
-"""Apply an exported classifier to new recordings: read, map channels, cut into records, predict.
+"""Assess new recordings with an assessment model: read, map channels, cut into records, predict.
 
 :func:`assess_recordings` reads every recording (:func:`gearml.datasets.read_recording`), takes the
 model's channels from it **by name**, or by position only with an explicit ``channel_map`` (or when the
 model's channels are unnamed, ``ch0, ch1, ...``), cuts it into records of the model's record length
 (:func:`gearml.datasets.segment_channels`) and classifies every record with the model loaded once.
-The operating condition of the recordings (``speed_rpm``, ``load_nm``, ``load_percent``,
-``load_class``) goes with every record as the model's ``conditions``; in baseline mode the healthy
+The operating condition of the recordings (:data:`gearml.conditions.OPERATING_CONDITIONS`) goes with
+every record as the model's ``conditions``; in baseline mode the healthy
 ``baseline`` recordings of the same machine are read the same way and passed as the ``reference``.
 Returns an :class:`Assessment` (``to_dataframe()``, ``summary()``, ``to_records()``, ``plot()``).
 """
@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from gearml.conditions import NUMERIC_CONDITIONS, OPERATING_CONDITIONS
 from gearml.errors import (
     InputError,
     MissingSamplingRateError,
@@ -30,9 +31,6 @@ from gearml.errors import (
     UnreadConditionError,
     quoted,
 )
-
-#: Condition columns a user may give for the recordings (units in the names).
-CONDITION_FIELDS = ("speed_rpm", "load_nm", "load_percent", "load_class")
 
 
 @dataclass
@@ -172,11 +170,11 @@ def map_channels(
 def condition_table(n: int, recording_id: str, conditions: Mapping[str, object] | None) -> pd.DataFrame:
     """The ``conditions`` rows of ``n`` records of one recording (unknown values NaN / "")."""
     conditions = dict(conditions or {})
-    unknown = sorted(set(conditions) - set(CONDITION_FIELDS))
+    unknown = sorted(set(conditions) - set(OPERATING_CONDITIONS))
     if unknown:
-        raise InputError(f"conditions: unknown {unknown}; allowed: {list(CONDITION_FIELDS)}")
+        raise InputError(f"conditions: unknown {unknown}; allowed: {list(OPERATING_CONDITIONS)}")
     table = {"recording_id": [recording_id] * n}
-    for name in CONDITION_FIELDS:
+    for name in OPERATING_CONDITIONS:
         value = conditions.get(name)
         if name == "load_class":
             table[name] = [str(value) if value is not None else ""] * n
@@ -190,12 +188,10 @@ def condition_table(n: int, recording_id: str, conditions: Mapping[str, object] 
 
 def _named(exc: RecordsError, files: Sequence[str], first: np.ndarray, role: str = "") -> RecordsError:
     """``exc`` naming the file and record of each record (not its row among every file's records)."""
-    from gearml.features.training_envelope import ENVELOPE_CONDITIONS
-
     where = [f"{role}{files[r]} record {r - first[r]}" for r in exc.records[:3]]
     if isinstance(exc, UndefinedRecordsError):
         why = "check the sensor and the recording (a disconnected or saturated channel, a wrong column)"
-    elif exc.what in ENVELOPE_CONDITIONS:
+    elif exc.what in NUMERIC_CONDITIONS:
         why = "an operating condition far outside the training data's (a unit mix-up in the option, or a "
         why += "condition the model has not seen); check it, or assess anyway with --allow-out-of-range"
     else:
@@ -219,7 +215,7 @@ def _starts(blocks: Sequence[np.ndarray]) -> np.ndarray:
 def check_conditions_read(model, conditions: Mapping[str, object] | None) -> None:
     """:class:`UnreadConditionError` for a given condition (not None) that no step of ``model`` reads: it
     would not change the answer, so the user would believe in a dependence the model does not have."""
-    given = [n for n, v in dict(conditions or {}).items() if v is not None and n in CONDITION_FIELDS]
+    given = [n for n, v in dict(conditions or {}).items() if v is not None and n in OPERATING_CONDITIONS]
     read = model.conditions_read()
     unread = tuple(name for name in given if name not in read)
     if unread:
@@ -234,7 +230,7 @@ def check_conditions_read(model, conditions: Mapping[str, object] | None) -> Non
 
 def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, conditions=None):
     """Records (n, n_channels * record_length), their start times (s), conditions and the channel note
-    of one recording for ``model`` (an :class:`gearml.tracking.export.AssessmentModel`)."""
+    of one recording for ``model`` (an :class:`~gearml.learning.assessment.AssessmentModel`)."""
     from gearml.datasets import read_recording, segment_channels
 
     model.check_fs(fs_hz)  # before reading: a wrong rate is an error, not a prediction
@@ -276,11 +272,11 @@ def assess_recordings(
 ) -> Assessment:
     """Classify every record of every recording in ``paths`` (files, folders, globs) with ``model``.
 
-    ``conditions``: the operating condition of the recordings (:data:`CONDITION_FIELDS`), the same for
-    all; ``baseline``: healthy recordings of the same machine (baseline-mode models need them), read
-    with the same channels and conditions; ``allow_out_of_range``: assess records outside the model's
-    training envelope too (marked ``in_training_range`` False) instead of refusing them. See the module
-    docstring.
+    ``conditions``: the operating condition of the recordings (names of
+    :data:`gearml.conditions.OPERATING_CONDITIONS`), the same for all; ``baseline``: healthy recordings
+    of the same machine (baseline-mode models need them), read with the same channels and conditions;
+    ``allow_out_of_range``: assess records outside the model's training envelope too (marked
+    ``in_training_range`` False) instead of refusing them. See the module docstring.
     """
     from gearml.features.conditioned import ReferenceRecords
 
