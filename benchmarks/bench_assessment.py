@@ -88,8 +88,9 @@ def _paper_specs(mode: str):
 
 def _evaluate(config, spec, dataset, channels, scheme, metadata, rows=None):
     """EvaluationResult of one model on one scheme (rows: a subset of the records, for ceilings)."""
-    from gearml.learning.evaluation import evaluate, reference_mask, scheme_splits
+    from gearml.learning.evaluation import evaluate
     from gearml.learning.pipelines import build_pipeline, set_inner
+    from gearml.learning.splits import reference_mask, scheme_splits
 
     meta = metadata if rows is None else metadata.iloc[rows].reset_index(drop=True)
     X = dataset.records(list(channels))
@@ -128,8 +129,8 @@ def run_data(name, config_path, labels, scheme_targets, channels=None, ceiling=F
     """Rows for one data set: every scheme, both modes, the method and the best paper-indicator model."""
     from gearml.conditions import mode_name
     from gearml.features.transformer import record_channels
-    from gearml.learning.evaluation import scheme_condition
     from gearml.learning.schema import load_experiment
+    from gearml.learning.splits import scheme_condition
 
     config = load_experiment(config_path, datasets_dir=datasets_dir)
     if channels is not None:

@@ -17,15 +17,13 @@ from sklearn.preprocessing import StandardScaler
 from gearml.errors import InputError
 from gearml.features import FeatureExtractor
 from gearml.features.conditioned import ConditionAwareFeatures
-from gearml.learning.evaluation import (
+from gearml.learning.evaluation import confusion, evaluate, ordinal_mae
+from gearml.learning.noise import accuracy_by_noise
+from gearml.learning.splits import (
     Split,
-    accuracy_by_noise,
     check_disjoint_groups,
-    confusion,
-    evaluate,
     grouped_cv_splits,
     leave_one_group_out_splits,
-    ordinal_mae,
     reference_mask,
     scheme_condition,
     scheme_splits,
@@ -331,7 +329,7 @@ def test_ranking_scores_and_stability(problem):
 def test_noise_robustness_accuracy_falls_with_added_noise():
     from gearml.datasets.examples import example_signals
     from gearml.features import FeatureExtractor
-    from gearml.learning.evaluation import add_white_noise, noise_robustness
+    from gearml.learning.noise import add_white_noise, noise_robustness
 
     signals, meta = example_signals(seed=2)
     X = np.concatenate([signals[c] for c in signals], axis=1)

@@ -1,29 +1,19 @@
-"""Evaluation of damage-level classifiers on raw records: grouped splits, ordinal error, confusion matrices.
+"""Evaluation of damage-level classifiers on raw records: fits on grouped splits, ordinal error, confusion.
 
 The estimator evaluated is the exported object itself: a pipeline from raw records (feature extraction
-first) to damage levels, refitted in every fold, so nothing a fold learns (NA4*/NB4* baselines,
-feature ranking, hyper-parameters) comes from its test records. The records' operating conditions
+first) to damage levels, refitted in every fold, so nothing a fold learns (NA4*/NB4* healthy
+variances, feature ranking, hyper-parameters) comes from its test records. The records' operating conditions
 (a metadata table, one row per record) reach the pipeline by scikit-learn metadata routing
 (``conditions=``), and in the baseline mode the fold's healthy reference records (``reference=``).
 
-Records cut from one recording are not independent, so every split here is grouped by the source
-recording (``recording_id``): the records of one recording are all in train or all in test, and
-:func:`check_disjoint_groups` checks it for every split (``ValueError``). Damage levels are ordered
+The splits are :mod:`gearml.learning.splits` (grouped by recording, checked); damage levels are ordered
 (0 = healthy .. K-1), so beside accuracy the mean absolute error in levels (:func:`ordinal_mae`) and
-the recall of every level are reported.
-
-- :func:`scheme_splits`: the splits of a scheme: ``"grouped_cv"`` (StratifiedGroupKFold by recording)
-  or ``"leave_one_<condition>_out"`` over any metadata column (``load``, ``speed``, ``run`` or a column
-  name): :func:`leave_one_group_out_splits`.
-- :func:`reference_mask`: the healthy records that serve as the baseline (reference) in baseline mode.
-- :func:`evaluate`: fit/predict a pipeline on splits -> :class:`EvaluationResult`.
-- :func:`accuracy_by_noise`: accuracy of the out-of-fold predictions per SNR -> :class:`NoiseCurve`.
-- :func:`noise_robustness`: accuracy when white noise is added to the test records -> :class:`NoiseCurve`.
+the recall of every level are reported. :func:`evaluate` fits and predicts a pipeline on splits ->
+:class:`EvaluationResult`; accuracy against noise is :mod:`gearml.learning.noise`.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -32,139 +22,12 @@ import numpy as np
 import pandas as pd
 from sklearn import config_context
 from sklearn.base import clone
-from sklearn.model_selection import StratifiedGroupKFold
 
-from gearml.conditions import OPERATING_CONDITIONS
-from gearml.datasets.metadata import condition_column
+from gearml.conditions import mode_name
 from gearml.errors import InputError, MissingReferenceError
 
 from .models import routed_kwargs
-
-
-@dataclass(frozen=True)
-class Split:
-    """Indices (into the record table) of one train/test split; ``name`` e.g. ``fold0`` or ``load=20``."""
-
-    name: str
-    train_index: np.ndarray
-    test_index: np.ndarray
-
-
-def check_disjoint_groups(splits: Sequence[Split], groups) -> None:
-    """Raise ``ValueError`` naming the split and the recordings (groups) that have records on both sides
-    of it, or the records that are in both its train and test part."""
-    groups = np.asarray(groups)
-    for split in splits:
-        both = np.intersect1d(split.train_index, split.test_index)
-        if both.size:
-            raise InputError(f"split {split.name!r}: records {both[:5].tolist()} are in train and test")
-        shared = np.intersect1d(groups[split.train_index], groups[split.test_index])
-        if shared.size:
-            more = f" and {shared.size - 5} more" if shared.size > 5 else ""
-            raise InputError(
-                f"split {split.name!r}: recordings {shared[:5].tolist()}{more} have records in train and "
-                "test (records of one recording must all be on one side)"
-            )
-
-
-def grouped_cv_splits(labels, groups, n_splits: int = 5, seed: int = 0) -> list[Split]:
-    """Stratified K-fold over recordings (``groups``); each recording's records stay on one side.
-
-    ``n_splits`` is lowered to the number of recordings of the rarest label when that is smaller
-    (StratifiedGroupKFold needs a recording of every label in every fold to stratify); at least 2.
-    """
-    labels = np.asarray(labels)
-    groups = np.asarray(groups)
-    if labels.shape != groups.shape:
-        raise InputError(f"labels and groups must have equal length, got {labels.shape} and {groups.shape}")
-    if n_splits < 2:
-        raise InputError(f"n_splits must be >= 2, got {n_splits}")
-    per_label = pd.DataFrame({"y": labels, "g": groups}).groupby("y")["g"].nunique()
-    n_splits = int(min(n_splits, max(per_label.min(), 2), len(np.unique(groups))))
-    if len(np.unique(groups)) < 2:
-        raise InputError("grouped cross-validation needs at least 2 recordings (distinct recording_id)")
-    splitter = StratifiedGroupKFold(n_splits=n_splits, shuffle=True, random_state=seed)
-    splits = [
-        Split(f"fold{i}", np.sort(train), np.sort(test))
-        for i, (train, test) in enumerate(splitter.split(np.zeros(len(labels)), labels, groups))
-    ]
-    check_disjoint_groups(splits, groups)
-    return splits
-
-
-def leave_one_group_out_splits(values, groups, name: str = "group") -> list[Split]:
-    """One split per distinct value of a condition (``values``, one per record): train on the other
-    values, test on this one; split names ``<name>=<value>``.
-
-    A recording has one condition, so the splits are grouped by construction; that is checked (a
-    recording at two values raises ``ValueError``).
-    """
-    values = np.asarray(values)
-    groups = np.asarray(groups)
-    if values.shape != groups.shape:
-        raise InputError(f"values and groups must have equal length, got {values.shape} and {groups.shape}")
-    distinct = pd.unique(values)
-    if len(distinct) < 2:
-        raise InputError(f"leave-one-{name}-out needs at least 2 distinct values, got {list(distinct)}")
-    distinct = sorted(distinct, key=lambda v: (isinstance(v, str), v))
-    index = np.arange(values.size)
-    splits = [Split(f"{name}={_fmt(v)}", index[values != v], index[values == v]) for v in distinct]
-    check_disjoint_groups(splits, groups)
-    return splits
-
-
-GROUPED_CV = "grouped_cv"
-
-
-def scheme_condition(scheme: str) -> str | None:
-    """The condition a scheme leaves out (``"leave_one_load_out"`` -> ``"load"``), None for grouped CV;
-    ``ValueError`` for a name of neither form."""
-    if scheme == GROUPED_CV:
-        return None
-    if scheme.startswith("leave_one_") and scheme.endswith("_out") and len(scheme) > len("leave_one__out"):
-        return scheme[len("leave_one_") : -len("_out")]
-    raise InputError(
-        f"scheme {scheme!r}: use 'grouped_cv' or 'leave_one_<condition>_out' (load, speed, run, a column)"
-    )
-
-
-def scheme_splits(scheme: str, metadata: pd.DataFrame, *, cv_folds: int = 5, seed: int = 0) -> list[Split]:
-    """The splits of ``scheme`` over a dataset's ``metadata`` (one row per record, in record order)."""
-    groups = metadata["recording_id"].astype(str).to_numpy()
-    condition = scheme_condition(scheme)
-    if condition is None:
-        return grouped_cv_splits(metadata["damage_level"].to_numpy(), groups, n_splits=cv_folds, seed=seed)
-    column = condition_column(metadata, condition)
-    return leave_one_group_out_splits(metadata[column].to_numpy(), groups, name=condition)
-
-
-def reference_mask(metadata: pd.DataFrame, fraction: float = 0.5, healthy_level: int = 0) -> np.ndarray:
-    """Which records are the healthy baseline (reference) records in baseline mode (True = reference).
-
-    Per healthy recording, its first ``fraction`` of records in time (at least one, and at least one left
-    to score); a healthy recording of a single record is a reference when another healthy recording at
-    the same condition (speed and load) exists with a lower ``run`` (the first one is scored). Reference
-    records are never scored: they stand for the baseline taken at commissioning.
-    """
-    if not 0.0 < fraction < 1.0:
-        raise InputError(f"fraction must be in (0, 1), got {fraction!r}")
-    meta = metadata.reset_index(drop=True)
-    mask = np.zeros(len(meta), dtype=bool)
-    healthy = meta.index[meta["damage_level"].to_numpy() == healthy_level]
-    condition = [c for c in OPERATING_CONDITIONS if c in meta]
-    for _, rows in meta.loc[healthy].groupby("recording_id", sort=False):
-        order = rows.sort_values([c for c in ("start_s", "segment_index") if c in rows]).index
-        if len(order) >= 2:
-            mask[order[: min(len(order) - 1, max(1, int(math.ceil(fraction * len(order)))))]] = True
-    singles = meta.loc[healthy].groupby("recording_id").filter(lambda g: len(g) == 1)
-    for _, rows in singles.groupby(condition, dropna=False) if condition else [((), singles)]:
-        ordered = rows.sort_values("run").index if "run" in rows else rows.index
-        mask[ordered[1:]] = True
-    return mask
-
-
-def _fmt(value) -> str:
-    return f"{value:g}" if isinstance(value, float | np.floating) else str(value)
+from .splits import Split, check_disjoint_groups
 
 
 def metric_key(name: str) -> str:
@@ -251,7 +114,7 @@ class EvaluationResult:
     levels: list[int]
     class_names: list[str]
     folds: list[FoldResult] = field(default_factory=list)
-    mode: str = "no_baseline"
+    mode: str = mode_name("none")
 
     @property
     def recall(self) -> np.ndarray:
@@ -422,9 +285,12 @@ class EvaluationResult:
 
 
 def fitted_ranking(estimator) -> tuple[pd.Series | None, pd.Series | None]:
-    """(scores, ranks) of the first fitted step exposing ``scores_`` (a ranking selector), indexed by
-    feature name (from the step before it); (None, None) without one."""
-    steps = [s for _, s in estimator.steps] if hasattr(estimator, "steps") else [estimator]
+    """(scores, ranks) of the first fitted step of ``estimator`` exposing ``scores_`` (a ranking selector),
+    indexed by feature name (from the step before it); (None, None) without one. Its own steps only
+    (:func:`gearml.learning.walk.children`), not the inside of a search or an ensemble."""
+    from .walk import children
+
+    steps = children(estimator) if hasattr(estimator, "steps") else [estimator]
     names = None
     for step in steps:
         scores = getattr(step, "scores_", None)
@@ -507,7 +373,7 @@ def evaluate(
         scheme=scheme,
         levels=levels,
         class_names=class_names,
-        mode="no_baseline" if ref is None else "baseline",
+        mode=mode_name("none" if ref is None else "change"),
     )
     X = np.asarray(X) if not isinstance(X, pd.DataFrame) else X
 
@@ -575,145 +441,3 @@ def evaluate(
         if progress is not None:
             progress()
     return result
-
-
-@dataclass
-class NoiseCurve:
-    """Accuracy and MAE (levels) of out-of-fold predictions per signal-to-noise ratio (dB)."""
-
-    scheme: str
-    table: pd.DataFrame
-
-    def to_dataframe(self) -> pd.DataFrame:
-        return self.table.copy()
-
-    def metrics(self) -> dict[str, float]:
-        """``<scheme>_accuracy_snr_<x>db`` per SNR (``_snr_clean`` for no noise / no added noise)."""
-        out = {}
-        for r in self.table.itertuples():
-            tag = (
-                f"{_fmt(r.snr_db).replace('.', 'p').replace('-', 'm')}db"
-                if np.isfinite(r.snr_db)
-                else "clean"
-            )
-            out[f"{self.scheme}_accuracy_snr_{tag}"] = float(r.accuracy)
-        return out
-
-    def plot(self, ax=None):
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(6, 3.8)) if ax is None else (ax.figure, ax)
-        t = self.table[np.isfinite(self.table["snr_db"])]
-        accuracy_color, mae_color = "tab:blue", "tab:red"
-        ax.plot(t["snr_db"], t["accuracy"], "o-", color=accuracy_color, label="accuracy")
-        clean = self.table[~np.isfinite(self.table["snr_db"])]
-        if len(clean):
-            ax.axhline(
-                float(clean["accuracy"].iloc[0]), color=accuracy_color, ls=":", lw=1,
-                label="accuracy, no added noise",
-            )  # fmt: skip
-        ax.set_xlabel("signal-to-noise ratio of the test records (dB)")
-        ax.set_ylabel("accuracy", color=accuracy_color)
-        ax.tick_params(axis="y", colors=accuracy_color)
-        ax.set_ylim(0, 1.02)
-        ax2 = ax.twinx()
-        ax2.plot(t["snr_db"], t["mae_levels"], "s--", color=mae_color, label="MAE (damage levels)")
-        ax2.set_ylabel("MAE (damage levels)", color=mae_color)
-        ax2.tick_params(axis="y", colors=mae_color)
-        ax2.set_ylim(bottom=0)
-        lines = ax.get_lines() + ax2.get_lines()
-        ax.legend(lines, [line.get_label() for line in lines], fontsize=8, loc="center right")
-        scheme = self.scheme.removesuffix("_added_noise").replace("_", "-")
-        what = "white noise added to the test records" if self.scheme.endswith("_added_noise") else "by SNR"
-        ax.set_title(f"{scheme}: accuracy and MAE, {what}", fontsize=10)
-        fig.tight_layout()
-        return fig
-
-
-def accuracy_by_noise(result: EvaluationResult, snr_db) -> NoiseCurve:
-    """Accuracy and MAE of ``result``'s out-of-fold predictions grouped by the record's SNR (dB).
-
-    ``snr_db``: one value per record of the evaluated table (NaN/inf = noise-free, shown as inf).
-    """
-    snr = np.asarray(snr_db, dtype=float)
-    pred = result.predictions()
-    pred["snr_db"] = np.where(np.isfinite(snr[pred["record"]]), snr[pred["record"]], np.inf)
-    pred["correct"] = pred["y_true"] == pred["y_pred"]
-    pred["abs_error"] = (pred["y_true"] - pred["y_pred"]).abs()
-    table = (
-        pred.groupby("snr_db")
-        .agg(n_records=("record", "size"), accuracy=("correct", "mean"), mae_levels=("abs_error", "mean"))
-        .reset_index()
-        .sort_values("snr_db")
-        .reset_index(drop=True)
-    )
-    return NoiseCurve(scheme=result.scheme, table=table)
-
-
-def add_white_noise(records, n_channels: int, snr_db: float, rng: np.random.Generator) -> np.ndarray:
-    """``records`` (n, n_channels * n_samples, channel-major) plus white noise at ``snr_db`` (dB) against
-    each record's own power per channel: :func:`gearml.signals.noise.add_noise` on the
-    (n, n_channels, n_samples) blocks, i.e. ``P_signal = mean(x²)`` of one record of one channel."""
-    from gearml.signals.noise import add_noise
-
-    x = np.asarray(records, dtype=float)
-    if x.ndim != 2 or n_channels < 1 or x.shape[1] % n_channels:
-        raise InputError(
-            f"records must be 2-D with a width divisible by n_channels={n_channels}, got shape {x.shape}"
-        )
-    blocks = x.reshape(x.shape[0], n_channels, -1)
-    return add_noise(blocks, snr_db, "white", rng).reshape(x.shape)
-
-
-def noise_robustness(
-    result: EvaluationResult,
-    records,
-    y,
-    snr_db_levels: Sequence[float],
-    *,
-    n_channels: int,
-    conditions: pd.DataFrame | None = None,
-    reference: np.ndarray | None = None,
-    seed: int = 0,
-) -> NoiseCurve:
-    """Accuracy against added noise: every fold's fitted pipeline of ``result`` (trained on clean
-    records) predicts its test records with white noise added at each SNR (dB) by :func:`add_white_noise`
-    (``gearml.signals.noise.add_noise``, as in the generated datasets: per record and channel,
-    ``P_signal = mean(x²)``). ``conditions`` and the baseline ``reference`` mask as in :func:`evaluate`
-    (reference records stay clean: the baseline taken at commissioning). ``snr_db`` inf = no added noise.
-    """
-    from gearml.features.conditioned import ReferenceRecords
-
-    rng = np.random.default_rng(seed)
-    y = np.asarray(y)
-    records = np.asarray(records)
-    conditions = None if conditions is None else conditions.reset_index(drop=True)
-    ref = None if reference is None else np.asarray(reference, dtype=bool)
-    out = []
-    for snr in [np.inf, *[float(s) for s in snr_db_levels]]:
-        correct, abs_error, n = 0, 0.0, 0
-        for fold in result.folds:
-            if fold.model is None:
-                raise InputError(f"fold {fold.name!r} kept no fitted model")
-            test = fold.test_index
-            x = (
-                records[test]
-                if not np.isfinite(snr)
-                else add_white_noise(records[test], n_channels, snr, rng)
-            )
-            kwargs = routed_kwargs(conditions, None, test, estimator=fold.model, method="predict")
-            if ref is not None:
-                test_ref = fold.test_reference_index
-                if test_ref is None:
-                    raise InputError(
-                        f"fold {fold.name!r} of {result.scheme} was not evaluated in baseline mode"
-                    )
-                kwargs["reference"] = ReferenceRecords(records[test_ref], conditions.iloc[test_ref])
-            with config_context(enable_metadata_routing=True):
-                pred = np.asarray(fold.model.predict(x, **kwargs))
-            truth = y[test]
-            correct += int(np.sum(pred == truth))
-            abs_error += float(np.sum(np.abs(pred.astype(float) - truth)))
-            n += len(truth)
-        out.append({"snr_db": snr, "n_records": n, "accuracy": correct / n, "mae_levels": abs_error / n})
-    return NoiseCurve(scheme=f"{result.scheme}_added_noise", table=pd.DataFrame(out))

@@ -27,18 +27,11 @@ import pandas as pd
 from gearml.conditions import mode_name
 from gearml.errors import InputError
 
-from .evaluation import (
-    GROUPED_CV,
-    EvaluationResult,
-    NoiseCurve,
-    accuracy_by_noise,
-    evaluate,
-    noise_robustness,
-    reference_mask,
-    scheme_splits,
-)
+from .evaluation import EvaluationResult, evaluate
+from .noise import NoiseCurve, accuracy_by_noise, noise_robustness
 from .pipelines import build_pipeline, check_experiment, extractor_keywords, set_inner
 from .schema import ExperimentConfig, FeatureSpec, ModelSpec, select_models
+from .splits import GROUPED_CV, reference_mask, scheme_splits
 
 
 @dataclass

@@ -16,8 +16,8 @@ from typing import Any
 
 from gearml.errors import InputError, is_expected
 
-from .evaluation import scheme_condition
 from .schema import ExperimentConfig, FeatureSpec, ModelSpec
+from .splits import scheme_condition
 
 #: Conditions an ``inner = "auto"`` search may leave out, after the outer scheme's own.
 AUTO_INNER_CONDITIONS = ("load", "speed")

@@ -42,7 +42,7 @@ from gearml.configfile import check_keys, convert, read_file, read_table
 from gearml.datasets.provision import DatasetSpec
 from gearml.errors import InputError
 
-from .evaluation import GROUPED_CV, scheme_condition
+from .splits import GROUPED_CV, scheme_condition
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = REPO_ROOT / "experiments" / "default.toml"
