@@ -28,7 +28,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["MEMO", "FeatureMemo", "fingerprints", "memoised_rows", "state_key"]
+__all__ = ["MEMO", "FeatureMemo", "fingerprints", "keys", "memoised_rows", "projections", "state_key"]
 
 _PROJECTIONS: dict[int, np.ndarray] = {}
 _PROJECTION_KEY = secrets.randbits(128)  # drawn per process: no input can be made to lie in their null space
@@ -38,13 +38,24 @@ def fingerprints(X: np.ndarray) -> list[bytes]:
     """A cache key per record (row of ``X``), one pass over the data: four random projections of the
     whole row (from a per-process secret, so a row cannot be crafted to collide with another) and its
     length (any change of a sample larger than the projections' rounding moves them)."""
+    return keys(projections(X), X.shape[1])
+
+
+def projections(X: np.ndarray) -> np.ndarray:
+    """The four random projections of every row of ``X`` (n, 4); a row holding NaN or inf gets a
+    non-finite projection (what lets a caller find such rows without a second pass)."""
     n = X.shape[1]
     if n not in _PROJECTIONS:
         if len(_PROJECTIONS) > 64:
             _PROJECTIONS.clear()
         _PROJECTIONS[n] = np.random.default_rng([_PROJECTION_KEY, n]).standard_normal((n, 4))
-    projected = np.ascontiguousarray(X @ _PROJECTIONS[n])
-    return [n.to_bytes(8, "little") + row.tobytes() for row in projected]
+    return np.ascontiguousarray(X @ _PROJECTIONS[n])
+
+
+def keys(projected: np.ndarray, n_samples: int) -> list[bytes]:
+    """The cache keys of rows of ``n_samples`` samples from their :func:`projections`."""
+    length = int(n_samples).to_bytes(8, "little")
+    return [length + row.tobytes() for row in projected]
 
 
 def state_key(estimator, exempt: Sequence[str] = ()) -> str:

@@ -14,7 +14,7 @@ from gearml.errors import InputError, MissingConditionError, UndefinedRecordsErr
 
 from .families import FAMILIES, family_class, feature_sets
 from .families.base import SPEED
-from .memo import fingerprints, memoised_rows
+from .memo import fingerprints, keys, memoised_rows, projections
 
 __all__ = ["FeatureExtractor", "feature_frame", "record_channels", "resolve_features"]
 
@@ -218,7 +218,9 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     def _vibration_channels(self) -> tuple[str, ...]:
         return tuple(c for c in self._channels() if c != self.tachometer_channel)
 
-    def _split(self, X) -> dict[str, np.ndarray]:
+    def _split(self, X, finite: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Each channel's block of the records X; with ``on_invalid="raise"`` a record holding NaN or inf
+        is an error (``finite``: which records are finite, when already known)."""
         channels = self._channels()
         if X.shape[1] % len(channels):
             raise InputError(f"X has {X.shape[1]} columns, not a multiple of n_channels={len(channels)}")
@@ -226,10 +228,22 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         if n < 2:
             raise InputError(f"X has {X.shape[1]} feature(s): {n} sample(s) per channel, at least 2 needed")
         if self.on_invalid == "raise":
-            bad = ~np.isfinite(X).all(axis=1)
+            bad = ~(np.isfinite(X).all(axis=1) if finite is None else finite)
             if bad.any():
                 raise InputError(f"X contains NaN or inf in record(s) {np.flatnonzero(bad)[:10].tolist()}")
         return {c: X[:, i * n : (i + 1) * n] for i, c in enumerate(channels)}
+
+    def _keys(self, X) -> tuple[dict[str, list[bytes]], np.ndarray]:
+        """The memo keys of every channel's block of the records X (one product over all of them) and
+        which records are finite (from the same projections, each flagged record confirmed)."""
+        channels = self._channels()
+        n = X.shape[1] // len(channels)
+        X = np.ascontiguousarray(X)
+        projected = projections(X.reshape(len(X) * len(channels), n)).reshape(len(X), len(channels), 4)
+        finite = np.isfinite(projected).all(axis=(1, 2))
+        for i in np.flatnonzero(~finite):  # a projection may overflow where no sample is NaN or inf
+            finite[i] = np.isfinite(X[i]).all()
+        return {c: keys(projected[:, i], n) for i, c in enumerate(channels)}, finite
 
     def _gearbox_table(self) -> dict | None:
         """The gearbox as the plain dict of its TOML file (what the fitted extractor keeps), checked."""
@@ -253,11 +267,15 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         return ("speed_rpm",) if reads and self.tachometer_channel is None else ()
 
     # -- shaft speed --------------------------------------------------------------------------------
-    def _speeds_hz(self, blocks: dict[str, np.ndarray], conditions, gearbox) -> np.ndarray:
-        """Input-shaft speed (Hz) of every record: tachometer, else conditions, else the spectrum."""
+    def _speeds_hz(self, blocks: dict[str, np.ndarray], conditions, gearbox, record_keys=None) -> np.ndarray:
+        """Input-shaft speed (Hz) of every record: tachometer, else conditions, else the spectrum
+        (``record_keys``: the records' memo keys per channel, when known)."""
         n = len(next(iter(blocks.values())))
         if self.tachometer_channel is not None:
-            speeds = self._tachometer_speeds_hz(blocks[self.tachometer_channel], gearbox)
+            pulses = blocks[self.tachometer_channel]
+            speeds = self._tachometer_speeds_hz(
+                pulses, gearbox, None if record_keys is None else record_keys[self.tachometer_channel]
+            )
         elif conditions is not None and "speed_rpm" in conditions and known(conditions["speed_rpm"]).all():
             speeds = conditions["speed_rpm"].to_numpy(dtype=float) / 60.0
             if len(speeds) != n:
@@ -281,7 +299,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
             gearbox.check_speed(speeds * 60.0)
         return speeds
 
-    def _tachometer_speeds_hz(self, pulses: np.ndarray, gearbox) -> np.ndarray:
+    def _tachometer_speeds_hz(self, pulses: np.ndarray, gearbox, pulse_keys=None) -> np.ndarray:
         """Mean input-shaft speed (Hz) of every record from its tachometer pulses (remembered per record)."""
         from gearml.signals.tachometer import pulse_times
 
@@ -310,8 +328,8 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         if not self.cache:
             return measured(np.arange(len(pulses)))[:, 0]
         owner = f"tachometer speed at {float(self.fs_hz).hex()} Hz, {float(ppr).hex()} pulses per revolution"
-        keys = [(owner, fp, None) for fp in fingerprints(pulses)]
-        return memoised_rows(keys, 1, measured)[:, 0]
+        rows = [(owner, fp, None) for fp in (fingerprints(pulses) if pulse_keys is None else pulse_keys)]
+        return memoised_rows(rows, 1, measured)[:, 0]
 
     def measured_speeds_rpm(self, X) -> np.ndarray | None:
         """Input-shaft speed (rpm) of every record from the tachometer channel (fitted extractor), None
@@ -372,16 +390,16 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
         if len(X) == 0:
             return np.empty((0, len(self.feature_names_out_)))
-        blocks = self._split(X)
+        record_keys, finite = self._keys(X) if self.cache else (None, None)
+        blocks = self._split(X, finite)
         speeds = None
         if any(SPEED in f.transform_reads for families in self.families_.values() for f in families):
-            speeds = self._speeds_hz(blocks, conditions, self._gearbox_object())
+            speeds = self._speeds_hz(blocks, conditions, self._gearbox_object(), record_keys)
         identity = np.array_equal(self.column_order_, np.arange(len(self.column_order_)))
         out = []
         for channel, families in self.families_.items():
-            block = blocks[channel]
-            keys = fingerprints(block) if self.cache else None
-            values = np.hstack([family.transform_records(block, speeds, keys) for family in families])
+            block, block_keys = blocks[channel], None if record_keys is None else record_keys[channel]
+            values = np.hstack([family.transform_records(block, speeds, block_keys) for family in families])
             out.append(values if identity else values[:, self.column_order_])
         return np.hstack(out)
 
