@@ -801,3 +801,21 @@ def test_mlflow_models_predict_cli(saved, tmp_path):
     # the same pyfunc entry point with a wrong rate: a clear error, not a prediction
     with pytest.raises(ValueError, match="trained at 1024 Hz"):
         mlflow.pyfunc.load_model(str(folder)).predict(x, params={"fs_hz": 2000.0})
+
+
+def test_tracking_imports_no_feature_or_model_code():
+    """gearml.tracking is MLflow I/O: importing it loads no feature family, no union, no model code
+    (those come in only when a model is loaded); the family registry it trusts is a table of names."""
+    code = (
+        "import sys, gearml.tracking.export, gearml.tracking.loading, gearml.tracking.runs, "
+        "gearml.tracking.store; print(' '.join(sorted(m for m in sys.modules if m.startswith('gearml.'))))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    loaded = set(done.stdout.split())
+    assert not {m for m in loaded if m.startswith(("gearml.learning", "gearml.datasets", "gearml.physics"))}
+    assert {m for m in loaded if m.startswith("gearml.features")} == {
+        "gearml.features",
+        "gearml.features.families",
+    }

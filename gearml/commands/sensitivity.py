@@ -19,7 +19,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--channels",
         default=None,
-        help="channels to analyse, comma separated (default sun2_accel if present, else all)",
+        help="channels to read, comma separated (default sun2_accel if present, else all; the dataset's "
+        "tachometer is read too, for the speed, and not described)",
     )
     parser.add_argument(
         "--channel", action="append", default=None, dest="channel_list", help=argparse.SUPPRESS

@@ -70,18 +70,12 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
 
     Output: (n_records, n_vibration_channels * n_features), named ``<channel>__<feature>`` by
     ``get_feature_names_out()`` (a ``tachometer_channel`` is read, not described). ``features``: a set
-    name or a list (:func:`resolve_features`); the families (``docs/features.md``):
-
-    - ``"paper"``: the 11 indicators of Table 1 (default); conventions ``spectrum``, ``window``, ``ddof``,
-      ``kurtosis``, ``std_frequency``, ``remove_mean`` (:class:`~gearml.features.IndicatorConventions`,
-      defaults the paper's);
-    - ``"classical"``: FM0, FM4, M6A, M8A, NA4*, NB4*, energy ratio, sideband level and factor of one gear
-      on its TSA; ``gear``: a ``GearSpec``, a dict of its fields or ``"paper_sun2[@rpm]"``;
-    - ``"order_bands"`` / ``"hz_bands"``: the power in 1/3-octave bands fixed in orders of the input shaft
-      / in Hz, the plans fixed by ``fit``, shifted by ``band_offset`` (a fraction of a band);
-    - ``"angle"``: the angle-domain features of every gear and bearing of ``gearbox``;
-    - ``"spectral_kurtosis"``: the STFT's spectral kurtosis in 1/3-octave bands fixed in Hz;
-    - ``"all"`` (paper + classical) or a list of family names and single features.
+    name or a list of families and single features (:func:`resolve_features`; the families and sets:
+    :data:`gearml.features.families.FAMILIES`, ``docs/features.md``). Each family takes the keywords of
+    this class that share its parameters' names: the paper's conventions ``spectrum``, ``window``, ``ddof``,
+    ``kurtosis``, ``std_frequency``, ``remove_mean``; ``gear`` (a ``GearSpec``, a dict of its fields or
+    ``"paper_sun2[@rpm]"``) for the classical indicators; ``band_offset`` (a fraction of a band) for the
+    band plans; ``gearbox``; ``on_invalid``, ``chunk_size``, ``cache``.
 
     A family's own parameters (not keywords of this class) are given by ``family_params`` (family name
     -> dict). Shaft speed, for the families that read it: from the ``tachometer_channel`` (pulses per
@@ -89,7 +83,7 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     else estimated from the strongest line at the gearbox's first mesh order within its speed range; a
     speed outside the gearbox's range is an error. ``gearbox``: a gearbox TOML path or the dict of one
     (``gearml.physics.gearbox``); the fitted extractor keeps the dict (``gearbox_table_``), not the path.
-    ``fs_hz``: sampling rate (Hz). ``on_invalid``: ``"raise"`` (NaN/inf records raise ``ValueError`` naming
+    ``fs_hz``: sampling rate (Hz). ``on_invalid``: ``"raise"`` (NaN/inf records raise ``InputError`` naming
     them) or ``"nan"`` (NaN rows with a ``FeatureWarning``).
 
     Metadata routing: ``fit`` and ``transform`` accept ``conditions`` (a DataFrame, one row per record).

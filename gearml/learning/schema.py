@@ -13,10 +13,10 @@ Config (TOML; relative paths against the repository, the parent of ``experiments
                   "spectraquest" plus the importer's keywords; channels = [...] (the channels to read,
                   default all; a tachometer is always read); replace_stale = true (regenerate a
                   generated dataset whose config changed)
-    [features]    set = a feature set (gearml.features.families.feature_sets(): "paper", "classical",
-                  "all", "order_bands", "hz_bands", "angle", "spectral_kurtosis") | [names];
-                  baseline = "none" | "change"; representation; condition_inputs = [...]; any other
-                  FeatureExtractor keyword (family_params = {<family> = {...}} for a family's own)
+    [features]    set = a feature set (gearml.features.families.feature_sets()) | [families and
+                  features]; baseline = "none" | "change"; representation; condition_inputs = [...];
+                  any other FeatureExtractor keyword (family_params = {<family> = {...}} for a
+                  family's own)
     [ranking]     RankingSelector keywords (method, k, ...); omitted = no selection step
     [evaluation]  schemes = ["grouped_cv", "leave_one_load_out", "leave_one_speed_out", ...]; cv_folds;
                   noise_snr_db = [...] (white noise added to the primary scheme's test records);
@@ -104,9 +104,10 @@ class ModelSpec:
 
 @dataclass(frozen=True)
 class FeatureSpec:
-    """Features of every model: ``set`` (paper / classical / all / order_bands / angle / names), the
-    baseline mode and representation (``gearml.features.conditioned``), the condition inputs and further
-    ``FeatureExtractor`` keywords (``extractor``)."""
+    """Features of every model: ``set`` (a feature set of :func:`gearml.features.families.feature_sets` or
+    a list of families and single features), the baseline mode and representation
+    (``gearml.features.conditioned``), the condition inputs and further ``FeatureExtractor`` keywords
+    (``extractor``)."""
 
     set: str | tuple[str, ...] = "paper"
     baseline: str = "none"
