@@ -8,13 +8,14 @@ noise), so the 820 MB batch never sits in memory at once; every method sees the 
 (generation time is not counted). Compared on the four indicators all three compute (RMS, std,
 skewness, kurtosis); gearml is also timed on its full 11-indicator bank. tsfresh is slow, so it runs
 on the first ``--tsfresh-records`` records and its rate is reported for that subset (records per
-second do not depend on the batch size for a per-record method). Writes
-benchmarks/results/features.json.
+second do not depend on the batch size for a per-record method); where tsfresh is not installed its
+row is left out (NaN). Writes benchmarks/results/features.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import platform
 import time
@@ -82,6 +83,9 @@ def main(argv=None) -> int:
 
     times = {"gearml_11": 0.0, "gearml_4": 0.0, "scipy_loop": 0.0, "tsfresh": 0.0}
     n_tsfresh = min(args.tsfresh_records, args.records)
+    if n_tsfresh and importlib.util.find_spec("tsfresh") is None:
+        print("tsfresh is not installed: its row is left out")
+        n_tsfresh = 0
     max_dev = 0.0
     tsfresh_dev = {}
     for start in range(0, args.records, args.chunk):

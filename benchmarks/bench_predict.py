@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
                 [
                     sys.executable,
                     "-c",
-                    "import gearml.learning.apply, gearml.tracking.loading, gearml.features",
+                    "import gearml.learning.apply, gearml.learning.assessment, gearml.tracking.loading, "
+                    "gearml.features.transformer",
                 ],
                 None,
             ),
