@@ -18,6 +18,7 @@ from sklearn.pipeline import Pipeline
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from gearml.features.conditioned import ConditionAwareFeatures
+from gearml.features.families.paper import PaperIndicators
 from gearml.learning import (
     MODEL_NAMES,
     GroupedGridSearch,
@@ -43,6 +44,7 @@ ESTIMATORS = [
     # own group (inner="recording"); inner="load" needs routed conditions (tests/test_experiment.py)
     GroupedGridSearch(KNeighborsClassifier(), {"n_neighbors": [1, 3]}, n_splits=2, random_state=0),
     ConditionAwareFeatures(),
+    PaperIndicators(),  # the feature families that take any records (tests/test_families.py: the others)
     SoftVoteClassifier([("lda", LinearDiscriminantAnalysis()), ("knn", KNeighborsClassifier(3))]),
 ]
 

@@ -75,6 +75,39 @@ def test_the_registry_names_every_family_by_its_class_path():
         family_class("nope")
 
 
+@pytest.mark.parametrize("name", list(FAMILIES))
+def test_every_family_follows_the_estimator_contract(folds, name):
+    """scikit-learn's contract checks that need no data of the estimator's choosing (the others need
+    records a family can describe: a speed, a gear, records longer than a window), and on real records:
+    fit returns self, learned attributes end in _, names out match the columns, unfitted use refused."""
+    from sklearn.base import clone
+    from sklearn.exceptions import NotFittedError
+    from sklearn.utils.estimator_checks import (
+        check_get_params_invariance,
+        check_no_attributes_set_in_init,
+        check_parameters_default_constructible,
+        check_set_params,
+    )
+
+    cls = family_class(name)
+    params = {"fs_hz": FS, **NEEDS.get(name, {})}
+    family = cls(**params)
+    for check in (check_no_attributes_set_in_init, check_get_params_invariance, check_set_params):
+        check(name, family)
+    check_parameters_default_constructible(name, cls())
+    X, y, conditions, fold_a, _ = folds
+    before = set(vars(family))
+    with pytest.raises(NotFittedError):
+        family.transform(X[fold_a], speed_hz=np.full(12, 12.0))
+    speed = conditions["speed_rpm"].to_numpy()[fold_a] / 60.0
+    assert family.fit(X[fold_a], y[fold_a], speed_hz=speed) is family
+    learned = set(vars(family)) - before
+    assert learned and all(k.endswith("_") for k in learned)
+    out = family.transform(X[fold_a], speed_hz=speed)
+    assert out.shape == (12, len(family.get_feature_names_out()))
+    assert clone(family).get_params() == family.get_params()
+
+
 def test_feature_sets_and_lists_resolve_through_the_registry():
     ext = FeatureExtractor(fs_hz=FS, features=["kurtosis", "spectral_kurtosis", "rms"])
     names = ext.fit(_records([600.0] * 4, [0] * 4, 0)).get_feature_names_out()

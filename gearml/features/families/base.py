@@ -61,6 +61,10 @@ class FeatureFamily(TransformerMixin, BaseEstimator):
         """Check the parameters and learn the family's state from the records (one channel)."""
         X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=2)
         self.check_params()
+        if getattr(self, "on_invalid", "nan") == "raise":  # families without the choice give NaN rows
+            bad = ~np.isfinite(X).all(axis=1)
+            if bad.any():
+                raise InputError(f"X contains NaN or inf in record(s) {np.flatnonzero(bad)[:10].tolist()}")
         healthy = np.ones(len(X), dtype=bool)
         if y is not None:
             y = np.asarray(y)
