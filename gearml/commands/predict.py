@@ -126,8 +126,8 @@ def run(args: argparse.Namespace) -> int:
             raise UnreadConditionError(f"{exc}{hint}", exc.columns, exc.read) from exc
     if model.envelope is None:
         print(
-            f"{uri}: note: saved without a training envelope (before gearml kept one): records unlike the "
-            "training data were not checked; train again to add it",
+            f"{uri}: note: saved without a training envelope: records unlike the training data were not "
+            "checked (a model trained by gearml train has one)",
             file=sys.stderr,
         )
     if args.json:

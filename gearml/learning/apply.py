@@ -176,7 +176,7 @@ def condition_table(n: int, recording_id: str, conditions: Mapping[str, object] 
     table = {"recording_id": [recording_id] * n}
     for name in OPERATING_CONDITIONS:
         value = conditions.get(name)
-        if name == "load_class":
+        if name not in NUMERIC_CONDITIONS:  # a category (load_class)
             table[name] = [str(value) if value is not None else ""] * n
             continue
         value = math.nan if value is None else float(value)
