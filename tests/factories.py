@@ -172,3 +172,18 @@ def example_config(
     }
     raw.update(sections)
     return raw
+
+
+#: A one-pair gearbox (12 and 24 teeth) for angle-domain features of records at 300-900 rpm.
+PAIR_GEARBOX = {
+    "name": "pair",
+    "input_shaft": "input",
+    "speed_min_rpm": 300.0,
+    "speed_max_rpm": 900.0,
+    "shafts": [{"name": "input"}, {"name": "output"}],
+    "gears": [
+        {"name": "pinion", "teeth": 12, "shaft": "input"},
+        {"name": "wheel", "teeth": 24, "shaft": "output"},
+    ],
+    "meshes": [{"name": "stage", "gears": ["pinion", "wheel"]}],
+}

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import sklearn
+from factories import PAIR_GEARBOX
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.pipeline import Pipeline
 
@@ -100,7 +101,9 @@ def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
     out["ensemble"] = (SoftVoteClassifier(members), (), "none")
     # every other feature family (the speed from the routed conditions), so their state is covered too
     families = _extractor(
-        channels, features=["rms", "order_bands", "hz_bands", "angle", "spectral_kurtosis"], gearbox=PAIR
+        channels,
+        features=["rms", "order_bands", "hz_bands", "angle", "spectral_kurtosis"],
+        gearbox=PAIR_GEARBOX,
     )
     out["lda_families"] = (
         Pipeline([("features", ConditionAwareFeatures(families)), ("model", make_model("lda"))]),
@@ -108,21 +111,6 @@ def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
         "none",
     )
     return out
-
-
-#: A one-pair gearbox turning at the example signals' 600 rpm.
-PAIR = {
-    "name": "pair",
-    "input_shaft": "input",
-    "speed_min_rpm": 300.0,
-    "speed_max_rpm": 900.0,
-    "shafts": [{"name": "input"}, {"name": "output"}],
-    "gears": [
-        {"name": "pinion", "teeth": 12, "shaft": "input"},
-        {"name": "wheel", "teeth": 12, "shaft": "output"},
-    ],
-    "meshes": [{"name": "stage", "gears": ["pinion", "wheel"]}],
-}
 
 
 @pytest.fixture(scope="module")

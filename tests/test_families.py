@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pandas as pd
 import pytest
+from factories import PAIR_GEARBOX
 
 from gearml.errors import InputError
 from gearml.features import FeatureExtractor, FeatureWarning
@@ -17,21 +18,8 @@ from gearml.features.families.base import READS, SPEED, FeatureFamily
 from gearml.features.memo import MEMO, state_key
 
 FS = 2048.0
-#: A one-pair gearbox whose speed range holds the records' (300-900 rpm).
-PAIR = {
-    "name": "pair",
-    "input_shaft": "input",
-    "speed_min_rpm": 300.0,
-    "speed_max_rpm": 900.0,
-    "shafts": [{"name": "input"}, {"name": "output"}],
-    "gears": [
-        {"name": "pinion", "teeth": 12, "shaft": "input"},
-        {"name": "wheel", "teeth": 24, "shaft": "output"},
-    ],
-    "meshes": [{"name": "stage", "gears": ["pinion", "wheel"]}],
-}
 #: What each family needs from the union (the others get nothing but the records and their speed).
-NEEDS = {"classical": {"gear": GearSpec(10.0, 12)}, "angle": {"gearbox": PAIR}}
+NEEDS = {"classical": {"gear": GearSpec(10.0, 12)}, "angle": {"gearbox": PAIR_GEARBOX}}
 
 
 def _records(speeds_rpm, level, seed):
