@@ -90,3 +90,26 @@ class UsageError(GearmlError):
 
 class StoreError(GearmlError):
     """A tracking store or dataset folder exists but cannot be used (corrupt, unwritable, foreign)."""
+
+
+class MemoryBudgetError(InputError):
+    """A run would hold more memory than its budget (:mod:`gearml.datasets.budget`): ``needed_bytes``
+    (what it would hold in all), ``limit_bytes`` and ``option``, the option that raises the limit."""
+
+    def __init__(self, message: str, needed_bytes: int, limit_bytes: int, option: str):
+        super().__init__(message)
+        self.needed_bytes, self.limit_bytes, self.option = int(needed_bytes), int(limit_bytes), option
+
+
+class IntegerSamplesError(InputError):
+    """A file holds integer samples (counts) and nothing says which physical value a count is: the
+    caller must give a scale (units per count); ``dtype`` names the file's sample type."""
+
+    def __init__(self, message: str, dtype: str):
+        super().__init__(message)
+        self.dtype = dtype
+
+
+class DiskFullError(StoreError, OSError):
+    """No space left on the device (or the quota reached, or the file too large for the file system)
+    while writing: the partial output was removed, nothing that looks complete is left."""

@@ -28,6 +28,7 @@ from gearml.datasets import (
     segment,
     segment_starts,
 )
+from gearml.datasets.budget import memory_budget
 from gearml.errors import InputError
 
 FS = 1000.0
@@ -97,10 +98,13 @@ def test_npy_npz_mat_wav_round_trip(tmp_path, channels):
 
     pcm = np.round(stacked * 2**14).astype(np.int16)
     scipy.io.wavfile.write(tmp_path / "x.wav", int(FS), pcm)
-    rec = read_recording(tmp_path / "x.wav")
+    # int16 PCM holds counts: one count is 2**-14 of the signal's unit here, and that is what is given
+    rec = read_recording(tmp_path / "x.wav", sample_scale=2**-14)
     assert rec.fs_hz == FS
-    # int16 PCM is scaled by full scale 2**15: 2**14 * x / 2**15 = x / 2
-    np.testing.assert_allclose(rec.signals["ch0"], channels["a"] / 2, atol=2**-15)
+    np.testing.assert_allclose(rec.signals["ch0"], channels["a"], atol=2**-15)
+    np.testing.assert_array_equal(
+        read_recording(tmp_path / "x.wav", sample_scale=1).signals["ch1"], pcm[:, 1]
+    )
 
 
 def test_bad_files_name_the_file(tmp_path, channels):
@@ -489,9 +493,16 @@ LIMIT_TEXT = re.escape(
     "or save it as .npy"
 )
 LIMIT_SAMPLES = re.escape(
-    " (the limit for a recording, gearml.datasets.readers.MAX_SAMPLE_BYTES); refused unread: split the "
-    "recording"
+    "; refused before reading or allocating it: raise the budget with --max-memory-gb (or "
+    "$GEARML_MAX_MEMORY_GB) if the machine has the memory, or split the data"
 )
+
+
+def over_budget(what: str, needed: str, limit: str = "4 GiB") -> str:
+    return (
+        f"{what} (read and converted to float64): {needed} of memory, more than the run's memory budget of "
+        f"{limit}"
+    )
 
 
 def refusal(head: str, limit: str) -> str:
@@ -500,7 +511,7 @@ def refusal(head: str, limit: str) -> str:
 
 
 def test_the_limits_leave_the_real_recordings_a_wide_margin(spectraquest_dir, phm09_dir):
-    assert readers.MAX_TEXT_BYTES == 512 * 2**20 and readers.MAX_SAMPLE_BYTES == 2 * 2**30
+    assert readers.MAX_TEXT_BYTES == 512 * 2**20 and memory_budget().limit_bytes == 4 * 2**30
     sizes = []
     for path in spectraquest_dir.glob("*.csv.gz"):  # a gzip's last 4 bytes: its uncompressed size
         sizes.append(struct.unpack("<I", path.read_bytes()[-4:])[0])
@@ -551,9 +562,7 @@ def test_npy_header_declaring_too_many_samples_is_refused_unread(tmp_path):
     assert path.stat().st_size < 200
     with pytest.raises(
         InputError,
-        match=refusal(
-            f"{path}: shape (100000000000,) declares 745.058 GiB of samples, more than 2 GiB", LIMIT_SAMPLES
-        ),
+        match=refusal(over_budget(f"{path}: shape (100000000000,) of float64", "1.46 TiB"), LIMIT_SAMPLES),
     ):
         read_recording(path, fs_hz=FS)
 
@@ -570,38 +579,34 @@ def test_npz_members_declaring_too_many_samples_are_refused_unread(tmp_path, mon
         archive.writestr("fs.npy", b"")  # counted too: not an array header, its size
     with pytest.raises(
         InputError,
-        match=refusal(
-            f"{tmp_path / 'huge.npz'}: its arrays declare 16 GiB of samples, more than 2 GiB", LIMIT_SAMPLES
-        ),
+        match=refusal(over_budget(f"{tmp_path / 'huge.npz'}: its arrays", "32 GiB"), LIMIT_SAMPLES),
     ):
         read_recording(tmp_path / "huge.npz", fs_hz=FS)
-    # a compressed member inflating far beyond its file (here 32 MiB of zeros in a few kB)
+    # a compressed member inflating far beyond its file (here 32 MiB of zeros in a few kB, 64 MiB held)
     np.savez_compressed(tmp_path / "bomb.npz", fs=FS, a=np.zeros(4 * 2**20))
     assert (tmp_path / "bomb.npz").stat().st_size < 100_000
-    monkeypatch.setattr(readers, "MAX_SAMPLE_BYTES", 8 * 2**20)
+    budget = memory_budget(16 / 1024)
     with pytest.raises(
         InputError,
-        match=refusal(
-            f"{tmp_path / 'bomb.npz'}: its arrays declare 32 MiB of samples, more than 8 MiB", LIMIT_SAMPLES
-        ),
+        match=refusal(over_budget(f"{tmp_path / 'bomb.npz'}: its arrays", "64 MiB", "16 MiB"), LIMIT_SAMPLES),
     ):
-        read_recording(tmp_path / "bomb.npz")
-    np.savez_compressed(tmp_path / "fits.npz", fs=FS, a=np.zeros(2**20 - 1))  # 8 MiB with fs: read
-    assert read_recording(tmp_path / "fits.npz").n_samples == 2**20 - 1
+        read_recording(tmp_path / "bomb.npz", budget=budget)
+    assert budget.used_bytes == 0
+    np.savez_compressed(tmp_path / "fits.npz", fs=FS, a=np.zeros(2**20 - 1))  # 16 MiB held with fs: read
+    assert read_recording(tmp_path / "fits.npz", budget=budget).n_samples == 2**20 - 1
+    assert budget.used_bytes == 0  # released on return: the caller counts what it keeps
 
 
 def test_mat_v5_compressed_variables_are_sized_before_reading(tmp_path, monkeypatch):
     scipy.io.savemat(tmp_path / "bomb.mat", {"fs": FS, "a": np.zeros(4 * 2**20)}, do_compression=True)
     assert (tmp_path / "bomb.mat").stat().st_size < 100_000
-    monkeypatch.setattr(readers, "MAX_SAMPLE_BYTES", 8 * 2**20)
     with pytest.raises(
         InputError,
         match=refusal(
-            f"{tmp_path / 'bomb.mat'}: its variables declare 32 MiB of samples, more than 8 MiB",
-            LIMIT_SAMPLES,
+            over_budget(f"{tmp_path / 'bomb.mat'}: its variables", "64 MiB", "16 MiB"), LIMIT_SAMPLES
         ),
     ):
-        read_recording(tmp_path / "bomb.mat")
+        read_recording(tmp_path / "bomb.mat", budget=memory_budget(16 / 1024))
 
 
 def test_a_mat_v5_element_longer_than_the_file_is_refused(tmp_path):
@@ -713,7 +718,7 @@ def test_mat_v73_declaring_too_many_samples_is_refused_unread(tmp_path):
     assert path.stat().st_size < 10_000
     with pytest.raises(
         InputError,
-        match=refusal(f"{path}: its variables declare 64 GiB of samples, more than 2 GiB", LIMIT_SAMPLES),
+        match=refusal(over_budget(f"{path}: its variables", "128 GiB"), LIMIT_SAMPLES),
     ):
         read_recording(path, fs_hz=FS)
 

@@ -37,8 +37,9 @@ import pandas as pd
 from gearml.errors import InputError, quoted
 from gearml.paths import resolved
 
+from .budget import MemoryBudget, array_bytes, budget_of
 from .metadata import RecordingInfo, metadata_table, record_metadata
-from .readers import SUFFIXES, check_fs_hz, read_recording, recording_id_from_path
+from .readers import SUFFIXES, check_fs_hz, check_sample_scale, read_recording, recording_id_from_path
 from .segment import record_length, segment_channels, segment_starts
 from .store import Dataset, check_target, dataset_dir, load, sha256_file, write_dataset
 
@@ -151,12 +152,21 @@ def labels_from_pattern(
     return _typed_labels(frame, [f"file {Path(f).name!r}" for f in frame["file"]])
 
 
+MAX_MANIFEST_BYTES = 16 * 2**20
+"""Largest label manifest read (bytes): a line of about 100 bytes per recording."""
+
+
 def labels_from_manifest(manifest: str | os.PathLike) -> pd.DataFrame:
     """Labels from a CSV with columns ``file`` and ``label`` (plus optional :data:`LABEL_FIELDS`);
     ``file`` paths are relative to the CSV's folder."""
     manifest = Path(manifest)
     if not manifest.is_file():
         raise FileNotFoundError(f"{manifest}: manifest CSV not found")
+    if manifest.stat().st_size > MAX_MANIFEST_BYTES:
+        raise InputError(
+            f"{manifest}: larger than {MAX_MANIFEST_BYTES >> 20} MiB (importing.MAX_MANIFEST_BYTES); a label "
+            "manifest has a line per recording: is this the manifest?"
+        )
     try:
         frame = pd.read_csv(manifest, dtype=str, keep_default_na=False, skipinitialspace=True)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
@@ -263,6 +273,12 @@ def damage_levels(labels: Sequence[str], label_order: Sequence[str] | None = Non
 
 
 def _check_exist(files: Sequence[str | os.PathLike], what: str) -> None:
+    special = [str(f) for f in files if Path(f).exists() and not Path(f).is_file()]
+    if special:
+        raise InputError(
+            f"{what} {len(special)} path(s) that are not regular files (a folder, a pipe, a device): "
+            f"{special[:5]}{' ...' if len(special) > 5 else ''}"
+        )
     absent = [str(f) for f in files if not Path(f).is_file()]
     if absent:
         raise FileNotFoundError(
@@ -306,6 +322,8 @@ def import_recordings(
     overwrite: bool = False,
     reuse: bool = False,
     manifest_csv: str | os.PathLike | None = None,
+    sample_scale: float | str | None = None,
+    budget: MemoryBudget | None = None,
 ) -> Dataset:
     """Read, label and segment recordings and write them as dataset ``name`` under ``datasets/``.
 
@@ -320,7 +338,12 @@ def import_recordings(
     ``channel_names`` names the columns of files without names (e.g. ``["input_accel",
     "output_accel", "tach"]``), ``channels`` keeps a subset, ``tachometer_channel`` marks the one that is
     a tachometer (it stays a channel; the manifest records it as ``tachometer_channel``). ``units``: one
-    unit for every channel or channel -> unit. ``manifest_csv``: deprecated spelling of ``manifest``.
+    unit for every channel or channel -> unit (the unit of the values after ``sample_scale``, the physical
+    value of one count of integer samples: :func:`gearml.datasets.readers.read_recording`).
+    ``manifest_csv``: deprecated spelling of ``manifest``. ``budget``: the run's memory budget
+    (:mod:`gearml.datasets.budget`; default 4 GiB or ``$GEARML_MAX_MEMORY_GB``), charged with every
+    file while it is read, the records kept (before they are cut: an overlap that multiplies them is
+    refused unread) and the HDF5 file built at the end; a refusal names the option that raises it.
 
     An existing dataset ``name`` is replaced with ``overwrite``; with ``reuse`` it is returned as it is
     when it was imported from this same request (:func:`import_request`: the files with their sizes and
@@ -352,6 +375,8 @@ def import_recordings(
     elif not (record_duration_s is not None and 0 < record_duration_s < math.inf):
         raise InputError(f"record_duration_s must be a positive duration in s, got {record_duration_s!r}")
     segment_starts(1, 1, overlap, max_records_per_recording, name="import")  # checks both parameters
+    sample_scale = check_sample_scale(sample_scale)
+    budget = budget_of(budget)
     if tachometer_channel is not None:
         names = list(channel_names) if channel_names is not None else None
         if names is not None and tachometer_channel not in names:
@@ -400,6 +425,7 @@ def import_recordings(
         "header": header,
         "units": units,
         "source_tag": source_tag,
+        "sample_scale": sample_scale,
     }
     request = import_request(files, manifest_file, settings)
     if reuse and target.exists():
@@ -418,7 +444,10 @@ def import_recordings(
             channel_names=channel_names,
             tachometer_channel=tachometer_channel,
             header=header,
+            sample_scale=sample_scale,
+            budget=budget,
         )
+        held = budget.charge(array_bytes(rec.n_samples, len(rec.channels)), f"{file}: its samples")
         if fs_seen is None:
             fs_seen = (rec.fs_hz, file)
         elif not np.isclose(rec.fs_hz, fs_seen[0], rtol=1e-9):
@@ -434,7 +463,18 @@ def import_recordings(
                 f"of {channel_seen[1]}"
             )
         n = record_length(rec.fs_hz, record_duration_s, record_samples)
+        starts = segment_starts(
+            rec.n_samples, n, overlap, max_records_per_recording, name=f"{file}[{rec.channels[0]}]"
+        )
+        budget.charge(  # kept until the dataset is written
+            array_bytes(len(starts), n, len(rec.channels)),
+            f"{file}: {len(starts)} records of {n} samples × {len(rec.channels)} channel(s) "
+            f"(overlap {overlap:g})",
+        )
         cut, starts = segment_channels(rec.signals, n, overlap, max_records_per_recording, name=str(file))
+        budget.release(held)
+        rec_fs = rec.fs_hz
+        del rec
         for channel, records in cut.items():
             signals.setdefault(channel, []).append(records)
         info = RecordingInfo(
@@ -449,7 +489,7 @@ def import_recordings(
             run=int(label_row.get("run", 0)),
             extra={"file": file.name},
         )
-        rows.append(record_metadata(info, starts / rec.fs_hz))
+        rows.append(record_metadata(info, starts / rec_fs))
     metadata = metadata_table(rows)
     fs = fs_seen[0]
     channel_list = list(channel_seen[0])
@@ -475,7 +515,7 @@ def import_recordings(
     # 3. write (atomically; an existing dataset is replaced only once the new one is complete)
     return write_dataset(
         target,
-        {c: np.concatenate(v, axis=0) for c, v in signals.items()},
+        signals,  # a list of blocks per channel: written one after the other, never concatenated
         metadata,
         fs,
         units={c: unit_of.get(c, "") for c in channel_list},
@@ -483,6 +523,7 @@ def import_recordings(
         extra={"kind": "import", "source": source_tag},
         tachometer_channel=tachometer_channel,
         overwrite=overwrite,
+        budget=budget,
     )
 
 
@@ -526,9 +567,10 @@ def _reused(target: Path, request: dict) -> Dataset:
             f"dataset at {target} was imported by a gearml that knew its files by size and modification "
             f"time only, not by content; {again}"
         )
-    if stored["settings"] != request["settings"]:
-        keys = sorted(set(stored["settings"]) | set(request["settings"]))
-        key = next(k for k in keys if stored["settings"].get(k) != request["settings"].get(k))
+    keys = sorted(set(stored["settings"]) | set(request["settings"]))  # a setting added since: None
+    differing = [k for k in keys if stored["settings"].get(k) != request["settings"].get(k)]
+    if differing:
+        key = differing[0]
         raise InputError(
             f"dataset at {target} was imported with {key}={quoted(stored['settings'].get(key))}, this import "
             f"asks for {quoted(request['settings'].get(key))}; {again}"
@@ -564,6 +606,7 @@ def import_spectraquest(
     datasets_dir: str | os.PathLike | None = None,
     overwrite: bool = False,
     reuse: bool = False,
+    budget: MemoryBudget | None = None,
 ) -> Dataset:
     """Import the SpectraQuest recordings ``{h,b}30hz{L}.csv.gz``: labels healthy/broken (levels 0/1),
     ``load_percent`` and ``speed_rpm`` from the file name, channels a1..a4 (recorder units).
@@ -587,4 +630,5 @@ def import_spectraquest(
         datasets_dir=datasets_dir,
         overwrite=overwrite,
         reuse=reuse,
+        budget=budget,
     )

@@ -12,11 +12,19 @@ PHM 2009 gearbox files: 3 whitespace-separated columns in scientific notation, n
 decompressed in memory (nothing is extracted to disk); an archive with a member whose name leaves the
 archive (absolute, ``..``, a drive) or is a symbolic link is refused.
 
-Size limits, checked before the data are held in memory: a text table is read up to
-:data:`MAX_TEXT_BYTES` of text (after decompression), reading stops there and the file is refused; a binary
-recording (``.npy``, ``.npz``, ``.mat``) may declare at most :data:`MAX_SAMPLE_BYTES` of samples, checked
-from its header. A MATLAB v7.3 (HDF5) file is read only from its own bytes: a variable that is a soft or
-external link, a virtual dataset or one with external storage is refused.
+Physical values: text tables and float files are read as the numbers they hold; integer samples (WAV
+PCM, integer ``.npy``/``.npz``/``.mat`` arrays) are counts, and a count's value is never guessed (WAV
+used to be scaled to ±1 of full scale, which a model trained in m/s² took for a faint signal): give
+``sample_scale`` (units per count, e.g. the sensor's sensitivity divided by the recorder's gain), or the
+``.npz``/``.mat`` file holds it as a scalar ``sample_scale``; without either the file is refused
+(:class:`~gearml.errors.IntegerSamplesError`). Complex samples are refused.
+
+Memory: every reader charges the run's budget (:mod:`gearml.datasets.budget`, ``budget=``; a fresh
+default budget of 4 GiB when none is given) before it holds the data: text as it is read (and at most
+:data:`MAX_TEXT_BYTES` of text after decompression, reading stops there), binary files from their
+headers (:mod:`gearml.datasets.binary_readers`). A MATLAB v7.3 (HDF5) file is read only from its own
+bytes: a variable that is a soft or external link, a virtual dataset or one with external storage is
+refused.
 
 Bad input raises :class:`~gearml.errors.InputError` (a ``ValueError``) naming the file (and the line
 for text): unreadable or truncated files, ragged rows, non-numeric tokens, NaN/inf samples, unknown
@@ -31,8 +39,6 @@ import math
 import os
 import re
 import stat
-import struct
-import warnings
 import zipfile
 import zlib
 from collections.abc import Sequence
@@ -42,10 +48,19 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 import pandas as pd
 
-from gearml.errors import InputError, MissingSamplingRateError, SamplingRateError, quoted
+from gearml.errors import (
+    InputError,
+    IntegerSamplesError,
+    MissingSamplingRateError,
+    SamplingRateError,
+    quoted,
+)
 
-#: Names under which ``.npz`` / ``.mat`` files may store the sampling rate (Hz).
-FS_KEYS = ("fs_hz", "fs", "Fs", "FS", "sampling_rate", "sample_rate", "sr")
+from . import binary_readers
+from .binary_readers import SCALE_KEY, RawSignals
+from .binary_readers import echo as _echo
+from .budget import MemoryBudget, budget_of
+
 #: Header names taken as a time column (s) in text tables, not as a channel.
 TIME_COLUMNS = ("time", "time_s", "t", "Time", "TIME", "t_s")
 TEXT_SUFFIXES = (".csv", ".csv.gz", ".txt", ".txt.gz")
@@ -56,11 +71,9 @@ ZIP_TEXT_SUFFIXES = (".txt", ".csv", ".dat", ".tsv", ".asc")
 #: reading stops there and the file is refused. The largest real recording (a PHM 2009 member, 12.7 MiB
 #: of text) is 40 times smaller; pandas needs several times the text size to parse it.
 MAX_TEXT_BYTES = 512 * 2**20
-#: Largest signal data a binary recording (``.npy``, ``.npz``, ``.mat``) may declare, counted as the
-#: float64 samples it becomes (bytes, at least the stored size); checked from the header before reading.
-MAX_SAMPLE_BYTES = 2 * 2**30
-#: Longest file token echoed in an error message (longer ones are cut, so a wrong file is not dumped).
-MAX_ECHO_CHARS = 20
+#: Bytes of float64 samples a text table of N bytes can give at most (a number takes at least 2 bytes,
+#: "1,"), charged to the budget beside the text while it is parsed.
+TEXT_SAMPLE_FACTOR = 4
 _CHUNK_BYTES = 2**20
 
 
@@ -114,6 +127,8 @@ def read_recording(
     header: bool | None = None,
     delimiter: str | None = None,
     recording_id: str | None = None,
+    sample_scale: float | None = None,
+    budget: MemoryBudget | None = None,
 ) -> Recording:
     """Read one recording, choosing the reader from the file suffix (:data:`SUFFIXES`).
 
@@ -122,21 +137,32 @@ def read_recording(
     column indices to keep (default: all), after naming. ``tachometer_channel``: which kept channel is a
     tachometer (it stays a channel; :attr:`Recording.tachometer_channel` records it). ``header``: text
     only, True / False / None = detect (a first line of which no field is a number is a header);
-    ``delimiter``: text only, None = detect (comma, semicolon, tab or whitespace).
+    ``delimiter``: text only, None = detect (comma, semicolon, tab or whitespace). ``sample_scale``: the
+    physical value of one count of integer samples (units per count; see the module docstring), refused
+    for files of floating-point samples. ``budget``: the run's memory budget, charged while reading and
+    released on return (the returned signals are the caller's to count).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
     given_fs = check_fs_hz(fs_hz)
+    given_scale = check_sample_scale(sample_scale)
+    budget = budget_of(budget)
+    raw = None
     try:
-        signals, file_fs, named = _read_any(path, header, delimiter)
+        raw = _read_any(path, header, delimiter, budget)
+        fs = _resolve_fs(path, given_fs, raw.fs_hz)
+        signals = _physical(path, raw, given_scale)
     except MemoryError as exc:
         raise InputError(
-            f"{path}: not enough memory to read it (MemoryError); split the recording or free memory"
+            f"{path}: not enough memory to read it (MemoryError); split the recording, free memory or lower "
+            f"the budget ({budget.option})"
         ) from exc
-    fs = _resolve_fs(path, given_fs, file_fs)
+    finally:
+        if raw is not None:
+            budget.release(raw.charged_bytes)
     if channel_names is not None:
-        signals = _name_channels(path, signals, channel_names, named)
+        signals = _name_channels(path, signals, channel_names, raw.named)
     signals = select_channels(path, signals, channels)
     if tachometer_channel is not None and tachometer_channel not in signals:
         raise InputError(
@@ -160,24 +186,103 @@ def read_recording(
     )
 
 
-def _read_any(
-    path: Path, header: bool | None, delimiter: str | None
-) -> tuple[dict[str, np.ndarray], float | None, bool]:
+def _read_any(path: Path, header: bool | None, delimiter: str | None, budget: MemoryBudget) -> RawSignals:
     lower = path.name.lower()
-    if lower.endswith(TEXT_SUFFIXES):
-        return _parse_text(_read_text_file(path), str(path), header, delimiter)
-    if lower.endswith(".zip"):
-        data, where = _read_zip_member(path)
-        return _parse_text(data, where, header, delimiter)
-    if lower.endswith(".npy"):
-        return _read_npy(path)
-    if lower.endswith(".npz"):
-        return _read_npz(path)
-    if lower.endswith(".mat"):
-        return _read_mat(path)
-    if lower.endswith(".wav"):
-        return _read_wav(path)
+    if lower.endswith(TEXT_SUFFIXES) or lower.endswith(".zip"):
+        text_budget = _TextBudget(budget)
+        try:
+            if lower.endswith(".zip"):
+                data, where = _read_zip_member(path, text_budget)
+            else:
+                data, where = _read_text_file(path, text_budget), str(path)
+            signals, fs, named = _parse_text(data, where, header, delimiter)
+        except BaseException:
+            budget.release(text_budget.charged)
+            raise
+        return RawSignals(signals, fs, None, named, text_budget.charged)
+    readers = {
+        ".npy": binary_readers.read_npy,
+        ".npz": binary_readers.read_npz,
+        ".mat": binary_readers.read_mat,
+        ".wav": binary_readers.read_wav,
+    }
+    for suffix, reader in readers.items():
+        if lower.endswith(suffix):
+            return reader(path, budget)
     raise InputError(f"{path}: unsupported file type; supported suffixes: {', '.join(SUFFIXES)}")
+
+
+def check_sample_scale(given: float | None) -> float | None:
+    """``given`` as a float (None stays None; text may be a fraction, ``"9.81/32768"``), or ``InputError``
+    unless it is a positive finite number."""
+    if given is None:
+        return None
+    try:
+        if isinstance(given, str) and given.count("/") == 1:  # "9.81/32768"
+            numerator, denominator = given.split("/")
+            value = float(numerator) / float(denominator)
+        else:
+            value = float(given)
+    except (TypeError, ValueError, ZeroDivisionError):
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise InputError(
+            f"sample_scale must be a positive finite number (physical units per count), got {given!r}"
+        )
+    return value
+
+
+def _physical(path: Path, raw: RawSignals, given: float | None) -> dict[str, np.ndarray]:
+    """The samples of ``raw`` as float64 physical values: integer counts times the sample scale (given,
+    or the file's own; both must agree), floating-point samples as they are (a scale is refused)."""
+    kinds = {name: values.dtype.kind for name, values in raw.signals.items()}
+    integer = sorted(name for name, kind in kinds.items() if kind in "iu")
+    if integer and len(integer) < len(kinds):
+        floating = sorted(set(kinds) - set(integer))
+        raise InputError(
+            f"{path}: channels {quoted(integer)} hold integer samples and {quoted(floating)} floating-point "
+            "ones; one recording has one kind (save them alike)"
+        )
+    if not integer:
+        if given is not None or raw.sample_scale is not None:
+            where = "sample_scale was given" if given is not None else f"the file holds {SCALE_KEY!r}"
+            raise InputError(
+                f"{path}: holds floating-point samples (values in their unit), but {where}; a sample scale "
+                "applies to integer samples (counts) only: leave it out"
+            )
+        return {name: np.asarray(values, dtype=np.float64) for name, values in raw.signals.items()}
+    dtype = str(next(iter(raw.signals.values())).dtype)
+    if given is not None and raw.sample_scale is not None and not math.isclose(given, raw.sample_scale):
+        raise InputError(
+            f"{path}: the file says {SCALE_KEY} = {raw.sample_scale:g} but sample_scale={given:g} was given"
+        )
+    scale = given if given is not None else raw.sample_scale
+    if scale is None:
+        raise IntegerSamplesError(
+            f"{path}: holds integer samples ({dtype}, counts of the recorder) and nothing says what a count "
+            "is; give the physical value of one count with sample_scale=... (gearml dataset import "
+            "--sample-scale), e.g. 9.81/32768 when full scale is 1 g in m/s², or 1 to keep the counts",
+            dtype,
+        )
+    out = {}
+    for name, values in raw.signals.items():
+        converted = np.asarray(values, dtype=np.float64)
+        converted *= scale
+        out[name] = converted
+    return out
+
+
+class _TextBudget:
+    """The budget of one text file: charged chunk by chunk as text is read (the text, plus the float64
+    samples it can give at most, :data:`TEXT_SAMPLE_FACTOR`)."""
+
+    def __init__(self, budget: MemoryBudget):
+        self.budget, self.charged = budget, 0
+
+    def add(self, n_bytes: int, where: str) -> None:
+        self.charged += self.budget.charge(
+            n_bytes * (1 + TEXT_SAMPLE_FACTOR), f"{where}: its text (read and parsed)"
+        )
 
 
 def check_fs_hz(given: float | None) -> float | None:
@@ -257,10 +362,12 @@ def _size(n_bytes: int) -> str:
     return f"{n_bytes / 2**30:g} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:g} MiB"
 
 
-def _read_limited(handle, where: str, decompressed: bool) -> bytes:
-    """All of ``handle``, read in chunks; ``InputError`` once more than :data:`MAX_TEXT_BYTES` came."""
+def _read_limited(handle, where: str, decompressed: bool, budget: _TextBudget) -> bytes:
+    """All of ``handle``, read in chunks; ``InputError`` once more than :data:`MAX_TEXT_BYTES` came (or
+    the run's budget is spent)."""
     chunks, size = [], 0
     while chunk := handle.read(_CHUNK_BYTES):
+        budget.add(len(chunk), where)
         chunks.append(chunk)
         size += len(chunk)
         if size > MAX_TEXT_BYTES:
@@ -272,13 +379,13 @@ def _read_limited(handle, where: str, decompressed: bool) -> bytes:
     return b"".join(chunks)
 
 
-def _read_text_file(path: Path) -> bytes:
+def _read_text_file(path: Path, budget: _TextBudget) -> bytes:
     try:
         if path.name.lower().endswith(".gz"):
             with gzip.open(path, "rb") as handle:
-                return _read_limited(handle, str(path), decompressed=True)
+                return _read_limited(handle, str(path), decompressed=True, budget=budget)
         with open(path, "rb") as handle:
-            return _read_limited(handle, str(path), decompressed=False)
+            return _read_limited(handle, str(path), decompressed=False, budget=budget)
     except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
         raise InputError(f"{path}: unreadable or truncated file ({type(exc).__name__}: {exc})") from exc
 
@@ -295,7 +402,7 @@ def _unsafe_member(info: zipfile.ZipInfo) -> str | None:
     return None
 
 
-def _read_zip_member(path: Path) -> tuple[bytes, str]:
+def _read_zip_member(path: Path, budget: _TextBudget) -> tuple[bytes, str]:
     """The bytes of the one text member of a zip archive, and ``'<archive>: member <name>'``."""
     try:
         with zipfile.ZipFile(path) as archive:
@@ -335,8 +442,11 @@ def _read_zip_member(path: Path) -> tuple[bytes, str]:
                     f"{_size(MAX_TEXT_BYTES)} (the limit for a text table, "
                     "gearml.datasets.readers.MAX_TEXT_BYTES); refused: split the recording or save it as .npy"
                 )
+            budget.budget.check(  # the member's declared size, then each chunk as it comes
+                member.file_size * (1 + TEXT_SAMPLE_FACTOR), f"{where}: its text (read and parsed)"
+            )
             with archive.open(member) as handle:  # and the limit again while reading
-                return _read_limited(handle, where, decompressed=True), where
+                return _read_limited(handle, where, decompressed=True, budget=budget), where
     except InputError:
         raise
     except (PermissionError, FileNotFoundError):
@@ -433,14 +543,6 @@ def _decode(data: bytes, where: str) -> str:
         ) from exc
 
 
-def _echo(token: str) -> str:
-    """``repr(token)``, cut to :data:`MAX_ECHO_CHARS` characters with ``...`` (a file's content is
-    named in messages, not dumped)."""
-    if len(token) <= MAX_ECHO_CHARS:
-        return repr(token)
-    return repr(token[: MAX_ECHO_CHARS - 3] + "...")
-
-
 def _first_bad_line(
     text: str, delimiter: str, header: bool, n_fields: int, columns: list[str] | None
 ) -> str | None:
@@ -468,228 +570,3 @@ def _first_bad_line(
             if not math.isfinite(value):
                 return f"line {i + 1}, column {column}: {_echo(token)} is not a finite number"
     return None
-
-
-# binary formats ----------------------------------------------------------------------------------
-
-
-def _columns_of(path: Path, array: np.ndarray, prefix: str = "ch") -> dict[str, np.ndarray]:
-    """1-D array -> one channel; 2-D -> columns are channels (the longer axis is taken as time)."""
-    array = np.asarray(array)
-    if not np.issubdtype(array.dtype, np.number):
-        raise InputError(f"{path}: array of dtype {array.dtype} is not numeric")
-    if array.ndim == 1:
-        return {f"{prefix}0": array.astype(np.float64)}
-    if array.ndim != 2:
-        raise InputError(f"{path}: expected a 1-D or 2-D array (samples × channels), got shape {array.shape}")
-    if array.shape[0] < array.shape[1]:
-        array = array.T
-    return {f"{prefix}{i}": array[:, i].astype(np.float64) for i in range(array.shape[1])}
-
-
-def _sample_bytes(shape: Sequence[int], itemsize: int) -> int:
-    """Bytes of an array of ``shape`` as the float64 samples it becomes (at least its stored size)."""
-    return math.prod(int(n) for n in shape) * max(int(itemsize), 8)
-
-
-def _check_sample_bytes(where: str, n_bytes: int, what: str) -> None:
-    if n_bytes > MAX_SAMPLE_BYTES:
-        raise InputError(
-            f"{where}: {what} {_size(n_bytes)} of samples, more than {_size(MAX_SAMPLE_BYTES)} (the limit "
-            "for a recording, gearml.datasets.readers.MAX_SAMPLE_BYTES); refused unread: split the recording"
-        )
-
-
-def _npy_header(handle) -> tuple[tuple[int, ...], np.dtype]:
-    """Shape and dtype from a ``.npy`` header (``ValueError`` for a bad or unsupported one)."""
-    version = np.lib.format.read_magic(handle)
-    if version == (1, 0):
-        shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
-    elif version == (2, 0):
-        shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
-    else:
-        raise ValueError(f".npy format version {version[0]}.{version[1]} is not supported (1.0, 2.0)")
-    return shape, dtype
-
-
-def _read_npy(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
-    try:
-        with open(path, "rb") as handle:
-            shape, dtype = _npy_header(handle)
-        _check_sample_bytes(str(path), _sample_bytes(shape, dtype.itemsize), f"shape {shape} declares")
-        array = np.load(path, allow_pickle=False)
-    except InputError:
-        raise
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"{path}: unreadable or truncated .npy file ({exc})") from exc
-    return _columns_of(path, array), None, False
-
-
-def _fs_from_mapping(path: Path, mapping) -> float | None:
-    for key in FS_KEYS:
-        if key in mapping:
-            value = np.asarray(mapping[key], dtype=np.float64).ravel()
-            if value.size != 1:
-                raise InputError(f"{path}: sampling-rate variable {key!r} is not a scalar")
-            return float(value[0])
-    return None
-
-
-def _named_arrays(path: Path, mapping, names: list[str]) -> dict[str, np.ndarray]:
-    signals: dict[str, np.ndarray] = {}
-    for name in names:
-        array = np.asarray(mapping[name])
-        if not np.issubdtype(array.dtype, np.number) or array.size <= 1:
-            continue
-        array = np.squeeze(array)
-        if array.ndim == 1:
-            signals[name] = array.astype(np.float64)
-        else:
-            signals.update(_columns_of(path, array, prefix=f"{name}_"))
-    if not signals:
-        raise InputError(f"{path}: no numeric signal arrays found (variables: {names})")
-    lengths = {n: len(v) for n, v in signals.items()}
-    if len(set(lengths.values())) > 1:
-        raise InputError(f"{path}: signal arrays differ in length {lengths}; choose channels of equal length")
-    return signals
-
-
-def _check_npz_sizes(path: Path) -> None:
-    """Refuse an ``.npz`` whose members together declare more than :data:`MAX_SAMPLE_BYTES` (their
-    ``.npy`` headers; a member that is not ``.npy`` counts its uncompressed size)."""
-    total = 0
-    with zipfile.ZipFile(path) as archive:
-        for member in archive.infolist():
-            with archive.open(member) as handle:
-                if handle.read(6) == np.lib.format.MAGIC_PREFIX:
-                    handle.seek(0)
-                    shape, dtype = _npy_header(handle)
-                    total += _sample_bytes(shape, dtype.itemsize)
-                else:
-                    total += member.file_size
-    _check_sample_bytes(str(path), total, "its arrays declare")
-
-
-def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
-    try:
-        _check_npz_sizes(path)
-        with np.load(path, allow_pickle=False) as npz:
-            mapping = {k: npz[k] for k in npz.files}
-    except InputError:
-        raise
-    except (ValueError, OSError, EOFError, zlib.error) as exc:
-        raise InputError(f"{path}: unreadable or truncated .npz file ({exc})") from exc
-    except Exception as exc:  # zipfile.BadZipFile and friends
-        raise InputError(f"{path}: unreadable or truncated .npz file ({type(exc).__name__}: {exc})") from exc
-    fs = _fs_from_mapping(path, mapping)
-    names = [k for k in mapping if k not in FS_KEYS]
-    return _named_arrays(path, mapping, names), fs, True
-
-
-#: MATLAB classes of numeric (signal) variables in a v4/v5 ``.mat`` file; others are not read.
-_MAT_NUMERIC = ("double", "single", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64")
-
-
-def _read_mat(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
-    import scipy.io
-
-    _check_mat5_elements(path)
-    try:
-        # the sizes first (whosmat reads headers only): compressed variables could inflate without end
-        numeric = [(name, shape) for name, shape, cls in scipy.io.whosmat(path) if cls in _MAT_NUMERIC]
-        _check_sample_bytes(str(path), sum(_sample_bytes(s, 8) for _, s in numeric), "its variables declare")
-        mapping = scipy.io.loadmat(path, variable_names=[name for name, _ in numeric])
-    except NotImplementedError:  # MATLAB v7.3 files are HDF5
-        mapping = _read_mat_hdf5(path)
-    except InputError:
-        raise
-    except Exception as exc:  # scipy raises ValueError/TypeError/OSError on corrupt files
-        raise InputError(f"{path}: unreadable or truncated .mat file ({type(exc).__name__}: {exc})") from exc
-    names = [k for k in mapping if not k.startswith("__") and k not in FS_KEYS]
-    return _named_arrays(path, mapping, names), _fs_from_mapping(path, mapping), True
-
-
-def _check_mat5_elements(path: Path) -> None:
-    """:class:`InputError` when a top-level element of a MATLAB v5 file declares more bytes than the file
-    holds after it: scipy would skip to that end and silently drop the variables behind it (or allocate
-    the stated size, up to 4 GiB). Not a v5 file (v4, v7.3 HDF5, not MATLAB): left to the readers."""
-    size = path.stat().st_size
-    with open(path, "rb") as handle:
-        header = handle.read(128)
-        if len(header) < 128 or header[126:128] not in (b"IM", b"MI"):
-            return
-        order = "<" if header[126:128] == b"IM" else ">"
-        if struct.unpack(order + "H", header[124:126])[0] != 0x0100:
-            return
-        position = 128
-        while size - position >= 8:
-            handle.seek(position)
-            mdtype, n_bytes = struct.unpack(order + "II", handle.read(8))
-            if mdtype >> 16:  # a small element: its data sit in the tag
-                position += 8
-                continue
-            if position + 8 + n_bytes > size:
-                raise InputError(
-                    f"{path}: truncated or corrupt .mat file (the element at byte {position} declares "
-                    f"{n_bytes} bytes, and {size - position - 8} follow it)"
-                )
-            position += 8 + n_bytes
-
-
-def _read_mat_hdf5(path: Path) -> dict[str, np.ndarray]:
-    """The numeric top-level variables of a MATLAB v7.3 (HDF5) file, read only from the file itself: a
-    soft or external link, a virtual dataset or external storage (other files' bytes) is refused, and the
-    sizes are checked against :data:`MAX_SAMPLE_BYTES` before anything is read."""
-    import h5py
-
-    try:
-        with h5py.File(path, "r") as h5:
-            datasets = {}
-            for name in h5:
-                link = h5.get(name, getlink=True)
-                if not isinstance(link, h5py.HardLink):
-                    kind = "an external link" if isinstance(link, h5py.ExternalLink) else "a soft link"
-                    raise InputError(
-                        f"{path}: variable {_echo(name)} is {kind}, not data stored in the file; refused "
-                        "(a MATLAB file holds its own data)"
-                    )
-                item = h5[name]
-                if not isinstance(item, h5py.Dataset) or item.dtype.kind not in "iufc":
-                    continue  # groups (structs, #refs#), references, strings: not signals
-                if item.is_virtual or item.external:
-                    kind = "a virtual dataset" if item.is_virtual else "stored in external files"
-                    raise InputError(
-                        f"{path}: variable {_echo(name)} is {kind}, not data stored in the file; refused "
-                        "(a MATLAB file holds its own data)"
-                    )
-                datasets[name] = item
-            total = sum(_sample_bytes(d.shape, d.dtype.itemsize) for d in datasets.values())
-            _check_sample_bytes(str(path), total, "its variables declare")
-            return {name: np.asarray(d[...]).T for name, d in datasets.items()}
-    except InputError:
-        raise
-    except (OSError, ValueError, KeyError) as exc:
-        raise InputError(f"{path}: unreadable MATLAB v7.3 file ({exc})") from exc
-
-
-def _read_wav(path: Path) -> tuple[dict[str, np.ndarray], float | None, bool]:
-    """WAV: integer PCM scaled to [-1, 1) of full scale, float WAV kept as stored."""
-    import scipy.io.wavfile
-
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
-            rate, data = scipy.io.wavfile.read(path)
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"{path}: unreadable or truncated WAV file ({exc})") from exc
-    early_end = [str(w.message) for w in caught if "prematurely" in str(w.message)]
-    if early_end:  # scipy returns the samples up to the end of a cut file, with only a warning
-        raise InputError(f"{path}: unreadable or truncated WAV file ({early_end[0]})")
-    if np.issubdtype(data.dtype, np.integer):
-        info = np.iinfo(data.dtype)
-        if info.min == 0:  # unsigned 8-bit
-            data = (data.astype(np.float64) - (info.max + 1) / 2) / ((info.max + 1) / 2)
-        else:
-            data = data.astype(np.float64) / (info.max + 1)
-    signals = _columns_of(path, data) if data.ndim == 2 else {"ch0": data.astype(np.float64)}
-    return signals, float(rate), False

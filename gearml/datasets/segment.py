@@ -82,8 +82,9 @@ def segment(
     if signal.ndim != 1:
         raise ValueError(f"{name}: expected a 1-D signal, got shape {signal.shape}")
     starts = segment_starts(signal.size, record_samples, overlap, max_records, name)
-    index = starts[:, None] + np.arange(int(record_samples))[None, :]  # validated by segment_starts
-    return signal[index], starts
+    # rows of a strided view, copied: no (n_records, record_samples) index array beside the records
+    windows = np.lib.stride_tricks.sliding_window_view(signal, int(record_samples))
+    return windows[starts], starts
 
 
 def segment_channels(

@@ -3,22 +3,27 @@
 A dataset is a folder ``datasets/<name>/`` holding
 
 - ``signals.h5``: HDF5, one dataset per channel, shape (n_records, n_samples), float64, chunked one
-  record per chunk and gzip-compressed; attributes ``fs_hz`` on the file and on every channel,
-  ``unit`` on every channel. Readable with plain h5py (``h5py.File(p)["sun2_accel"][:]``).
+  record per chunk, gzip-compressed and with a Fletcher-32 checksum per chunk (a damaged chunk is a read
+  error, never other numbers); attributes ``fs_hz`` on the file and on every channel, ``unit`` on every
+  channel. Readable with plain h5py (``h5py.File(p)["sun2_accel"][:]``).
 - ``metadata.parquet``: one row per record, in the order of the signal rows.
 - ``manifest.json``: name, format and gearml version, config, seed, fs, channels, ``tachometer_channel``
-  (a channel name or None), shape and SHA-256 checksums of the two data files; its presence with those
-  keys is what makes a folder a gearml dataset (:func:`is_dataset_dir`).
+  (a channel name or None), shape, sizes (bytes) and SHA-256 checksums of the two data files; its
+  presence with those keys is what makes a folder a gearml dataset (:func:`is_dataset_dir`).
 
 Folders are written under a temporary name next to the target and renamed into place, so a reader
-never sees a half-written dataset. Only a folder that is a gearml dataset (:func:`is_dataset_dir`) is
-ever replaced, only when asked, and only once the new one is complete: on Linux the two folders are
-swapped in one atomic ``renameat2(RENAME_EXCHANGE)``; elsewhere the old one is renamed aside, the new
-one into place, and the old one back if that fails.
+never sees a half-written dataset. The HDF5 file is built in memory and written with plain file writes,
+so a full disk is an ``OSError`` of a write (:class:`~gearml.errors.DiskFullError`, the temporary folder
+removed), never a failure inside the HDF5 library (which left a file open and crashed at exit).
+Only a folder that is a gearml dataset (:func:`is_dataset_dir`) is ever replaced, only when asked,
+and only once the new one is complete: on Linux the two folders are swapped in one atomic
+``renameat2(RENAME_EXCHANGE)``; elsewhere the old one is renamed aside, the new one into place, and the
+old one back if that fails.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import errno
 import glob
@@ -39,9 +44,10 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from gearml.errors import StoreError
+from gearml.errors import DiskFullError, StoreError
 from gearml.paths import child_path
 
+from .budget import MemoryBudget, array_bytes, budget_of, format_bytes
 from .metadata import check_metadata, condition_column
 
 SIGNALS_FILE = "signals.h5"
@@ -69,6 +75,8 @@ def is_dataset_dir(path: str | os.PathLike) -> bool:
     if path.is_symlink() or not path.is_dir() or not (path / MANIFEST_FILE).is_file():
         return False
     try:
+        if (path / MANIFEST_FILE).stat().st_size > MAX_MANIFEST_BYTES:
+            return False
         manifest = json.loads((path / MANIFEST_FILE).read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return False
@@ -168,8 +176,8 @@ class Dataset:
     def signals(self, channel: str) -> np.ndarray:
         """Signals of one channel, float64 array (n_records, n_samples)."""
         self._check_channel(channel)
-        with h5py.File(self.path / SIGNALS_FILE, "r") as h5:
-            return np.asarray(h5[channel][...], dtype=np.float64)
+        with _open_signals(self.path) as h5:
+            return _read_channel(self.path, h5, channel)
 
     def records(self, channels: Sequence[str] | None = None) -> np.ndarray:
         """Records as (n_records, n_channels * n_samples), channel-major (all of channel 0, then 1, ...)."""
@@ -178,8 +186,8 @@ class Dataset:
         )
         for name in names:
             self._check_channel(name)
-        with h5py.File(self.path / SIGNALS_FILE, "r") as h5:
-            return np.concatenate([np.asarray(h5[n][...], dtype=np.float64) for n in names], axis=1)
+        with _open_signals(self.path) as h5:
+            return np.concatenate([_read_channel(self.path, h5, n) for n in names], axis=1)
 
     @property
     def labels(self) -> np.ndarray:
@@ -198,6 +206,60 @@ class Dataset:
                 raise ValueError(
                     f"{self.path / file_name}: checksum {actual} differs from manifest {expected}"
                 )
+
+    def check(self) -> list[str]:
+        """The cheap checks ``gearml dataset info`` runs without ``--verify`` (:class:`StoreError` naming
+        the first problem): every data file's size against the manifest's ``sizes``, the SHA-256 of
+        ``metadata.parquet`` (small), and that ``signals.h5`` opens as HDF5 holding the manifest's
+        channels with its shape, float64, with the rate and unit attributes (the row count of the
+        metadata is checked by :func:`load`). Returns what could not be checked this way: the bytes
+        inside ``signals.h5`` (a flipped bit in a chunk: :meth:`verify`, or reading it, which the
+        per-chunk Fletcher-32 checksums turn into an error), and the sizes for a dataset written before
+        the manifest recorded them."""
+        unchecked = []
+        sizes = self.manifest.get("sizes")
+        for file_name in (SIGNALS_FILE, METADATA_FILE):
+            path = self.path / file_name
+            if not path.is_file():
+                raise StoreError(f"{path}: missing (the dataset is incomplete)")
+            if isinstance(sizes, dict) and file_name in sizes:
+                if path.stat().st_size != sizes[file_name]:
+                    raise StoreError(
+                        f"{path}: {path.stat().st_size} bytes, the manifest says {sizes[file_name]} (the "
+                        "file was truncated, extended or replaced): regenerate or re-import the dataset"
+                    )
+            else:
+                unchecked.append(f"the size of {file_name} (written before gearml recorded sizes)")
+        expected = self.manifest["checksums"].get(METADATA_FILE)
+        if expected is not None and sha256_file(self.path / METADATA_FILE) != expected:
+            raise StoreError(
+                f"{self.path / METADATA_FILE}: checksum differs from the manifest's (changed since)"
+            )
+        shape = (self.n_records, self.n_samples)
+        with _open_signals(self.path) as h5:
+            for channel in self.channels:
+                if channel not in h5 or not isinstance(h5[channel], h5py.Dataset):
+                    raise StoreError(
+                        f"{self.path / SIGNALS_FILE}: channel {channel!r} of the manifest is missing"
+                    )
+                ds = h5[channel]
+                if ds.shape != shape or ds.dtype != np.float64:
+                    raise StoreError(
+                        f"{self.path / SIGNALS_FILE}: channel {channel!r} is {ds.dtype} {ds.shape}, the "
+                        f"manifest says float64 {shape}"
+                    )
+                if not np.isclose(float(ds.attrs.get("fs_hz", np.nan)), self.fs_hz):
+                    raise StoreError(
+                        f"{self.path / SIGNALS_FILE}: channel {channel!r} says fs_hz="
+                        f"{ds.attrs.get('fs_hz')}, the manifest {self.fs_hz:g}"
+                    )
+            extra = sorted(set(h5) - set(self.channels))
+            if extra:
+                raise StoreError(
+                    f"{self.path / SIGNALS_FILE}: holds channels {extra} the manifest does not list"
+                )
+        unchecked.append(f"the samples inside {SIGNALS_FILE} (--verify recomputes its checksum)")
+        return unchecked
 
     def summary(self) -> pd.DataFrame:
         """Records per label and load (the table ``gearml dataset info`` prints)."""
@@ -237,21 +299,31 @@ class Dataset:
 
 
 def load(name_or_path: str | os.PathLike, datasets_dir: str | os.PathLike | None = None) -> Dataset:
-    """Load a dataset by name (folder under ``datasets/``) or by path."""
+    """Load a dataset by name (folder under ``datasets/``) or by path. A manifest that is not a gearml
+    manifest (bad JSON, keys missing or of the wrong type) or metadata that cannot be read or do not
+    match it raise :class:`~gearml.errors.StoreError` naming the file."""
     path = resolve_dataset_path(name_or_path, datasets_dir)
+    manifest_path = path / MANIFEST_FILE
+    if manifest_path.stat().st_size > MAX_MANIFEST_BYTES:
+        raise StoreError(
+            f"{manifest_path}: larger than {format_bytes(MAX_MANIFEST_BYTES)}; not a gearml manifest"
+        )
     try:
-        manifest = json.loads((path / MANIFEST_FILE).read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path / MANIFEST_FILE}: not valid JSON ({exc})") from exc
-    for key in ("name", "fs_hz", "channels", "n_records", "n_samples", "checksums"):
-        if key not in manifest:
-            raise ValueError(f"{path / MANIFEST_FILE}: key {key!r} missing")
-    tach = manifest.get("tachometer_channel")
-    if tach is not None and tach not in manifest["channels"]:
-        raise StoreError(f"{path / MANIFEST_FILE}: tachometer_channel {tach!r} is not one of its channels")
-    metadata = pd.read_parquet(path / METADATA_FILE)
+        manifest = json.loads(manifest_path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise StoreError(
+            f"{manifest_path}: not valid JSON ({type(exc).__name__}: {str(exc)[:100]})"
+        ) from None
+    _check_manifest(manifest, manifest_path)
+    try:
+        metadata = pd.read_parquet(path / METADATA_FILE)
+    except FileNotFoundError:
+        raise StoreError(f"{path / METADATA_FILE}: missing (the dataset is incomplete)") from None
+    except Exception as exc:  # pyarrow: ArrowInvalid (a ValueError), ArrowIOError, OSError
+        reason = (str(exc).strip().splitlines() or [""])[0][:120]
+        raise StoreError(f"{path / METADATA_FILE}: unreadable ({type(exc).__name__}: {reason})") from None
     if len(metadata) != manifest["n_records"]:
-        raise ValueError(
+        raise StoreError(
             f"{path / METADATA_FILE}: {len(metadata)} rows, manifest says {manifest['n_records']} records"
         )
     return Dataset(
@@ -264,27 +336,171 @@ def load(name_or_path: str | os.PathLike, datasets_dir: str | os.PathLike | None
     )
 
 
-def _check_signals(signals: Mapping[str, np.ndarray], n_rows: int) -> tuple[int, int]:
+MAX_MANIFEST_BYTES = 64 * 2**20
+"""Largest ``manifest.json`` read (a generated one is a few KiB; an import's lists its files)."""
+
+
+def _check_manifest(manifest: Any, where: Path) -> None:
+    """:class:`StoreError` unless ``manifest`` has the keys :func:`load` uses, with usable types."""
+    if not isinstance(manifest, dict):
+        raise StoreError(f"{where}: holds a {type(manifest).__name__}, not a gearml manifest (an object)")
+    for key in ("name", "fs_hz", "channels", "n_records", "n_samples", "checksums"):
+        if key not in manifest:
+            raise StoreError(f"{where}: key {key!r} missing")
+
+    def count(key: str) -> bool:
+        value = manifest[key]
+        return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+    fs = manifest["fs_hz"]
+    channels = manifest["channels"]
+    problem = None
+    if not isinstance(manifest["name"], str):
+        problem = "name is not text"
+    elif isinstance(fs, bool) or not isinstance(fs, int | float) or not (0 < fs < float("inf")):
+        problem = f"fs_hz {fs!r} is not a positive finite rate"
+    elif not isinstance(channels, list) or not channels or not all(isinstance(c, str) for c in channels):
+        problem = "channels is not a non-empty list of names"
+    elif len(set(channels)) != len(channels):
+        problem = "channels repeat"
+    elif not count("n_records") or not count("n_samples"):
+        problem = "n_records and n_samples must be whole numbers >= 0"
+    elif not isinstance(manifest["checksums"], dict) or not all(
+        isinstance(v, str) for v in manifest["checksums"].values()
+    ):
+        problem = "checksums is not a table of file -> SHA-256"
+    elif set(manifest["checksums"]) - {SIGNALS_FILE, METADATA_FILE}:
+        problem = f"checksums names files other than {SIGNALS_FILE} and {METADATA_FILE}"
+    elif not isinstance(manifest.get("sizes", {}), dict):
+        problem = "sizes is not a table of file -> bytes"
+    if problem:
+        raise StoreError(f"{where}: {problem}; not a usable gearml manifest")
+    tach = manifest.get("tachometer_channel")
+    if tach is not None and tach not in channels:
+        raise StoreError(f"{where}: tachometer_channel {tach!r} is not one of its channels")
+
+
+@contextlib.contextmanager
+def _open_signals(path: Path):
+    """``signals.h5`` of the dataset at ``path`` open for reading; :class:`StoreError` when it is missing
+    or not a readable HDF5 file (truncated, overwritten)."""
+    file = path / SIGNALS_FILE
+    try:
+        h5 = h5py.File(file, "r")
+    except FileNotFoundError:
+        raise StoreError(f"{file}: missing (the dataset is incomplete)") from None
+    except OSError as exc:
+        raise StoreError(
+            f"{file}: not a readable HDF5 file ({str(exc).splitlines()[0][:120]}): truncated or damaged; "
+            "regenerate or re-import the dataset"
+        ) from None
+    with h5:
+        yield h5
+
+
+def _read_channel(path: Path, h5, channel: str) -> np.ndarray:
+    """One channel of an open ``signals.h5`` as float64; :class:`StoreError` when it is missing or a chunk
+    cannot be read (a checksum or decompression failure: damaged bytes)."""
+    if channel not in h5:
+        raise StoreError(f"{path / SIGNALS_FILE}: channel {channel!r} of the manifest is missing")
+    try:
+        return np.asarray(h5[channel][...], dtype=np.float64)
+    except OSError as exc:
+        raise StoreError(
+            f"{path / SIGNALS_FILE}: channel {channel!r} cannot be read ({str(exc).splitlines()[0][:100]}): "
+            "damaged bytes; regenerate or re-import the dataset"
+        ) from None
+
+
+def _blocks(signals: Mapping[str, Any], n_rows: int) -> tuple[dict[str, list[np.ndarray]], int, int]:
+    """``signals`` as channel -> list of 2-D blocks (an array is one block; a list of arrays, e.g. one
+    per recording, is written block after block without concatenating them), checked: every channel
+    2-D with the same records and samples, finite. Returns the blocks, records and samples."""
     if not signals:
         raise ValueError("signals: at least one channel needed")
-    shapes = {name: np.shape(arr) for name, arr in signals.items()}
+    blocks: dict[str, list[np.ndarray]] = {}
+    shapes = {}
+    for name, value in signals.items():
+        parts = [value] if isinstance(value, np.ndarray) or not isinstance(value, list | tuple) else value
+        parts = [np.asarray(part) for part in parts]
+        if not parts or any(part.ndim != 2 for part in parts) or len({part.shape[1] for part in parts}) != 1:
+            raise ValueError(
+                f"signals[{name!r}]: shapes {[part.shape for part in parts][:4]}; all channels must be 2-D "
+                "and equal"
+            )
+        blocks[name] = parts
+        shapes[name] = (sum(part.shape[0] for part in parts), parts[0].shape[1])
     first = next(iter(shapes.values()))
     for name, shape in shapes.items():
-        if len(shape) != 2 or shape != first:
+        if shape != first:
             raise ValueError(
                 f"signals[{name!r}]: shape {shape}; all channels must be 2-D and equal, got {shapes}"
             )
-        if not np.all(np.isfinite(signals[name])):
-            bad = np.argwhere(~np.isfinite(signals[name]))[0]
-            raise ValueError(f"signals[{name!r}]: non-finite sample at record {bad[0]}, sample {bad[1]}")
+        row = 0
+        for part in blocks[name]:
+            finite = np.isfinite(part)
+            if not finite.all():
+                bad = np.argwhere(~finite)[0]
+                raise ValueError(
+                    f"signals[{name!r}]: non-finite sample at record {row + bad[0]}, sample {bad[1]}"
+                )
+            row += part.shape[0]
     if first[0] != n_rows:
         raise ValueError(f"metadata has {n_rows} rows but signals have {first[0]} records")
-    return int(first[0]), int(first[1])
+    return blocks, int(first[0]), int(first[1])
+
+
+#: errno values of a write that failed for lack of room: no space, quota, file too large.
+_NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def _signals_image(
+    blocks: Mapping[str, list[np.ndarray]],
+    n_records: int,
+    n_samples: int,
+    fs_hz: float,
+    units: Mapping[str, str],
+) -> bytes:
+    """The bytes of ``signals.h5``, built in memory (HDF5 core driver without a backing file): writing
+    them is then a plain file write, whose failure (a full disk) the HDF5 library never sees."""
+    h5 = h5py.File(
+        f"gearml-signals-{uuid.uuid4().hex}.h5", "w", driver="core", backing_store=False, track_order=True
+    )
+    try:
+        h5.attrs["fs_hz"] = float(fs_hz)
+        h5.attrs["format_version"] = FORMAT_VERSION
+        for name, parts in blocks.items():
+            ds = h5.create_dataset(
+                name,
+                shape=(n_records, n_samples),
+                dtype=np.float64,
+                chunks=(1, n_samples),
+                compression="gzip",
+                compression_opts=4,
+                shuffle=True,
+                fletcher32=True,
+                track_times=False,
+            )
+            row = 0
+            for part in parts:
+                ds[row : row + part.shape[0]] = np.asarray(part, dtype=np.float64)
+                row += part.shape[0]
+            ds.attrs["fs_hz"] = float(fs_hz)
+            ds.attrs["unit"] = units.get(name, "")
+        h5.flush()
+        return bytes(h5.id.get_file_image())
+    finally:
+        h5.close()
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    with open(path, "xb") as handle:
+        handle.write(data)
 
 
 def write_dataset(
     path: str | os.PathLike,
-    signals: Mapping[str, np.ndarray],
+    signals: Mapping[str, np.ndarray | Sequence[np.ndarray]],
     metadata: pd.DataFrame,
     fs_hz: float,
     *,
@@ -294,21 +510,26 @@ def write_dataset(
     extra: Mapping[str, Any] | None = None,
     tachometer_channel: str | None = None,
     overwrite: bool = False,
+    budget: MemoryBudget | None = None,
 ) -> Dataset:
     """Write a dataset folder atomically and return it loaded back.
 
-    ``signals``: channel name -> (n_records, n_samples) array; ``metadata``: one row per record with at
+    ``signals``: channel name -> (n_records, n_samples) array, or a list of such blocks (records in
+    order; written one after the other, never concatenated); ``metadata``: one row per record with at
     least the standard columns of :mod:`gearml.datasets.metadata` (``record_id`` is (re)set to 0..n-1);
     ``tachometer_channel``: the channel of ``signals`` that is a tachometer, if any (manifest key).
+    ``budget``: the run's memory budget (:mod:`gearml.datasets.budget`), charged with the HDF5 image
+    built in memory (at most the samples' size) before it is built.
     An existing folder is replaced only if it is a gearml dataset (:func:`check_target`), only with
-    ``overwrite=True`` and only once the new one is complete.
+    ``overwrite=True`` and only once the new one is complete. A full disk (or quota) while writing
+    raises :class:`~gearml.errors.DiskFullError` (an ``OSError``) with the temporary folder removed.
     """
     from gearml import __version__
 
     path = Path(path)
     if not np.isfinite(fs_hz) or fs_hz <= 0:
         raise ValueError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz}")
-    n_records, n_samples = _check_signals(signals, len(metadata))
+    blocks, n_records, n_samples = _blocks(signals, len(metadata))
     check_metadata(metadata)
     if tachometer_channel is not None and tachometer_channel not in signals:
         raise ValueError(
@@ -320,34 +541,27 @@ def write_dataset(
     metadata = metadata[["record_id"] + [c for c in metadata.columns if c != "record_id"]]
     metadata["damage_level"] = metadata["damage_level"].astype(np.int64)
     units = dict(units or {})
+    budget = budget_of(budget)
+    image_bytes = budget.charge(
+        array_bytes(n_records, n_samples * len(blocks)) + (1 << 20), f"the dataset's {SIGNALS_FILE}"
+    )
 
     path.parent.mkdir(parents=True, exist_ok=True)
     _remove_dead_writers(path)
     tmp = path.parent / f"{_writing_prefix(path)}{_HOST}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
     try:
-        with h5py.File(tmp / SIGNALS_FILE, "w", track_order=True) as h5:
-            h5.attrs["fs_hz"] = float(fs_hz)
-            h5.attrs["format_version"] = FORMAT_VERSION
-            for name, arr in signals.items():
-                ds = h5.create_dataset(
-                    name,
-                    data=np.asarray(arr, dtype=np.float64),
-                    chunks=(1, n_samples),
-                    compression="gzip",
-                    compression_opts=4,
-                    shuffle=True,
-                    track_times=False,
-                )
-                ds.attrs["fs_hz"] = float(fs_hz)
-                ds.attrs["unit"] = units.get(name, "")
+        image = _signals_image(blocks, n_records, n_samples, fs_hz, units)
+        _write_bytes(tmp / SIGNALS_FILE, image)
+        signals_sha = hashlib.sha256(image).hexdigest()
+        del image
         metadata.to_parquet(tmp / METADATA_FILE, index=False)
         manifest = {
             "format_version": FORMAT_VERSION,
             "name": path.name,
             "gearml_version": __version__,
             "fs_hz": float(fs_hz),
-            "channels": list(signals),
+            "channels": list(blocks),
             "tachometer_channel": tachometer_channel,
             "units": units,
             "n_records": n_records,
@@ -355,11 +569,23 @@ def write_dataset(
             "seed": seed,
             "config": dict(config) if config is not None else None,
             **dict(extra or {}),
-            "checksums": {f: sha256_file(tmp / f) for f in (SIGNALS_FILE, METADATA_FILE)},
+            "sizes": {f: (tmp / f).stat().st_size for f in (SIGNALS_FILE, METADATA_FILE)},
+            "checksums": {SIGNALS_FILE: signals_sha, METADATA_FILE: sha256_file(tmp / METADATA_FILE)},
         }
-        (tmp / MANIFEST_FILE).write_text(
-            json.dumps(manifest, indent=2, sort_keys=False, default=_json_default)
-        )
+        _write_bytes(tmp / MANIFEST_FILE, json.dumps(manifest, indent=2, default=_json_default).encode())
+    except BaseException as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
+            size = format_bytes(array_bytes(n_records, n_samples * len(blocks)))
+            raise DiskFullError(
+                f"{path}: {exc.strerror or 'no space left'} while writing the dataset in {path.parent}; the "
+                "partial folder was removed and nothing was replaced: free space (the signals take about "
+                f"{size} before compression) and run again"
+            ) from None
+        raise
+    finally:
+        budget.release(image_bytes)
+    try:
         _replace_dir(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
