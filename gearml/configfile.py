@@ -15,29 +15,107 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from gearml.errors import InputError
+from gearml.errors import InputError, quoted
+
+MAX_CONFIG_BYTES = 1 << 20
+"""Largest config file read (bytes): a config is a few hundred bytes to a few KiB; anything a file may
+expand to is bounded by this, since YAML aliases (the only construct that expands) are refused."""
+MAX_CONFIG_DEPTH = 32
+"""Deepest nesting of tables and lists in a config file (a config nests three levels)."""
 
 
 def read_file(path: str | os.PathLike) -> dict[str, Any]:
-    """The mapping in a ``.toml`` (or ``.yaml``/``.yml``) file; ``FileNotFoundError`` / ``InputError``."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such config file")
-    try:
-        text = path.read_text()
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
+    """The mapping in a ``.toml`` (or ``.yaml``/``.yml``) file; ``FileNotFoundError`` / ``InputError``.
 
-            data = yaml.safe_load(text) or {}
-        else:
+    Bounded while parsing, before any object is built from it: at most :data:`MAX_CONFIG_BYTES` are
+    read, YAML aliases (``*a``: the construct behind an 826-byte "billion laughs" file) are refused at
+    the first one, and nesting deeper than :data:`MAX_CONFIG_DEPTH` is refused (YAML while composing,
+    TOML after parsing its bounded text)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such config file")
+    if not path.is_file():
+        raise InputError(f"{path}: not a file (a config is a TOML or YAML file)")
+    with open(path, "rb") as handle:
+        raw = handle.read(MAX_CONFIG_BYTES + 1)
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise InputError(
+            f"{path}: larger than {MAX_CONFIG_BYTES >> 10} KiB (gearml.configfile.MAX_CONFIG_BYTES); a "
+            "config file is a few KiB: refused unparsed"
+        )
+    is_yaml = path.suffix.lower() in (".yaml", ".yml")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte {exc.start}); a config is a text file") from None
+    if is_yaml:
+        data = _load_yaml(text, path)
+    else:
+        try:
             data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: invalid TOML ({exc})") from exc
-    except Exception as exc:  # yaml.YAMLError
-        raise InputError(f"{path}: invalid YAML ({type(exc).__name__}: {exc})") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{path}: invalid TOML ({exc})") from None
+        except RecursionError:
+            raise InputError(f"{path}: nested deeper than {MAX_CONFIG_DEPTH} levels; refused") from None
+        _check_depth(data, path)
+    if data is None and is_yaml:
+        data = {}
     if not isinstance(data, dict):
         raise InputError(f"{path}: a config file holds a table of keys, got {type(data).__name__}")
     return data
+
+
+def _check_depth(data: Any, path: Path) -> None:
+    """``InputError`` when lists/tables nest deeper than :data:`MAX_CONFIG_DEPTH` (iterative walk)."""
+    stack = [(data, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if depth > MAX_CONFIG_DEPTH:
+            raise InputError(f"{path}: nested deeper than {MAX_CONFIG_DEPTH} levels; refused")
+        if isinstance(value, dict):
+            stack.extend((v, depth + 1) for v in value.values())
+        elif isinstance(value, list):
+            stack.extend((v, depth + 1) for v in value)
+
+
+def _load_yaml(text: str, path: Path) -> Any:
+    """``yaml.safe_load`` of ``text`` refusing aliases and deep nesting while composing (before any
+    object is constructed)."""
+    import yaml
+
+    class BoundedLoader(yaml.SafeLoader):
+        depth = 0
+
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                mark = self.peek_event().start_mark
+                raise InputError(
+                    f"{path}: line {mark.line + 1}: YAML alias (*{self.peek_event().anchor}); a config "
+                    "spells every value out (aliases can expand without bound): refused"
+                )
+            self.depth += 1
+            if self.depth > MAX_CONFIG_DEPTH:
+                mark = self.peek_event().start_mark
+                raise InputError(
+                    f"{path}: line {mark.line + 1}: nested deeper than {MAX_CONFIG_DEPTH} levels; refused"
+                )
+            try:
+                return super().compose_node(parent, index)
+            finally:
+                self.depth -= 1
+
+    loader = BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    except InputError:
+        raise
+    except RecursionError:
+        raise InputError(f"{path}: nested deeper than {MAX_CONFIG_DEPTH} levels; refused") from None
+    except yaml.YAMLError as exc:
+        first = str(exc).strip().splitlines()
+        raise InputError(f"{path}: invalid YAML ({type(exc).__name__}: {' '.join(first)[:200]})") from None
+    finally:
+        loader.dispose()
 
 
 def check_keys(data: Any, allowed, where: str, source: str) -> dict[str, Any]:
@@ -86,7 +164,7 @@ def convert(value: Any, annotation: Any, key: str, source: str) -> Any:
             except InputError as exc:
                 errors.append(str(exc))
         raise InputError(
-            errors[0] if len(errors) == 1 else f"{source}: {key}: {value!r} fits none of {options}"
+            errors[0] if len(errors) == 1 else f"{source}: {key}: {quoted(value)} fits none of {options}"
         )
     if annotation is Any:
         return value
@@ -96,26 +174,26 @@ def convert(value: Any, annotation: Any, key: str, source: str) -> Any:
         return tuple(convert(v, inner, key, source) for v in items)
     if origin is dict or annotation is dict:
         if not isinstance(value, dict):
-            raise InputError(f"{source}: {key} must be a table, got {value!r}")
+            raise InputError(f"{source}: {key} must be a table, got {quoted(value)}")
         return dict(value)
     if origin is typing.Literal:
         if value not in args:
-            raise InputError(f"{source}: {key} must be one of {list(args)}, got {value!r}")
+            raise InputError(f"{source}: {key} must be one of {list(args)}, got {quoted(value)}")
         return value
     if annotation is bool:
         if not isinstance(value, bool):
-            raise InputError(f"{source}: {key} must be true or false, got {value!r}")
+            raise InputError(f"{source}: {key} must be true or false, got {quoted(value)}")
         return value
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"{source}: {key} must be a number, got {value!r}")
+            raise InputError(f"{source}: {key} must be a number, got {quoted(value)}")
         return float(value)
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise InputError(f"{source}: {key} must be an integer, got {value!r}")
+            raise InputError(f"{source}: {key} must be an integer, got {quoted(value)}")
         return value
     if annotation is str:
         if not isinstance(value, str):
-            raise InputError(f"{source}: {key} must be a string, got {value!r}")
+            raise InputError(f"{source}: {key} must be a string, got {quoted(value)}")
         return value
     return value

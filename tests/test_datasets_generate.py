@@ -20,6 +20,7 @@ import pytest
 from gearml.datasets import load
 from gearml.datasets.config import config_from_dict
 from gearml.datasets.generation import WorkUnitError, run_generation
+from gearml.errors import GearmlError, InputError
 
 FS = 5120.0
 SMALL = {
@@ -222,9 +223,26 @@ def test_bad_overrides_and_failing_units_name_the_key(tmp_path):
         run_generation(small_config(simulation={"fs": 1.0}), datasets_dir=tmp_path, workers=1, progress=False)
     one = {"crack_levels": [0.0], "loads_nm": [0]}
     bad_channel = small_config(grid=one, recording={"channels": ["sun2_accel", "tachometer"]})
-    with pytest.raises(WorkUnitError, match=r"work unit 0 \(sim00000_c00.*'tachometer' is not a sensor"):
+    with pytest.raises(
+        InputError, match=r"config recording.channels: \['tachometer'\] are not sensors of the simulation"
+    ):
         run_generation(bad_channel, datasets_dir=tmp_path, workers=1, progress=False)
-    assert not (tmp_path / "small").exists()
+    assert not list(tmp_path.iterdir())  # found before the first unit: no .partial folder
+
+
+def test_a_unit_failing_in_the_physics_is_one_line_and_leaves_no_empty_work_folder(tmp_path, monkeypatch):
+    import gearml.datasets.generation as generation
+    from gearml.physics.simulate import SimulationDivergedError
+
+    def diverges(runs, return_exceptions=False):
+        return [SimulationDivergedError("simulation diverged at t = 0.0006 s") for _ in runs]
+
+    monkeypatch.setattr("gearml.physics.simulate.simulate_batch", diverges)
+    with pytest.raises(WorkUnitError, match=r"work unit 0 \(sim00000_c00.*diverged.*a rerun of the same"):
+        run_generation(small_config(), datasets_dir=tmp_path, workers=1, progress=False)
+    assert isinstance(WorkUnitError("x"), GearmlError)  # the command line prints one line
+    assert not list(tmp_path.iterdir())  # no unit finished: nothing to resume, nothing left
+    assert generation.WorkUnitError is WorkUnitError
 
 
 def test_ensure_reuses_an_up_to_date_dataset(reference, tmp_path, monkeypatch):

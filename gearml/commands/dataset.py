@@ -21,7 +21,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     gen.add_argument(
         "--overwrite", action="store_true", help="replace a dataset of the same name and another config"
     )
-    gen.add_argument("--no-progress", action="store_true", help="no progress bar")
+    gen.add_argument("--no-progress", action="store_true", help="no progress bar (and no estimate line)")
+    gen.add_argument(
+        "--allow-large",
+        action="store_true",
+        help="generate although the estimate is above the limits (more than 2 h, more disk than is free)",
+    )
+    _memory_option(gen)
 
     imp = sub.add_parser("import", help="read recordings, label them and cut them into records")
     imp.add_argument("source", nargs="?", default=None, help="folder, glob or file of recordings")
@@ -76,6 +82,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     imp.add_argument(
         "--units", default="recorder units", help="unit of the channels (default 'recorder units')"
     )
+    imp.add_argument(
+        "--sample-scale",
+        default=None,
+        help="the physical value of one count of integer samples (WAV PCM, integer .npy/.npz/.mat), in "
+        "--units per count, e.g. 9.81/32768; 1 keeps the counts",
+    )
+    _memory_option(imp)
     imp.add_argument("--datasets-dir", default=None)
     existing = imp.add_mutually_exclusive_group()
     existing.add_argument(
@@ -93,6 +106,23 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     info.add_argument("--datasets-dir", default=None)
     info.add_argument("--verify", action="store_true", help="recompute the checksums")
     info.add_argument("--json", action="store_true", help="print the manifest as JSON")
+
+
+def _memory_option(parser: argparse.ArgumentParser) -> None:
+    from gearml.datasets.budget import DEFAULT_MAX_MEMORY_GB, ENV_VAR
+
+    parser.add_argument(
+        "--max-memory-gb",
+        type=float,
+        default=None,
+        help=f"memory the run may hold in samples, GiB (default ${ENV_VAR} or {DEFAULT_MAX_MEMORY_GB:g})",
+    )
+
+
+def _budget(args: argparse.Namespace):
+    from gearml.datasets.budget import memory_budget
+
+    return memory_budget(args.max_memory_gb)
 
 
 def _split(text: str | None) -> list[str] | None:
@@ -118,6 +148,8 @@ def _generate(args) -> int:
         scheduler=args.scheduler,
         overwrite=args.overwrite,
         progress=not args.no_progress,
+        budget=_budget(args),
+        allow_large=args.allow_large,
     )
     ds = report.dataset
     state = (
@@ -150,6 +182,7 @@ def _import(args) -> int:
                 ("--label-order", args.label_order),
                 ("--channel-names", args.channel_names),
                 ("--tachometer-channel", args.tachometer_channel),
+                ("--sample-scale", args.sample_scale),
             )
             if value
         ]
@@ -166,6 +199,7 @@ def _import(args) -> int:
             datasets_dir=args.datasets_dir,
             overwrite=args.overwrite,
             reuse=args.reuse,
+            budget=_budget(args),
             **kwargs,
         )
     else:
@@ -202,6 +236,8 @@ def _import(args) -> int:
             datasets_dir=args.datasets_dir,
             overwrite=args.overwrite,
             reuse=args.reuse,
+            sample_scale=args.sample_scale,
+            budget=_budget(args),
         )
     tach = f", tachometer {ds.tachometer_channel}" if ds.tachometer_channel else ""
     how = ", reused (same files and settings)" if reused else ""
@@ -216,8 +252,10 @@ def _info(args) -> int:
     from gearml.datasets import load
 
     ds = load(args.name, datasets_dir=args.datasets_dir)
+    unchecked = ds.check()  # sizes, the HDF5 structure, the metadata's checksum: StoreError if wrong
     if args.verify:
         ds.verify()
+        unchecked = [u for u in unchecked if "--verify" not in u]
     if args.json:
         print(json.dumps(ds.manifest, indent=2))
         return 0
@@ -233,7 +271,9 @@ def _info(args) -> int:
     print(f"  channels: {channels}")
     print(
         f"  kind: {ds.manifest.get('kind', '?')}, seed: {ds.manifest.get('seed')}, "
-        f"gearml {ds.manifest.get('gearml_version')}" + (", checksums ok" if args.verify else "")
+        f"gearml {ds.manifest.get('gearml_version')}"
     )
+    checked = "checksums ok" if args.verify else "files, sizes, HDF5 layout and the metadata's checksum ok"
+    print(f"  checked: {checked}" + (f"; not checked: {'; '.join(unchecked)}" if unchecked else ""))
     print(ds.summary().to_string(index=False))
     return 0

@@ -30,7 +30,6 @@ import hashlib
 import json
 import math
 import os
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -130,95 +129,186 @@ def _float_default(value: Any) -> Any:
     raise TypeError(f"config value {value!r} of type {type(value).__name__} is not storable")
 
 
+MIN_SNR_DB = -100.0
+"""Lowest SNR a sweep may ask for (dB): noise 10^5 times the signal's RMS; below it the records are noise
+(and far below, 10^(-SNR/10) overflows)."""
+SIMULATION_KEYS_OF_THE_CONFIG = {
+    "fs_hz": "set it as recording.fs_hz",
+    "duration_s": "set it as recording.duration_s",
+    "transient_s": "set it as recording.transient_s",
+    "seed": "each recording's seed is drawn from the config's seed",
+    "random_mesh_phase": "set it as scatter.random_phase",
+    "store_dofs": "a dataset keeps the sensors of recording.channels only",
+}
+"""``SimulationOptions`` fields a ``[simulation]`` table may not set, and why: an override there would make
+the data disagree with what the manifest says (a rate, a length)."""
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _numbers(key: str, values: Any, check, allowed: str) -> None:
+    """``ValueError`` naming ``key`` unless ``values`` is a non-empty tuple of distinct numbers that all
+    pass ``check`` (NaN never does)."""
+    if not isinstance(values, tuple) or not values:
+        raise ValueError(f"{key} must be a non-empty list, got {values!r}")
+    bad = [v for v in values if not _is_number(v) or math.isnan(v) or not check(v)]
+    if bad:
+        raise ValueError(f"{key} must be {allowed}, got {bad[0]!r} in {_shown(values)}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"{key} has duplicates: {_shown(values)}")
+
+
+def _shown(values: tuple) -> str:
+    return str(list(values)) if len(values) <= 8 else f"[{', '.join(map(repr, values[:8]))}, ...]"
+
+
 def _validate(cfg: GenerationConfig) -> None:
+    """Every value of the config, before any work: ``ValueError`` naming the key (a bad type, a
+    non-finite or out-of-range number, an empty or repeated list, a record that does not fit the
+    recording). What needs the simulator (sensors, sampling against the mesh frequencies, step counts) is
+    checked by :func:`gearml.datasets.generation.check_config`."""
+    from gearml.paths import check_name
+
     g, r, s = cfg.grid, cfg.recording, cfg.scatter
-    if not cfg.name or any(c in cfg.name for c in "/\\") or cfg.name.startswith("."):
-        raise ValueError(f"name must be a plain folder name, got {cfg.name!r}")
+    check_name(cfg.name, "name (the dataset folder)")
+    if not _is_count(cfg.seed) or cfg.seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0, got {cfg.seed!r}")
+    if not isinstance(cfg.description, str):
+        raise ValueError(f"description must be text, got {cfg.description!r}")
     if cfg.design not in DESIGNS:
         raise ValueError(f"design must be one of {DESIGNS}, got {cfg.design!r}")
+    if not _is_count(cfg.n_points) or cfg.n_points < 0:
+        raise ValueError(f"n_points must be a whole number, got {cfg.n_points!r}")
     if cfg.design == "random" and cfg.n_points < 1:
         raise ValueError(f"n_points must be >= 1 for design = 'random', got {cfg.n_points}")
-    for key, values in (
-        ("crack_levels", g.crack_levels),
-        ("loads_nm", g.loads_nm),
-        ("speeds_rpm", g.speeds_rpm),
-        ("snr_db", g.snr_db),
-        ("noise_colors", g.noise_colors),
-    ):
-        if len(values) == 0:
-            raise ValueError(f"grid.{key} must not be empty")
-        if len(set(values)) != len(values):
-            raise ValueError(f"grid.{key} has duplicates: {list(values)}")
-    if any(not 0.0 <= c < 1.0 for c in g.crack_levels):
-        raise ValueError(f"grid.crack_levels are fractions in [0, 1), got {list(g.crack_levels)}")
-    if any(x < 0 for x in g.loads_nm):
-        raise ValueError(f"grid.loads_nm must be >= 0 N·m, got {list(g.loads_nm)}")
-    if any(not x > 0 for x in g.speeds_rpm):
-        raise ValueError(f"grid.speeds_rpm must be > 0 rpm, got {list(g.speeds_rpm)}")
-    if any(math.isnan(x) for x in g.snr_db):
-        raise ValueError("grid.snr_db must be numbers in dB (inf = no noise)")
+    if cfg.design == "grid" and cfg.n_points:
+        raise ValueError(f"n_points = {cfg.n_points} applies to design = 'random' only; leave it out")
+    for key in ("gearset", "simulation"):
+        if not isinstance(getattr(cfg, key), dict):
+            raise ValueError(f"[{key}] must be a table of keyword overrides")
+    owned = sorted(set(cfg.simulation) & set(SIMULATION_KEYS_OF_THE_CONFIG))
+    if owned:
+        why = SIMULATION_KEYS_OF_THE_CONFIG[owned[0]]
+        raise ValueError(f"[simulation] {owned[0]} is not taken from [simulation] ({why}); remove it there")
+    _numbers("grid.crack_levels", g.crack_levels, lambda c: 0.0 <= c < 1.0, "fractions in [0, 1)")
+    _numbers("grid.loads_nm", g.loads_nm, lambda x: 0 <= x < math.inf, "finite loads >= 0 N·m")
+    _numbers("grid.speeds_rpm", g.speeds_rpm, lambda x: 0 < x < math.inf, "finite speeds > 0 rpm")
+    _numbers(
+        "grid.snr_db",
+        g.snr_db,
+        lambda x: MIN_SNR_DB <= x <= math.inf,
+        f"SNRs in dB, finite and >= {MIN_SNR_DB:g}, or inf (no noise)",
+    )
+    if not isinstance(g.noise_colors, tuple) or not g.noise_colors:
+        raise ValueError(f"grid.noise_colors must be a non-empty list, got {g.noise_colors!r}")
     bad = [c for c in g.noise_colors if c not in NOISE_COLORS]
     if bad:
         raise ValueError(f"grid.noise_colors {bad} unknown; allowed: {NOISE_COLORS}")
-    if g.repeats < 1:
-        raise ValueError(f"grid.repeats must be >= 1, got {g.repeats}")
-    if not r.fs_hz > 0:
-        raise ValueError(f"recording.fs_hz must be > 0 Hz, got {r.fs_hz}")
-    if not 0 < r.record_duration_s <= r.duration_s:
+    if len(set(g.noise_colors)) != len(g.noise_colors):
+        raise ValueError(f"grid.noise_colors has duplicates: {list(g.noise_colors)}")
+    if not _is_count(g.repeats) or g.repeats < 1:
+        raise ValueError(f"grid.repeats must be a whole number >= 1, got {g.repeats!r}")
+    for key in ("fs_hz", "duration_s", "record_duration_s"):
+        value = getattr(r, key)
+        if not _is_number(value) or not 0 < value < math.inf:
+            raise ValueError(f"recording.{key} must be a positive finite number, got {value!r}")
+    if r.record_duration_s > r.duration_s:
         raise ValueError(
             f"recording.record_duration_s must be in (0, duration_s={r.duration_s}] s, "
             f"got {r.record_duration_s}"
         )
-    if not 0 <= r.overlap < 1:
-        raise ValueError(f"recording.overlap must be in [0, 1), got {r.overlap}")
-    if r.transient_s is not None and r.transient_s < 0:
-        raise ValueError(f"recording.transient_s must be >= 0 s, got {r.transient_s}")
-    if not r.channels:
-        raise ValueError("recording.channels must not be empty")
+    record_samples = int(round(r.record_duration_s * r.fs_hz))
+    if record_samples < 1:
+        raise ValueError(
+            f"recording.record_duration_s={r.record_duration_s} s at fs_hz={r.fs_hz:g} is shorter than one "
+            "sample"
+        )
+    if record_samples > int(round(r.duration_s * r.fs_hz)):
+        raise ValueError(
+            f"recording.record_duration_s={r.record_duration_s} s is {record_samples} samples, more than the "
+            f"{int(round(r.duration_s * r.fs_hz))} of duration_s={r.duration_s} s at fs_hz={r.fs_hz:g}"
+        )
+    if not _is_number(r.overlap) or not 0 <= r.overlap < 1:
+        raise ValueError(f"recording.overlap must be a fraction in [0, 1), got {r.overlap!r}")
+    if r.transient_s is not None and (not _is_number(r.transient_s) or not 0 <= r.transient_s < math.inf):
+        raise ValueError(f"recording.transient_s must be a finite number >= 0 s, got {r.transient_s!r}")
+    if not isinstance(r.channels, tuple) or not r.channels:
+        raise ValueError(f"recording.channels must be a non-empty list of sensor names, got {r.channels!r}")
+    if any(not isinstance(c, str) or not c for c in r.channels):
+        raise ValueError(f"recording.channels must be sensor names (text), got {list(r.channels)}")
+    if len(set(r.channels)) != len(r.channels):
+        raise ValueError(f"recording.channels has duplicates: {list(r.channels)}")
     for key in ("speed_std_fraction", "speed_fluctuation_fraction", "tolerance_fraction"):
         value = getattr(s, key)
-        if not 0 <= value < 0.2:
-            raise ValueError(f"scatter.{key} must be in [0, 0.2), got {value}")
-    if not s.speed_fluctuation_hz > 0:
-        raise ValueError(f"scatter.speed_fluctuation_hz must be > 0 Hz, got {s.speed_fluctuation_hz}")
+        if not _is_number(value) or not 0 <= value < 0.2:
+            raise ValueError(f"scatter.{key} must be in [0, 0.2), got {value!r}")
+    if not _is_number(s.speed_fluctuation_hz) or not 0 < s.speed_fluctuation_hz < math.inf:
+        raise ValueError(
+            f"scatter.speed_fluctuation_hz must be a positive finite frequency in Hz, got "
+            f"{s.speed_fluctuation_hz!r}"
+        )
+    if not isinstance(s.random_phase, bool):
+        raise ValueError(f"scatter.random_phase must be true or false, got {s.random_phase!r}")
+
+
+def n_units(config: GenerationConfig) -> int:
+    """Recordings (work units) of the sweep, counted without building them (a grid's product of list
+    lengths × repeats, or ``n_points`` × repeats)."""
+    g = config.grid
+    points = (
+        config.n_points
+        if config.design == "random"
+        else math.prod(len(v) for v in (g.crack_levels, g.loads_nm, g.speeds_rpm, g.snr_db, g.noise_colors))
+    )
+    return points * g.repeats
+
+
+def records_per_unit(config: GenerationConfig) -> int:
+    """Records cut from one simulated recording (as :func:`gearml.datasets.segment.segment_starts`)."""
+    r = config.recording
+    n_total = int(round(r.duration_s * r.fs_hz))
+    hop = max(1, int(round(config.record_samples * (1.0 - r.overlap))))
+    return (n_total - config.record_samples) // hop + 1
 
 
 def _section(cls, data: Any, where: str, source: str):
+    """The keys of table ``[where]`` converted by the field types of ``cls`` (:func:`gearml.configfile.
+    convert`: a number where a number belongs, a whole number for counts, true/false, text)."""
+    import typing
+
+    from gearml.configfile import convert
+
     if not isinstance(data, dict):
         raise ValueError(f"{source}: [{where}] must be a table, got {type(data).__name__}")
-    allowed = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(data) - set(allowed))
+    allowed = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - allowed)
     if unknown:
         raise ValueError(
             f"{source}: unknown config key(s) {[f'{where}.{k}' for k in unknown]}; "
             f"allowed in [{where}]: {sorted(allowed)}"
         )
-    values = {}
-    for key, value in data.items():
-        type_text = str(allowed[key].type)
-        if type_text.startswith("tuple"):
-            value = tuple(value) if isinstance(value, (list, tuple)) else (value,)
-            if "float" in type_text:
-                value = tuple(_as_float(v, f"{where}.{key}", source) for v in value)
-        elif "float" in type_text and value is not None:
-            value = _as_float(value, f"{where}.{key}", source)
-        values[key] = value
-    return values
-
-
-def _as_float(value: Any, key: str, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{source}: {key} must be a number, got {value!r}")
-    return float(value)
+    hints = typing.get_type_hints(cls)
+    return {key: convert(value, hints[key], f"{where}.{key}", source) for key, value in data.items()}
 
 
 def config_from_dict(data: dict[str, Any], source: str = "config") -> GenerationConfig:
-    """A :class:`GenerationConfig` from a parsed TOML/YAML mapping; unknown keys raise ``ValueError``."""
+    """A :class:`GenerationConfig` from a parsed TOML/YAML mapping; unknown keys and bad values raise
+    ``ValueError`` (an ``InputError``) naming ``source`` and the key."""
+    from gearml.errors import InputError
+
+    if not isinstance(data, dict):
+        raise InputError(f"{source}: a config holds a table of keys, got {type(data).__name__}")
     data = dict(data)
     top = {f.name for f in fields(GenerationConfig)}
     unknown = sorted(set(data) - top)
     if unknown:
-        raise ValueError(f"{source}: unknown config key(s) {unknown}; allowed: {sorted(top)}")
+        raise InputError(f"{source}: unknown config key(s) {unknown}; allowed: {sorted(top)}")
     sections = {
         "grid": GridConfig(**_section(GridConfig, data.pop("grid", {}), "grid", source)),
         "recording": RecordingConfig(
@@ -228,29 +318,16 @@ def config_from_dict(data: dict[str, Any], source: str = "config") -> Generation
     }
     for key in ("gearset", "simulation"):
         if key in data and not isinstance(data[key], dict):
-            raise ValueError(f"{source}: [{key}] must be a table of keyword overrides")
-    if "seed" in data and (
-        not isinstance(data["seed"], int) or isinstance(data["seed"], bool) or data["seed"] < 0
-    ):
-        raise ValueError(f"{source}: seed must be a non-negative integer, got {data['seed']!r}")
+            raise InputError(f"{source}: [{key}] must be a table of keyword overrides")
     try:
         return GenerationConfig(**data, **sections)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: {exc}") from exc
+        raise InputError(f"{source}: {exc}") from exc
 
 
 def load_config(path: str | os.PathLike) -> GenerationConfig:
-    """Read a dataset config from ``.toml`` (or ``.yaml``/``.yml``); errors name the file and key."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such config file")
-    try:
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
+    """Read a dataset config from ``.toml`` (or ``.yaml``/``.yml``) with :func:`gearml.configfile.read_file`
+    (bounded: no YAML aliases, no deep nesting, at most 1 MiB); errors name the file and key."""
+    from gearml.configfile import read_file
 
-            data = yaml.safe_load(path.read_text()) or {}
-        else:
-            data = tomllib.loads(path.read_text())
-    except Exception as exc:  # tomllib.TOMLDecodeError, yaml.YAMLError
-        raise ValueError(f"{path}: cannot parse config ({type(exc).__name__}: {exc})") from exc
-    return config_from_dict(data, source=str(path))
+    return config_from_dict(read_file(path), source=str(Path(path)))

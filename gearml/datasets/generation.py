@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import glob
 import json
 import math
 import os
 import queue
 import shutil
+import sys
 import threading
 import time
 import uuid
@@ -31,13 +33,25 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
-from gearml.errors import InputError
+from gearml.errors import DiskFullError, GearmlError, InputError
 from gearml.signals.noise import add_noise
 
-from .config import GenerationConfig, load_config
+from .budget import MemoryBudget, budget_of
+from .config import GenerationConfig, load_config, n_units, records_per_unit
 from .metadata import RecordingInfo, metadata_table, record_metadata
+from .plan import check_config, check_limits, estimate_generation
 from .segment import segment_channels
-from .store import MANIFEST_FILE, Dataset, dataset_dir, datasets_root, load, write_dataset
+from .store import (
+    _NO_ROOM,
+    MANIFEST_FILE,
+    Dataset,
+    check_target,
+    dataset_dir,
+    datasets_root,
+    is_dataset_dir,
+    load,
+    write_dataset,
+)
 
 UNIT_SUFFIX = ".npz"
 SIGNAL_UNIT = "m/s^2"
@@ -144,7 +158,7 @@ def _unit_run(config: GenerationConfig, unit: WorkUnit):
     own seed, the unit's generator (for the noise after the simulation) and its actual speed."""
     from gearml.physics.simulate import OperatingCondition, SimulationOptions
 
-    rec, sc = config.recording, config.scatter
+    sc = config.scatter
     rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(unit.index,)))
     speed = unit.speed_rpm * (1.0 + sc.speed_std_fraction * float(np.clip(rng.standard_normal(), -3, 3)))
     # random phase: the simulator shifts each stage's mesh phases (where the cracked tooth starts)
@@ -159,18 +173,24 @@ def _unit_run(config: GenerationConfig, unit: WorkUnit):
         speed_fluctuation_hz=sc.speed_fluctuation_hz if sc.speed_fluctuation_fraction > 0 else 0.0,
         speed_fluctuation_phase_rad=fluctuation_phase if sc.speed_fluctuation_fraction > 0 else 0.0,
     )
-    options_kwargs: dict[str, Any] = {
+    return (gearset, condition, SimulationOptions(**_options_kwargs(config, phase_seed))), rng, speed
+
+
+def _options_kwargs(config: GenerationConfig, phase_seed: int | None) -> dict[str, Any]:
+    """``SimulationOptions`` keywords of a unit (the recording section, the phase seed, ``[simulation]``)."""
+    rec = config.recording
+    kwargs: dict[str, Any] = {
         "fs_hz": rec.fs_hz,
         "duration_s": rec.duration_s,
         "seed": phase_seed,
-        "random_mesh_phase": sc.random_phase,
+        "random_mesh_phase": config.scatter.random_phase,
         "warn_contact_loss": False,
         "store_dofs": False,
         **config.simulation,
     }
     if rec.transient_s is not None:
-        options_kwargs["transient_s"] = rec.transient_s
-    return (gearset, condition, SimulationOptions(**options_kwargs)), rng, speed
+        kwargs["transient_s"] = rec.transient_s
+    return kwargs
 
 
 def _unit_records(config: GenerationConfig, unit: WorkUnit, result, rng, speed: float) -> dict[str, Any]:
@@ -272,12 +292,25 @@ def _save_unit(folder: Path, unit: WorkUnit, result: dict[str, Any]) -> None:
         )
     )
     tmp = folder / f".{unit.file_name}.{uuid.uuid4().hex[:8]}.tmp.npz"
-    np.savez(tmp, **payload)
-    os.replace(tmp, folder / unit.file_name)
+    try:
+        np.savez(tmp, **payload)
+        os.replace(tmp, folder / unit.file_name)
+    except BaseException as exc:
+        tmp.unlink(missing_ok=True)  # never a half-written unit file
+        if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
+            kept = sum(1 for _ in folder.glob(f"[0-9]*{UNIT_SUFFIX}"))
+            raise DiskFullError(
+                f"{folder.parent}: {exc.strerror or 'no space left'} while storing work unit {unit.index}; "
+                f"the {kept} finished unit(s) are kept there, nothing looks complete: free space and run "
+                "the same command again (it resumes)"
+            ) from None
+        raise
 
 
-def _load_unit(path: Path) -> dict[str, Any] | None:
-    """A finished unit, or None when the file is unreadable (then it is recomputed)."""
+def _load_unit(path: Path, config: GenerationConfig) -> dict[str, Any] | None:
+    """A finished unit, or None when the file is unreadable or not of this config's shape (channels,
+    records, samples): then it is recomputed."""
+    shape = (records_per_unit(config), config.record_samples)
     try:
         with np.load(path, allow_pickle=False) as npz:
             records = {k.split("__", 1)[1]: npz[k] for k in npz.files if k.startswith("records__")}
@@ -285,20 +318,32 @@ def _load_unit(path: Path) -> dict[str, Any] | None:
             start_s = npz["start_s"]
     except Exception:  # a damaged unit file: recompute it
         return None
+    if set(records) != set(config.recording.channels) or any(
+        r.shape != shape or r.dtype != np.float64 for r in records.values()
+    ):
+        return None
     return {"records": records, "start_s": start_s, **info}
 
 
 # --- executors -------------------------------------------------------------------------------------------
 
 
-class WorkUnitError(RuntimeError):
-    """A work unit failed; the units finished before it stay stored and a rerun resumes after them."""
+class WorkUnitError(GearmlError, RuntimeError):
+    """A work unit failed in the physics (a value error, a diverging simulation, memory); the units
+    finished before it stay stored and a rerun of the same config resumes after them. One line on the
+    command line; a unit's other exceptions (bugs) are raised as they are, with their traceback."""
 
 
-def _unit_error(unit: WorkUnit, exc: BaseException) -> WorkUnitError:
+#: What a unit may raise for its inputs (reported as a :class:`WorkUnitError`); anything else is a bug.
+_UNIT_FAILURES = (ValueError, ArithmeticError, MemoryError, OSError, RuntimeError)
+
+
+def _unit_error(unit: WorkUnit, exc: BaseException) -> BaseException:
+    if not isinstance(exc, _UNIT_FAILURES) or isinstance(exc, NotImplementedError | RecursionError):
+        return exc
     error = WorkUnitError(
         f"work unit {unit.index} ({unit.recording_id}) failed: {type(exc).__name__}: {exc}; "
-        "finished units are kept, a rerun resumes"
+        "finished units are kept, a rerun of the same config resumes after them"
     )
     error.__cause__ = exc
     return error
@@ -392,26 +437,8 @@ def _run_dask(config, work: list[list[WorkUnit]], client) -> Iterable[tuple[Work
 
 
 def check_overrides(config: GenerationConfig) -> None:
-    """Build the gear set and the solver options once and check every crack level with the physics, so
-    bad ``[gearset]``/``[simulation]`` keys and crack levels the physics refuses fail before any work
-    starts (``ValueError`` naming the section and key, with the physics' own message)."""
-    from gearml.physics.presets import check_crack_level, paper_gearset
-    from gearml.physics.simulate import SimulationOptions
-
-    for section, build in (
-        ("gearset", lambda kw: paper_gearset(crack_level=0.0, **kw)),
-        ("simulation", lambda kw: SimulationOptions(**kw)),
-    ):
-        overrides = getattr(config, section)
-        try:
-            build(overrides)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"config [{section}] {sorted(overrides)}: {exc}") from exc
-    for level in config.grid.crack_levels:
-        try:
-            check_crack_level(level, **config.gearset)
-        except ValueError as exc:
-            raise InputError(f"config grid.crack_levels: {exc}") from None
+    """:func:`gearml.datasets.plan.check_config` (the name it had when it checked the overrides only)."""
+    check_config(config)
 
 
 @dataclass
@@ -475,6 +502,8 @@ def run_generation(
     progress: bool = True,
     on_unit_done: Callable[[WorkUnit], None] | None = None,
     batch_size: int = DEFAULT_BATCH_SIZE,
+    budget: MemoryBudget | None = None,
+    allow_large: bool = False,
 ) -> GenerationReport:
     """Generate (or find cached) the dataset of ``config``; see the module docstring.
 
@@ -483,8 +512,12 @@ def run_generation(
     an ``InputError`` within ``DASK_CONNECT_TIMEOUT_S``, before any work folder is made).
     ``batch_size``: units simulated together in one compiled loop per task (does not change the data).
     An existing dataset of the same name but another config raises ``FileExistsError`` unless
-    ``overwrite``. Ctrl-C (KeyboardInterrupt) stops the workers quietly and keeps the resumable
-    ``.partial-*`` folder.
+    ``overwrite``. Before any work: :func:`check_config` (what the simulator would refuse), then
+    :func:`estimate_generation` against the limits (:func:`check_limits`: the memory ``budget``, default
+    4 GiB, :mod:`gearml.datasets.budget`; unless ``allow_large``, :data:`MAX_ESTIMATED_HOURS` and the free
+    disk); with ``progress`` the estimate is printed to stderr. Ctrl-C (KeyboardInterrupt) stops the
+    workers quietly and keeps the resumable ``.partial-*`` folder; so does a full disk
+    (:class:`~gearml.errors.DiskFullError`, one line).
     """
     if not isinstance(config, GenerationConfig):
         config = load_config(config)
@@ -492,22 +525,22 @@ def run_generation(
     root = datasets_root(datasets_dir)
     target = dataset_dir(config.name, datasets_dir)
     config_hash = config.config_hash()
-    units = work_units(config)
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise InputError(f"workers must be a whole number >= 1 (local threads), got {workers!r}")
     if int(batch_size) != batch_size or batch_size < 1:
         raise InputError(f"batch_size must be a whole number >= 1, got {batch_size!r}")
+    budget = budget_of(budget)
     n_workers: int | str = (
         scheduler
         if isinstance(scheduler, str)
         else ("dask" if scheduler else int(workers or os.cpu_count() or 1))
     )
-    if (target / MANIFEST_FILE).is_file():
+    if (target / MANIFEST_FILE).is_file() and is_dataset_dir(target):
         existing = json.loads((target / MANIFEST_FILE).read_text())
         if existing.get("config_hash") == config_hash:
             dataset = load(target)
             return GenerationReport(
-                dataset, True, len(units), 0, 0, dataset.n_records, time.perf_counter() - t0, n_workers
+                dataset, True, n_units(config), 0, 0, dataset.n_records, time.perf_counter() - t0, n_workers
             )
         if not overwrite:
             raise FileExistsError(
@@ -515,8 +548,19 @@ def run_generation(
                 f"{str(existing.get('config_hash'))[:12]} != {config_hash[:12]}); "
                 "pass overwrite=True (--overwrite) to replace it"
             )
-    check_overrides(config)
+    check_target(target, overwrite=True)  # a folder, file or link that is not a dataset: refused now
+    work = _work_folder(root, config, config_hash)
+    n_done = len(list((work / "units").glob(f"[0-9]*{UNIT_SUFFIX}"))) if work.is_dir() else 0
+    on = n_workers if isinstance(n_workers, int) else 1
+    # the records alone first (a product of list lengths: a huge grid is refused at once), then all of it
+    check_limits(config, estimate_generation(config, on, batch_size, n_done, 0), root, budget, allow_large)
+    estimate = estimate_generation(config, on, batch_size, n_done, check_config(config))
+    check_limits(config, estimate, root, budget, allow_large)
+    if progress:
+        print(f"dataset {config.name}: {estimate.describe()}", file=sys.stderr, flush=True)
+    units = work_units(config)
     client = _dask_client(scheduler) if scheduler is not None else None
+    held = budget.charge(estimate.memory_bytes - estimate.signal_bytes, f"dataset {config.name!r}")
     try:
         return _generate(
             config,
@@ -530,28 +574,61 @@ def run_generation(
             on_unit_done,
             batch_size,
             t0,
+            budget,
         )
     finally:
+        budget.release(held)
         if client is not None and client is not scheduler:
             client.close()
 
 
+def _work_folder(root: Path, config: GenerationConfig, config_hash: str) -> Path:
+    return root / f".{config.name}.partial-{config_hash[:16]}"
+
+
+def _remove_stale_partials(root: Path, config: GenerationConfig, keep: Path) -> None:
+    """Remove the ``.partial-*`` folders of other configs under this dataset's name once it holds this
+    config's dataset: no rerun finishes them any more (their config would need ``--overwrite``)."""
+    for folder in root.glob(f".{glob.escape(config.name)}.partial-*"):
+        if folder != keep and folder.is_dir() and not folder.is_symlink():
+            shutil.rmtree(folder, ignore_errors=True)
+
+
 def _generate(
-    config, units, root, target, config_hash, n_workers, client, progress, on_unit_done, batch_size, t0
+    config,
+    units,
+    root,
+    target,
+    config_hash,
+    n_workers,
+    client,
+    progress,
+    on_unit_done,
+    batch_size,
+    t0,
+    budget,
 ):
     from tqdm.auto import tqdm
 
-    work = root / f".{config.name}.partial-{config_hash[:16]}"
+    work = _work_folder(root, config, config_hash)
     unit_dir = work / "units"
-    unit_dir.mkdir(parents=True, exist_ok=True)
-    (work / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    fresh = not work.exists()
+    try:
+        unit_dir.mkdir(parents=True, exist_ok=True)
+        (work / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
+    except OSError as exc:
+        if fresh:
+            shutil.rmtree(work, ignore_errors=True)
+        if exc.errno in _NO_ROOM:
+            raise DiskFullError(f"{work}: {exc.strerror} while starting the generation; free space") from None
+        raise
 
     results: dict[int, dict] = {}
     for unit in units:
         path = unit_dir / unit.file_name
         if path.is_file():
-            loaded = _load_unit(path)
-            if loaded is not None and set(loaded["records"]) == set(config.recording.channels):
+            loaded = _load_unit(path, config)
+            if loaded is not None:
                 results[unit.index] = loaded
             else:
                 path.unlink()
@@ -562,25 +639,31 @@ def _generate(
         runner = _run_dask(config, batches(todo, batch_size, workers), client)
     else:
         runner = _run_local(config, batches(todo, batch_size, n_workers), n_workers)
-    with tqdm(
-        total=len(units),
-        initial=n_resumed,
-        desc=f"dataset {config.name}",
-        unit="recording",
-        disable=not progress,
-    ) as bar:
-        for unit, result in runner:
-            if isinstance(result, BaseException):
-                runner.close()  # stop the other workers' batches; the finished units stay stored
-                raise _unit_error(unit, result)
-            _save_unit(unit_dir, unit, result)
-            results[unit.index] = result
-            bar.update(1)
-            if on_unit_done is not None:
-                on_unit_done(unit)
+    try:
+        with tqdm(
+            total=len(units),
+            initial=n_resumed,
+            desc=f"dataset {config.name}",
+            unit="recording",
+            disable=not progress,
+        ) as bar:
+            for unit, result in runner:
+                if isinstance(result, BaseException):
+                    runner.close()  # stop the other workers' batches; the finished units stay stored
+                    raise _unit_error(unit, result)
+                _save_unit(unit_dir, unit, result)
+                results[unit.index] = result
+                bar.update(1)
+                if on_unit_done is not None:
+                    on_unit_done(unit)
+    except BaseException:
+        if not any(unit_dir.glob(f"[0-9]*{UNIT_SUFFIX}")):  # nothing to resume: leave nothing behind
+            shutil.rmtree(work, ignore_errors=True)
+        raise
 
     channels = config.recording.channels
-    signals = {c: np.concatenate([results[u.index]["records"][c] for u in units], axis=0) for c in channels}
+    # blocks of one unit each, written one after the other (never concatenated: half the memory)
+    signals = {c: [results[u.index]["records"][c] for u in units] for c in channels}
     sim_wall = sum(results[u.index]["sim_wall_s"] for u in units)
     sim_cpu = sum(results[u.index].get("sim_cpu_s", math.nan) for u in units)
     dataset = write_dataset(
@@ -599,8 +682,10 @@ def _generate(
             "simulation_cpu_time_s_total": sim_cpu,
         },
         overwrite=True,
+        budget=budget,
     )
     shutil.rmtree(work, ignore_errors=True)
+    _remove_stale_partials(root, config, work)
     return GenerationReport(
         dataset,
         False,
