@@ -45,7 +45,7 @@ def read_file(path: str | os.PathLike) -> dict[str, Any]:
         )
     is_yaml = path.suffix.lower() in (".yaml", ".yml")
     try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8-sig")  # a BOM (Windows editors) is not part of the text
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not UTF-8 text (byte {exc.start}); a config is a text file") from None
     if is_yaml:

@@ -3,7 +3,8 @@
 A name is one path component: letters, digits, ``.``, ``_``, ``-`` (and inner spaces), at most 128
 characters, not starting with ``.`` (so never ``.``, ``..`` or a hidden folder), no separators, no
 drive or absolute form. :func:`child_path` joins a checked name to its root folder and checks that the
-result really lies in that folder (a symlinked name pointing elsewhere is refused too).
+result really lies in that folder (a symlinked name pointing elsewhere is refused too);
+:func:`check_inside` checks that a user's file lies inside the folder it was given in.
 """
 
 from __future__ import annotations
@@ -76,6 +77,19 @@ def resolved(path: str | os.PathLike) -> Path | None:
         return Path(path).resolve()
     except (OSError, RuntimeError, ValueError):
         return None
+
+
+def check_inside(file: str | os.PathLike, folder: str | os.PathLike, where: str | None = None) -> None:
+    """``InputError`` unless ``file`` lies inside ``folder`` once links and ``..`` are resolved (a recording
+    of a folder, a file a manifest lists); ``where`` prefixes the message (a manifest line)."""
+    real, root = resolved(file), resolved(folder)
+    if real is None or root is None:  # a symbolic-link loop
+        raise InputError(f"{where + ': ' if where else ''}{file}: its path cannot be resolved (a link loop?)")
+    if not real.is_relative_to(root):
+        raise InputError(
+            f"{where + ': ' if where else ''}{file} resolves to {real}, outside {folder}: recordings must "
+            f"lie inside {folder}; copy or link the folder itself"
+        )
 
 
 def output_files(

@@ -12,8 +12,8 @@ import re
 import numpy as np
 import pytest
 
+import gearml.datasets.folders as folders
 import gearml.datasets.importing as importing
-import gearml.datasets.store as store
 from gearml.cli import main
 from gearml.datasets import import_recordings, load, write_dataset
 from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
@@ -127,13 +127,11 @@ def test_a_killed_writers_folder_is_removed_by_the_next_write(tmp_path):
     import subprocess
     import sys
 
-    from gearml.datasets import store
-
     root = tmp_path / "datasets"
     root.mkdir()
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
     dead_pid = int(gone.stdout)
-    prefix = f".rig.writing-{store._HOST}"
+    prefix = f".rig.writing-{folders.HOST}"
     dead = root / f"{prefix}-{dead_pid}-0badc0de"
     live = root / f"{prefix}-{os.getpid()}-0000beef"
     other_host = root / f".rig.writing-elsewhere-{dead_pid}-00000001"
@@ -169,14 +167,14 @@ def test_a_replacement_failing_half_way_keeps_the_old_dataset(tmp_path, monkeypa
     def swap_fails(a, b):
         raise OSError(5, "Input/output error", str(b))
 
-    monkeypatch.setattr(store, "_exchange", swap_fails)
+    monkeypatch.setattr(folders, "_exchange", swap_fails)
     with pytest.raises(OSError, match="Input/output error"):
         tiny_dataset(root / "rig", value=2.0, overwrite=True)
     assert load(root / "rig").signals("x")[0, 0] == 1.0 and sorted(os.listdir(root)) == ["rig"]
 
     # 2. no atomic swap (another system or file system): the new folder fails to move in, the old
     # one is moved back
-    monkeypatch.setattr(store, "_exchange", lambda a, b: False)
+    monkeypatch.setattr(folders, "_exchange", lambda a, b: False)
     real_rename = os.rename
     calls = []
 
@@ -186,10 +184,10 @@ def test_a_replacement_failing_half_way_keeps_the_old_dataset(tmp_path, monkeypa
             raise OSError(28, "No space left on device", str(dst))
         return real_rename(src, dst)
 
-    monkeypatch.setattr(store.os, "rename", rename)
+    monkeypatch.setattr(folders.os, "rename", rename)
     with pytest.raises(OSError, match="No space left"):
         write_dataset(root / "rig", {"x": np.zeros((2, 8))}, load(root / "rig").metadata, FS, overwrite=True)
-    monkeypatch.setattr(store.os, "rename", real_rename)
+    monkeypatch.setattr(folders.os, "rename", real_rename)
     assert len(calls) == 3 and ".rig.old-" in calls[0][1]
     ds = load(root / "rig")
     ds.verify()
@@ -204,10 +202,10 @@ def test_a_replacement_failing_half_way_keeps_the_old_dataset(tmp_path, monkeypa
             raise OSError(5, "Input/output error", str(dst))
         return real_rename(src, dst)
 
-    monkeypatch.setattr(store.os, "rename", rename_then_stuck)
+    monkeypatch.setattr(folders.os, "rename", rename_then_stuck)
     with pytest.raises(StoreError, match=r"previous dataset back failed .* it is kept at .*\.rig\.old-"):
         write_dataset(root / "rig", {"x": np.zeros((2, 8))}, ds.metadata, FS, overwrite=True)
-    monkeypatch.setattr(store.os, "rename", real_rename)
+    monkeypatch.setattr(folders.os, "rename", real_rename)
     (kept,) = [p for p in root.iterdir() if p.name.startswith(".rig.old-")]
     assert load(kept).signals("x")[0, 0] == 1.0  # intact; the new one was removed
     assert sorted(os.listdir(root)) == [kept.name]
@@ -221,9 +219,9 @@ def test_the_atomic_swap_is_used_where_available(tmp_path, monkeypatch):
     root = tmp_path / "datasets"
     tiny_dataset(root / "rig", value=1.0)
     swaps = []
-    real = store._exchange
-    monkeypatch.setattr(store, "_exchange", lambda a, b: swaps.append(real(a, b)) or swaps[-1])
-    monkeypatch.setattr(store.os, "rename", lambda *a: pytest.fail("renamed instead of swapped"))
+    real = folders._exchange
+    monkeypatch.setattr(folders, "_exchange", lambda a, b: swaps.append(real(a, b)) or swaps[-1])
+    monkeypatch.setattr(folders.os, "rename", lambda *a: pytest.fail("renamed instead of swapped"))
     (tmp_path / "p").mkdir()
     (tmp_path / "q").mkdir()
     if not real(tmp_path / "p", tmp_path / "q"):  # the system or file system cannot swap: nothing to test

@@ -75,7 +75,7 @@ def test_config_errors_name_the_key(tmp_path):
     with pytest.raises(ValueError, match=r"bad.toml: unknown config key\(s\) \['sedd'\]"):
         load_config(path)
     path.write_text('name = "x"\n[grid]\ncrack_levels = [0.1, 1.5]\n')
-    with pytest.raises(ValueError, match=r"bad.toml: grid.crack_levels must be fractions in \[0, 1\), got 1.5"):
+    with pytest.raises(ValueError, match=r"grid.crack_levels must be fractions in \[0, 1\), got 1\.5"):
         load_config(path)
     path.write_text('name = "x"\n[grid]\nnoise_colors = ["blue"]\n')
     with pytest.raises(ValueError, match="noise_colors.*blue"):

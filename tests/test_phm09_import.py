@@ -216,7 +216,7 @@ def test_manifest_errors_are_caught_before_reading(tmp_path, monkeypatch):
         attempt(text.replace(",high,", ",200,", 1))
     with pytest.raises(InputError, match=r"manifest.csv line 3: speed_hz 'fast' is not a number"):
         attempt(text.replace(",50,", ",fast,", 1))
-    with pytest.raises(InputError, match=r"manifest.csv line 2: run '1.5' is not an integer >= 0"):
+    with pytest.raises(InputError, match=r"manifest.csv line 2: run '1.5' is not an integer in \[0, 10+\]"):
         attempt(text.replace(",1\n", ",1.5\n", 1))
     with pytest.raises(FileNotFoundError, match=r"manifest.csv lists 1 recording\(s\) that do not exist"):
         attempt(text.replace("spur 1_30hz_High_1.zip", "spur 9_30hz_High_1.zip"))

@@ -429,7 +429,8 @@ def test_cli_import_and_info(tmp_path, capsys):
     assert "cli: 8 records × 1000 samples at 1000 Hz from 4 recordings" in capsys.readouterr().out
     assert main(["dataset", "info", "cli", "--datasets-dir", root, "--verify"]) == 0
     out = capsys.readouterr().out
-    assert "8 records × 1000 samples, fs = 1000 Hz" in out and "checksums ok" in out and "broken" in out
+    assert "8 records × 1000 samples, fs = 1000 Hz" in out and "broken" in out
+    assert "the checksums of both data files: ok" in out
     args[args.index("cli")] = "cli2"
     assert main(args + ["--pattern", r"(?P<label>zz)"]) == 1  # commands raise, the CLI prints one line
     err = capsys.readouterr().err

@@ -205,6 +205,10 @@ def _import(args) -> int:
     else:
         is_glob = args.source is not None and any(c in str(args.source) for c in "*?[")
         if args.source is not None and not is_glob and not Path(args.source).exists():
+            if Path(args.source).is_symlink():
+                raise InputError(
+                    f"{args.source}: a symbolic link that leads nowhere (a loop or a missing target)"
+                )
             raise InputError(f"{args.source}: no such file or folder")
         if (args.pattern is None) == (args.manifest is None):
             raise InputError(
@@ -252,9 +256,10 @@ def _info(args) -> int:
     from gearml.datasets import load
 
     ds = load(args.name, datasets_dir=args.datasets_dir)
-    unchecked = ds.check()  # sizes, the HDF5 structure, the metadata's checksum: StoreError if wrong
+    checked, unchecked = ds.check()  # sizes, the HDF5 layout, the metadata's checksum: StoreError if wrong
     if args.verify:
         ds.verify()
+        checked.append("the checksums of both data files")
         unchecked = [u for u in unchecked if "--verify" not in u]
     if args.json:
         print(json.dumps(ds.manifest, indent=2))
@@ -273,7 +278,9 @@ def _info(args) -> int:
         f"  kind: {ds.manifest.get('kind', '?')}, seed: {ds.manifest.get('seed')}, "
         f"gearml {ds.manifest.get('gearml_version')}"
     )
-    checked = "checksums ok" if args.verify else "files, sizes, HDF5 layout and the metadata's checksum ok"
-    print(f"  checked: {checked}" + (f"; not checked: {'; '.join(unchecked)}" if unchecked else ""))
+    print(
+        f"  checked: {', '.join(checked)}: ok"
+        + (f"; not checked: {'; '.join(unchecked)}" if unchecked else "")
+    )
     print(ds.summary().to_string(index=False))
     return 0

@@ -300,23 +300,42 @@ def _read_mat_hdf5(path: Path, budget: MemoryBudget) -> tuple[dict[str, np.ndarr
 
 
 def _wav_bits(path: Path) -> int | None:
-    """Bits per sample from a WAV's ``fmt`` chunk (None when the header cannot be walked: scipy then
-    names the problem)."""
+    """Bits per sample from a WAV's ``fmt`` chunk, checked against its channels and block size and the
+    data chunk against the file's length (scipy reads a header with 0 bits, or a data chunk declaring
+    4 GiB in a 6 KB file, without a word); None when the header cannot be walked (scipy then names
+    the problem)."""
+    size = path.stat().st_size
+    bits = None
     with open(path, "rb") as handle:
         head = handle.read(12)
         if len(head) < 12 or head[:4] not in (b"RIFF", b"RIFX") or head[8:12] != b"WAVE":
             return None
         order = "<" if head[:4] == b"RIFF" else ">"
         for _ in range(64):  # a WAV has a handful of chunks before its data
+            start = handle.tell()
             tag = handle.read(8)
             if len(tag) < 8:
-                return None
-            size = struct.unpack(order + "I", tag[4:])[0]
+                return bits
+            chunk = struct.unpack(order + "I", tag[4:])[0]
             if tag[:4] == b"fmt ":
-                fmt = handle.read(min(size, 16))
-                return struct.unpack(order + "H", fmt[14:16])[0] if len(fmt) == 16 else None
-            handle.seek(size + (size & 1), 1)
-    return None
+                fmt = handle.read(min(chunk, 16))
+                if len(fmt) < 16:
+                    return None
+                _, channels, _, _, block, bits = struct.unpack(order + "HHIIHH", fmt)
+                if channels < 1 or bits not in (8, 16, 24, 32, 64) or block != channels * bits // 8:
+                    raise InputError(
+                        f"{path}: unreadable or corrupt WAV file (its header says {channels} channel(s) of "
+                        f"{bits} bits in blocks of {block} bytes)"
+                    )
+            elif tag[:4] == b"data":
+                if start + 8 + chunk > size:
+                    raise InputError(
+                        f"{path}: unreadable or truncated WAV file (the data chunk declares {chunk} bytes, "
+                        f"and {size - start - 8} follow it)"
+                    )
+                return bits
+            handle.seek(start + 8 + chunk + (chunk & 1))
+    return bits
 
 
 def read_wav(path: Path, budget: MemoryBudget) -> RawSignals:
@@ -332,9 +351,9 @@ def read_wav(path: Path, budget: MemoryBudget) -> RawSignals:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
             rate, data = scipy.io.wavfile.read(path)
-    except (ValueError, OSError, EOFError) as exc:
+    except Exception as exc:  # scipy: ValueError, OSError, EOFError, ZeroDivisionError on bad headers
         budget.release(charged)
-        raise InputError(f"{path}: unreadable or truncated WAV file ({exc})") from exc
+        raise InputError(f"{path}: unreadable or truncated WAV file ({type(exc).__name__}: {exc})") from exc
     except BaseException:
         budget.release(charged)
         raise

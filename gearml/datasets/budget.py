@@ -108,10 +108,29 @@ class MemoryBudget:
         self.used_bytes = max(self.used_bytes - int(n_bytes), 0)
 
 
+def physical_memory_bytes() -> int | None:
+    """The machine's memory (bytes), or None where the system does not say."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
 def memory_budget(max_memory_gb: float | str | None = None, option: str = OPTION) -> MemoryBudget:
     """A fresh budget for one run: ``max_memory_gb`` GiB, else ``$GEARML_MAX_MEMORY_GB``, else
-    :data:`DEFAULT_MAX_MEMORY_GB`; ``InputError`` for a limit that is not a positive number."""
-    return MemoryBudget(int(_limit_gb(max_memory_gb, option) * 2**30), option)
+    :data:`DEFAULT_MAX_MEMORY_GB`; ``InputError`` for a limit that is not a positive number, or for a
+    limit given (option or variable) above the machine's memory: the run would swap or be killed
+    instead of being refused."""
+    limit = int(_limit_gb(max_memory_gb, option) * 2**30)
+    given = max_memory_gb is not None or bool(os.environ.get(ENV_VAR, "").strip())
+    machine = physical_memory_bytes()
+    if given and machine is not None and limit > machine:
+        source = option if max_memory_gb is not None else f"${ENV_VAR}"
+        raise InputError(
+            f"{source} {limit / 2**30:g} is more than this machine's {format_bytes(machine)} of memory: a "
+            "run that large would swap or be killed, not finish; give at most what the machine has"
+        )
+    return MemoryBudget(limit, option)
 
 
 def budget_of(budget: MemoryBudget | None) -> MemoryBudget:

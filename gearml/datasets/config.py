@@ -164,6 +164,20 @@ def _numbers(key: str, values: Any, check, allowed: str) -> None:
         raise ValueError(f"{key} has duplicates: {_shown(values)}")
 
 
+def _not_finite(value: Any) -> float | None:
+    """The first NaN or infinite number in an override value (nested lists and tables too), or None."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, float) and not math.isfinite(item):
+            return item
+        if isinstance(item, dict):
+            stack.extend(item.values())
+        elif isinstance(item, list | tuple):
+            stack.extend(item)
+    return None
+
+
 def _shown(values: tuple) -> str:
     return str(list(values)) if len(values) <= 8 else f"[{', '.join(map(repr, values[:8]))}, ...]"
 
@@ -192,6 +206,11 @@ def _validate(cfg: GenerationConfig) -> None:
     for key in ("gearset", "simulation"):
         if not isinstance(getattr(cfg, key), dict):
             raise ValueError(f"[{key}] must be a table of keyword overrides")
+    for key in ("gearset", "simulation"):
+        for name, value in getattr(cfg, key).items():
+            bad = _not_finite(value)
+            if bad is not None:
+                raise ValueError(f"[{key}] {name} must be finite, got {bad!r}")
     owned = sorted(set(cfg.simulation) & set(SIMULATION_KEYS_OF_THE_CONFIG))
     if owned:
         why = SIMULATION_KEYS_OF_THE_CONFIG[owned[0]]

@@ -6,7 +6,10 @@ so the result does not depend on the order or place they run (local worker threa
 Finished units are stored as they complete in ``datasets/.<name>.partial-<hash>/units/`` (each written
 under a temporary name and renamed), so an interrupted run resumes where it stopped; the dataset is then
 assembled and renamed into ``datasets/<name>/`` in one step. A dataset whose manifest carries the same
-config hash is a cache hit.
+config hash is a cache hit. Before any work :mod:`gearml.datasets.plan` checks the config with the
+simulator, estimates the run and applies its limits; a full disk or a unit failing in the physics ends
+in one line, the finished units kept. (Over 600 lines: the units, their persistence, the executors and
+the run's failure paths are one loop and stay together.)
 """
 
 from __future__ import annotations
@@ -38,11 +41,11 @@ from gearml.signals.noise import add_noise
 
 from .budget import MemoryBudget, budget_of
 from .config import GenerationConfig, load_config, n_units, records_per_unit
+from .folders import NO_ROOM
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .plan import check_config, check_limits, estimate_generation
 from .segment import segment_channels
 from .store import (
-    _NO_ROOM,
     MANIFEST_FILE,
     Dataset,
     check_target,
@@ -297,7 +300,7 @@ def _save_unit(folder: Path, unit: WorkUnit, result: dict[str, Any]) -> None:
         os.replace(tmp, folder / unit.file_name)
     except BaseException as exc:
         tmp.unlink(missing_ok=True)  # never a half-written unit file
-        if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
+        if isinstance(exc, OSError) and exc.errno in NO_ROOM:
             kept = sum(1 for _ in folder.glob(f"[0-9]*{UNIT_SUFFIX}"))
             raise DiskFullError(
                 f"{folder.parent}: {exc.strerror or 'no space left'} while storing work unit {unit.index}; "
@@ -619,7 +622,7 @@ def _generate(
     except OSError as exc:
         if fresh:
             shutil.rmtree(work, ignore_errors=True)
-        if exc.errno in _NO_ROOM:
+        if exc.errno in NO_ROOM:
             raise DiskFullError(f"{work}: {exc.strerror} while starting the generation; free space") from None
         raise
 
@@ -664,9 +667,31 @@ def _generate(
     channels = config.recording.channels
     # blocks of one unit each, written one after the other (never concatenated: half the memory)
     signals = {c: [results[u.index]["records"][c] for u in units] for c in channels}
+    try:
+        dataset = _write(config, units, results, target, config_hash, signals, budget)
+    except DiskFullError as exc:
+        raise DiskFullError(
+            f"{exc}; the {len(units)} finished units stay in {work}, so the same command only writes"
+        ) from None
+    shutil.rmtree(work, ignore_errors=True)
+    _remove_stale_partials(root, config, work)
+    return GenerationReport(
+        dataset,
+        False,
+        len(units),
+        len(todo),
+        n_resumed,
+        dataset.n_records,
+        time.perf_counter() - t0,
+        n_workers,
+    )
+
+
+def _write(config, units, results, target, config_hash, signals, budget) -> Dataset:
+    channels = config.recording.channels
     sim_wall = sum(results[u.index]["sim_wall_s"] for u in units)
     sim_cpu = sum(results[u.index].get("sim_cpu_s", math.nan) for u in units)
-    dataset = write_dataset(
+    return write_dataset(
         target,
         signals,
         _metadata(units, results),
@@ -683,18 +708,6 @@ def _generate(
         },
         overwrite=True,
         budget=budget,
-    )
-    shutil.rmtree(work, ignore_errors=True)
-    _remove_stale_partials(root, config, work)
-    return GenerationReport(
-        dataset,
-        False,
-        len(units),
-        len(todo),
-        n_resumed,
-        dataset.n_records,
-        time.perf_counter() - t0,
-        n_workers,
     )
 
 

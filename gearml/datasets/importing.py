@@ -1,8 +1,8 @@
 """Import recorded signals into the dataset format: read, label, cut into records, write.
 
 Labels come from a regular expression on the file name (named groups ``label`` and optionally the
-:data:`LABEL_FIELDS`) or from a manifest CSV with a ``file`` column (path relative to the CSV), a
-``label`` column and any of the same optional columns:
+:data:`gearml.datasets.labels.LABEL_FIELDS`) or from a manifest CSV with a ``file`` column (path relative
+to the CSV), a ``label`` column and any of the same optional columns:
 
 | column | metadata | meaning |
 | --- | --- | --- |
@@ -26,7 +26,6 @@ import glob
 import json
 import math
 import os
-import re
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,25 +34,26 @@ import numpy as np
 import pandas as pd
 
 from gearml.errors import InputError, quoted
-from gearml.paths import resolved
+from gearml.paths import check_inside
 
 from .budget import MemoryBudget, array_bytes, budget_of
+from .folders import deferred_interrupts, interrupt_checkpoint
+from .labels import (
+    _check_given_levels,
+    damage_levels,
+    labels_from_manifest,
+    labels_from_pattern,
+)
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .readers import SUFFIXES, check_fs_hz, check_sample_scale, read_recording, recording_id_from_path
 from .segment import record_length, segment_channels, segment_starts
-from .store import Dataset, check_target, dataset_dir, load, sha256_file, write_dataset
-
-#: Label columns a file-name pattern or manifest may provide besides ``label``.
-LABEL_FIELDS = (
-    "load_percent",
-    "load_nm",
-    "load",
-    "load_class",
-    "speed_rpm",
-    "speed_hz",
-    "run",
-    "damage_level",
-    "recording_id",
+from .store import (
+    Dataset,
+    check_target,
+    dataset_dir,
+    load,
+    sha256_file,
+    write_dataset,
 )
 
 #: SpectraQuest file names: ``{h,b}30hz{load %}.csv.gz``.
@@ -65,18 +65,6 @@ SPECTRAQUEST_LABELS = {"h": "healthy", "b": "broken"}
 #: paper's 5120 Hz so a 2 s record has the paper's 10240 samples; pass the true rate when known
 #: (time-domain and order/bin features do not depend on it, features in Hz scale with it).
 SPECTRAQUEST_ASSUMED_FS_HZ = 5120.0
-
-
-def _check_inside(file: Path, folder: Path, where: str | None = None) -> None:
-    """``InputError`` unless ``file`` lies inside ``folder`` once links and ``..`` are resolved."""
-    real, root = resolved(file), resolved(folder)
-    if real is None or root is None:  # a symbolic-link loop
-        raise InputError(f"{where + ': ' if where else ''}{file}: its path cannot be resolved (a link loop?)")
-    if not real.is_relative_to(root):
-        raise InputError(
-            f"{where + ': ' if where else ''}{file} resolves to {real}, outside {folder}: recordings must "
-            f"lie inside {folder}; copy or link the folder itself"
-        )
 
 
 def _is_glob(text: str) -> bool:
@@ -93,20 +81,21 @@ def _glob_root(pattern: str) -> Path:
 def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> list[Path]:
     """Files to import: a folder (every supported file in it, sorted), a glob, or a list of files.
 
-    A folder's or glob's files must lie inside its folder (:func:`_check_inside`): a symbolic link to a
-    file elsewhere is refused."""
+    A folder's or glob's files must lie inside its folder, and a file given alone inside its own folder
+    (:func:`_check_inside`): a symbolic link to a file elsewhere is refused."""
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
         if path.is_dir():
             files = sorted(p for p in path.iterdir() if p.is_file() and p.name.lower().endswith(SUFFIXES))
             for file in files:
-                _check_inside(file, path)
+                check_inside(file, path)
         elif _is_glob(str(source)):
             files = sorted(Path(p) for p in glob.glob(str(source)) if Path(p).is_file())
             for file in files:
-                _check_inside(file, _glob_root(str(source)))
+                check_inside(file, _glob_root(str(source)))
         else:
             files = [path]
+            check_inside(path, path.parent)  # a link to a file elsewhere: refused like in a folder
     else:
         files = [Path(p) for p in source]
     if not files:
@@ -114,170 +103,12 @@ def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> 
     return files
 
 
-def labels_from_pattern(
-    files: Sequence[Path], pattern: str, label_map: Mapping[str, str] | None = None
-) -> pd.DataFrame:
-    """One row of labels per file from a regular expression with named groups, searched in the file name."""
-    try:
-        regex = re.compile(pattern)
-    except re.error as exc:
-        raise InputError(f"label_pattern {pattern!r} is not a valid regular expression ({exc})") from exc
-    if "label" not in regex.groupindex:
-        raise InputError(f"label_pattern {pattern!r} needs a named group (?P<label>...)")
-    unknown = sorted(set(regex.groupindex) - {"label", *LABEL_FIELDS})
-    if unknown:
-        raise InputError(
-            f"label_pattern {pattern!r}: unknown groups {unknown}; allowed: label, {', '.join(LABEL_FIELDS)}"
-            + (" ('repeat' is now 'run')" if "repeat" in unknown else "")
-        )
-    rows = []
-    unmatched = []
-    for file in files:
-        match = regex.search(file.name)
-        if match is None:
-            unmatched.append(file.name)
-            continue
-        row = {"file": file, **{k: v for k, v in match.groupdict().items() if v is not None}}
-        if label_map is not None:
-            if row["label"] not in label_map:
-                raise InputError(f"{file}: label code {row['label']!r} not in label_map {dict(label_map)}")
-            row["label"] = label_map[row["label"]]
-        rows.append(row)
-    if unmatched:
-        raise InputError(
-            f"label_pattern {pattern!r} matches {'no' if not rows else 'not every'} file name; "
-            f"unmatched: {unmatched[:10]}{' ...' if len(unmatched) > 10 else ''}"
-        )
-    frame = pd.DataFrame(rows)
-    return _typed_labels(frame, [f"file {Path(f).name!r}" for f in frame["file"]])
-
-
-MAX_MANIFEST_BYTES = 16 * 2**20
-"""Largest label manifest read (bytes): a line of about 100 bytes per recording."""
-
-
-def labels_from_manifest(manifest: str | os.PathLike) -> pd.DataFrame:
-    """Labels from a CSV with columns ``file`` and ``label`` (plus optional :data:`LABEL_FIELDS`);
-    ``file`` paths are relative to the CSV's folder."""
-    manifest = Path(manifest)
-    if not manifest.is_file():
-        raise FileNotFoundError(f"{manifest}: manifest CSV not found")
-    if manifest.stat().st_size > MAX_MANIFEST_BYTES:
-        raise InputError(
-            f"{manifest}: larger than {MAX_MANIFEST_BYTES >> 20} MiB (importing.MAX_MANIFEST_BYTES); a label "
-            "manifest has a line per recording: is this the manifest?"
-        )
-    try:
-        frame = pd.read_csv(manifest, dtype=str, keep_default_na=False, skipinitialspace=True)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{manifest}: unreadable manifest CSV ({exc})") from exc
-    frame.columns = [str(c).strip() for c in frame.columns]
-    missing = {"file", "label"} - set(frame.columns)
-    if missing:
-        raise InputError(f"{manifest}: columns {sorted(missing)} missing (has {list(frame.columns)})")
-    unknown = set(frame.columns) - {"file", "label", *LABEL_FIELDS}
-    if unknown:
-        raise InputError(
-            f"{manifest}: unknown columns {sorted(unknown)}; allowed: file, label, {', '.join(LABEL_FIELDS)}"
-        )
-    if frame.empty:
-        raise InputError(f"{manifest}: lists no recordings")
-    where = [f"{manifest} line {i + 2}" for i in range(len(frame))]
-    frame = frame.apply(lambda col: col.str.strip())
-    for column in ("file", "label"):
-        empty = np.flatnonzero(frame[column].to_numpy() == "")
-        if empty.size:
-            raise InputError(f"{where[empty[0]]}: empty {column!r}")
-    frame["file"] = [
-        Path(p) if Path(p).is_absolute() else manifest.parent / p for p in frame["file"].astype(str)
-    ]
-    for file, line in zip(frame["file"], where, strict=True):  # absolute, '..' or a link out: refused
-        _check_inside(file, manifest.parent, line)
-    return _typed_labels(frame, where)
-
-
-def _numbers(frame: pd.DataFrame, column: str, where: Sequence[str]) -> pd.Series:
-    raw = frame[column].astype(str).str.strip()
-    values = pd.to_numeric(raw.where(raw != "", None), errors="coerce").astype(np.float64)
-    bad = np.flatnonzero(values.isna().to_numpy() & (raw != "").to_numpy())
-    if bad.size:
-        raise InputError(f"{where[bad[0]]}: {column} {raw.iloc[bad[0]]!r} is not a number")
-    return values
-
-
-def _typed_labels(frame: pd.DataFrame, where: Sequence[str]) -> pd.DataFrame:
-    """Labels with typed condition columns: speed_hz -> speed_rpm, load -> load_class, runs as ints.
-    ``where[i]`` names row ``i`` in messages (a manifest line or a file)."""
-    frame = frame.reset_index(drop=True).copy()
-    frame["label"] = frame["label"].astype(str)
-    if "speed_hz" in frame and "speed_rpm" in frame:
-        raise InputError(f"{where[0]}: give speed_hz or speed_rpm, not both")
-    if "load" in frame and "load_class" in frame:
-        raise InputError(f"{where[0]}: give load or load_class, not both")
-    for column in ("load_percent", "load_nm", "speed_rpm", "speed_hz"):
-        if column in frame:
-            frame[column] = _numbers(frame, column, where)
-    if "speed_hz" in frame:
-        frame["speed_rpm"] = frame.pop("speed_hz") * 60.0
-    if "load" in frame:
-        classes = frame.pop("load").fillna("").astype(str).str.strip()
-        numeric = np.flatnonzero(pd.to_numeric(classes, errors="coerce").notna().to_numpy())
-        if numeric.size:
-            raise InputError(
-                f"{where[numeric[0]]}: load {classes.iloc[numeric[0]]!r} is a number; 'load' holds "
-                "categories such as high/low: give numeric loads as load_nm (N·m) or load_percent (%)"
-            )
-        frame["load_class"] = classes
-    if "load_class" in frame:
-        frame["load_class"] = frame["load_class"].fillna("").astype(str).str.strip()
-    for column in ("run", "damage_level"):
-        if column in frame:
-            values = _numbers(frame, column, where)
-            bad = np.flatnonzero(~np.isfinite(values) | (values != np.round(values)) | (values < 0))
-            if bad.size:
-                raise InputError(
-                    f"{where[bad[0]]}: {column} {frame[column].iloc[bad[0]]!r} is not an integer >= 0"
-                )
-            frame[column] = values.astype(np.int64)
-    if "load_percent" in frame and (
-        frame["load_percent"].lt(0).any() or frame["load_percent"].gt(1000).any()
-    ):
-        raise InputError(f"{where[0]}: load_percent out of range [0, 1000]")
-    return frame
-
-
-def damage_levels(labels: Sequence[str], label_order: Sequence[str] | None = None) -> dict[str, int]:
-    """Ordered damage level per label (0 = least damaged), following ``label_order``.
-
-    Without ``label_order`` the order is only taken as known for one label or for 'healthy' and one
-    other label; more labels need an explicit order (alphabetical is no damage order).
-    """
-    unique = list(dict.fromkeys(labels))
-    if label_order is None:
-        if len(unique) > 2 or (len(unique) == 2 and "healthy" not in unique):
-            raise InputError(
-                f"labels {unique}: give label_order, the labels from least to most damaged (only one "
-                "label, or 'healthy' and one other, are ordered without it)"
-            )
-        label_order = sorted(unique, key=lambda s: (s != "healthy", s))
-    if isinstance(label_order, str):
-        label_order = [label_order]
-    label_order = [str(lab) for lab in label_order]
-    duplicated = sorted({lab for lab in label_order if label_order.count(lab) > 1})
-    if duplicated:
-        raise InputError(f"label_order {label_order} repeats {duplicated}")
-    missing = [lab for lab in unique if lab not in label_order]
-    if missing:
-        raise InputError(f"label_order {label_order} misses labels {missing}")
-    return {lab: i for i, lab in enumerate(lab for lab in label_order if lab in unique)}
-
-
 def _check_exist(files: Sequence[str | os.PathLike], what: str) -> None:
     special = [str(f) for f in files if Path(f).exists() and not Path(f).is_file()]
     if special:
+        more = f" ({what} {len(special)} such paths)" if len(special) > 1 else ""
         raise InputError(
-            f"{what} {len(special)} path(s) that are not regular files (a folder, a pipe, a device): "
-            f"{special[:5]}{' ...' if len(special) > 5 else ''}"
+            f"{special[0]}: not a regular file (a folder, a pipe or a device){more}; a recording is a file"
         )
     absent = [str(f) for f in files if not Path(f).is_file()]
     if absent:
@@ -410,6 +241,7 @@ def import_recordings(
             f"recording ids {clashing} repeat (same file name in two folders?); give a recording_id column"
         )
     levels = damage_levels(labels["label"].tolist(), label_order)
+    _check_given_levels(labels, label_order, str(manifest_file or "label_pattern"))
     settings = {
         "label_pattern": label_pattern,
         "label_map": label_map,
@@ -431,100 +263,106 @@ def import_recordings(
     if reuse and target.exists():
         return _reused(target, request)
 
-    # 2. read and check every file
-    signals: dict[str, list[np.ndarray]] = {}
-    rows: list[pd.DataFrame] = []
-    fs_seen: tuple[float, Path] | None = None
-    channel_seen: tuple[tuple[str, ...], Path] | None = None
-    for label_row, file, recording_id in zip(labels.to_dict("records"), files, ids, strict=True):
-        rec = read_recording(
-            file,
-            fs_hz=fs_hz,
-            channels=channels,
-            channel_names=channel_names,
+    # 2. read and check every file; 3. write (Ctrl-C stops at the next file or block, never half-way)
+    with deferred_interrupts():
+        signals: dict[str, list[np.ndarray]] = {}
+        rows: list[pd.DataFrame] = []
+        fs_seen: tuple[float, Path] | None = None
+        reserved = 0  # bytes charged for the HDF5 file, handed to write_dataset (which charges it itself)
+        channel_seen: tuple[tuple[str, ...], Path] | None = None
+        for label_row, file, recording_id in zip(labels.to_dict("records"), files, ids, strict=True):
+            interrupt_checkpoint()
+            rec = read_recording(
+                file,
+                fs_hz=fs_hz,
+                channels=channels,
+                channel_names=channel_names,
+                tachometer_channel=tachometer_channel,
+                header=header,
+                sample_scale=sample_scale,
+                budget=budget,
+            )
+            held = budget.charge(array_bytes(rec.n_samples, len(rec.channels)), f"{file}: its samples")
+            if fs_seen is None:
+                fs_seen = (rec.fs_hz, file)
+            elif not np.isclose(rec.fs_hz, fs_seen[0], rtol=1e-9):
+                raise InputError(
+                    f"{file}: sampling rate {rec.fs_hz:g} Hz differs from {fs_seen[0]:g} Hz of {fs_seen[1]}; "
+                    "one dataset has one rate"
+                )
+            if channel_seen is None:
+                channel_seen = (rec.channels, file)
+            elif rec.channels != channel_seen[0]:
+                raise InputError(
+                    f"{file}: channels {list(rec.channels)} differ from {list(channel_seen[0])} "
+                    f"of {channel_seen[1]}"
+                )
+            n = record_length(rec.fs_hz, record_duration_s, record_samples)
+            starts = segment_starts(
+                rec.n_samples, n, overlap, max_records_per_recording, name=f"{file}[{rec.channels[0]}]"
+            )
+            kept = array_bytes(len(starts), n, len(rec.channels))
+            budget.charge(  # the records, kept until written, and their share of the HDF5 file built then
+                2 * kept,
+                f"{file}: {len(starts)} records of {n} samples × {len(rec.channels)} channel(s) "
+                f"(overlap {overlap:.10g}), and the dataset file written from them",
+            )
+            reserved += kept
+            cut, starts = segment_channels(rec.signals, n, overlap, max_records_per_recording, name=str(file))
+            budget.release(held)
+            rec_fs = rec.fs_hz
+            del rec
+            for channel, records in cut.items():
+                signals.setdefault(channel, []).append(records)
+            info = RecordingInfo(
+                recording_id=recording_id,
+                label=label_row["label"],
+                damage_level=int(label_row.get("damage_level", levels[label_row["label"]])),
+                source=source_tag,
+                speed_rpm=float(label_row.get("speed_rpm", math.nan)),
+                load_nm=float(label_row.get("load_nm", math.nan)),
+                load_percent=float(label_row.get("load_percent", math.nan)),
+                load_class=str(label_row.get("load_class", "") or ""),
+                run=int(label_row.get("run", 0)),
+                extra={"file": file.name},
+            )
+            rows.append(record_metadata(info, starts / rec_fs))
+        metadata = metadata_table(rows)
+        fs = fs_seen[0]
+        channel_list = list(channel_seen[0])
+        unit_of = dict(units) if isinstance(units, Mapping) else {c: str(units) for c in channel_list}
+        unknown_units = sorted(set(unit_of) - set(channel_list))
+        if unknown_units:
+            raise InputError(f"units for unknown channels {unknown_units}; channels: {channel_list}")
+        config = {
+            "kind": "import",
+            "files": [str(f) for f in files],
+            "label_pattern": label_pattern,
+            "label_map": dict(label_map) if label_map else None,
+            "manifest": str(manifest_file) if manifest_file else None,
+            "fs_hz": fs,
+            "record_samples": int(next(iter(signals.values()))[0].shape[1]),
+            "overlap": overlap,
+            "channel_names": list(channel_names) if channel_names is not None else None,
+            "channels": channel_list,
+            "tachometer_channel": tachometer_channel,
+            "label_order": list(levels),
+            "request": request,
+        }
+        # 3. write (atomically; an existing dataset is replaced only once the new one is complete)
+        budget.release(reserved)
+        return write_dataset(
+            target,
+            signals,  # a list of blocks per channel: written one after the other, never concatenated
+            metadata,
+            fs,
+            units={c: unit_of.get(c, "") for c in channel_list},
+            config=config,
+            extra={"kind": "import", "source": source_tag},
             tachometer_channel=tachometer_channel,
-            header=header,
-            sample_scale=sample_scale,
+            overwrite=overwrite,
             budget=budget,
         )
-        held = budget.charge(array_bytes(rec.n_samples, len(rec.channels)), f"{file}: its samples")
-        if fs_seen is None:
-            fs_seen = (rec.fs_hz, file)
-        elif not np.isclose(rec.fs_hz, fs_seen[0], rtol=1e-9):
-            raise InputError(
-                f"{file}: sampling rate {rec.fs_hz:g} Hz differs from {fs_seen[0]:g} Hz of {fs_seen[1]}; "
-                "one dataset has one rate"
-            )
-        if channel_seen is None:
-            channel_seen = (rec.channels, file)
-        elif rec.channels != channel_seen[0]:
-            raise InputError(
-                f"{file}: channels {list(rec.channels)} differ from {list(channel_seen[0])} "
-                f"of {channel_seen[1]}"
-            )
-        n = record_length(rec.fs_hz, record_duration_s, record_samples)
-        starts = segment_starts(
-            rec.n_samples, n, overlap, max_records_per_recording, name=f"{file}[{rec.channels[0]}]"
-        )
-        budget.charge(  # kept until the dataset is written
-            array_bytes(len(starts), n, len(rec.channels)),
-            f"{file}: {len(starts)} records of {n} samples × {len(rec.channels)} channel(s) "
-            f"(overlap {overlap:g})",
-        )
-        cut, starts = segment_channels(rec.signals, n, overlap, max_records_per_recording, name=str(file))
-        budget.release(held)
-        rec_fs = rec.fs_hz
-        del rec
-        for channel, records in cut.items():
-            signals.setdefault(channel, []).append(records)
-        info = RecordingInfo(
-            recording_id=recording_id,
-            label=label_row["label"],
-            damage_level=int(label_row.get("damage_level", levels[label_row["label"]])),
-            source=source_tag,
-            speed_rpm=float(label_row.get("speed_rpm", math.nan)),
-            load_nm=float(label_row.get("load_nm", math.nan)),
-            load_percent=float(label_row.get("load_percent", math.nan)),
-            load_class=str(label_row.get("load_class", "") or ""),
-            run=int(label_row.get("run", 0)),
-            extra={"file": file.name},
-        )
-        rows.append(record_metadata(info, starts / rec_fs))
-    metadata = metadata_table(rows)
-    fs = fs_seen[0]
-    channel_list = list(channel_seen[0])
-    unit_of = dict(units) if isinstance(units, Mapping) else {c: str(units) for c in channel_list}
-    unknown_units = sorted(set(unit_of) - set(channel_list))
-    if unknown_units:
-        raise InputError(f"units for unknown channels {unknown_units}; channels: {channel_list}")
-    config = {
-        "kind": "import",
-        "files": [str(f) for f in files],
-        "label_pattern": label_pattern,
-        "label_map": dict(label_map) if label_map else None,
-        "manifest": str(manifest_file) if manifest_file else None,
-        "fs_hz": fs,
-        "record_samples": int(next(iter(signals.values()))[0].shape[1]),
-        "overlap": overlap,
-        "channel_names": list(channel_names) if channel_names is not None else None,
-        "channels": channel_list,
-        "tachometer_channel": tachometer_channel,
-        "label_order": list(levels),
-        "request": request,
-    }
-    # 3. write (atomically; an existing dataset is replaced only once the new one is complete)
-    return write_dataset(
-        target,
-        signals,  # a list of blocks per channel: written one after the other, never concatenated
-        metadata,
-        fs,
-        units={c: unit_of.get(c, "") for c in channel_list},
-        config=config,
-        extra={"kind": "import", "source": source_tag},
-        tachometer_channel=tachometer_channel,
-        overwrite=overwrite,
-        budget=budget,
-    )
 
 
 FILE_IDENTITY = "sha256"

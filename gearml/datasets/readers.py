@@ -41,6 +41,7 @@ import re
 import stat
 import zipfile
 import zlib
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -71,6 +72,8 @@ ZIP_TEXT_SUFFIXES = (".txt", ".csv", ".dat", ".tsv", ".asc")
 #: reading stops there and the file is refused. The largest real recording (a PHM 2009 member, 12.7 MiB
 #: of text) is 40 times smaller; pandas needs several times the text size to parse it.
 MAX_TEXT_BYTES = 512 * 2**20
+#: Most channels a recording may have (columns of a table, arrays of a file).
+MAX_CHANNELS = 1024
 #: Bytes of float64 samples a text table of N bytes can give at most (a number takes at least 2 bytes,
 #: "1,"), charged to the budget beside the text while it is parsed.
 TEXT_SAMPLE_FACTOR = 4
@@ -161,6 +164,11 @@ def read_recording(
     finally:
         if raw is not None:
             budget.release(raw.charged_bytes)
+    if len(signals) > MAX_CHANNELS:
+        raise InputError(
+            f"{path}: {len(signals)} channels, more than a recording's {MAX_CHANNELS} "
+            "(gearml.datasets.readers.MAX_CHANNELS); is the array samples × channels?"
+        )
     if channel_names is not None:
         signals = _name_channels(path, signals, channel_names, raw.named)
     signals = select_channels(path, signals, channels)
@@ -481,6 +489,8 @@ def _parse_text(
     data: bytes, where: str, header: bool | None, delimiter: str | None
 ) -> tuple[dict[str, np.ndarray], float | None, bool]:
     """A numeric text table -> (channel -> samples, fs from a time column or None, named by a header)."""
+    if b"\n" not in data and b"\r" in data:  # old Mac line ends: one line per CR
+        data = data.replace(b"\r", b"\n")
     first_bytes = next((line for line in io.BytesIO(data) if line.strip()), None)
     if first_bytes is None:
         raise InputError(f"{where}: empty file")
@@ -488,14 +498,25 @@ def _parse_text(
     if delimiter is None:
         delimiter = next((d for d in (",", ";", "\t") if d in first), r"\s+")
     tokens = _split_line(first, delimiter)
+    if len(tokens) > MAX_CHANNELS + 1:
+        raise InputError(
+            f"{where}: {len(tokens)} columns, more than a recording's {MAX_CHANNELS} channels "
+            "(gearml.datasets.readers.MAX_CHANNELS, and a time column); is this a table of samples?"
+        )
     if header is None:
         header = not any(_is_number(t) for t in tokens if t)
     if header:
-        repeated = list(dict.fromkeys(t for t in tokens if t and tokens.count(t) > 1))
+        counts = Counter(tokens)
+        repeated = [t for t, n in counts.items() if t and n > 1]
         if repeated:
             shown = ", ".join(_echo(t) for t in repeated[:5])
             raise InputError(
                 f"{where}: the header repeats the column name(s) {shown}; give every column its own name"
+            )
+        if "" in counts:
+            raise InputError(
+                f"{where}: the header leaves column {tokens.index('') + 1} without a name; give every column "
+                "its own name"
             )
     try:
         frame = pd.read_csv(

@@ -24,16 +24,10 @@ old one back if that fails.
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import errno
-import glob
 import hashlib
 import json
 import os
-import re
 import shutil
-import socket
-import sys
 import uuid
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,10 +38,21 @@ import h5py
 import numpy as np
 import pandas as pd
 
-from gearml.errors import DiskFullError, StoreError
+from gearml.errors import DiskFullError, StoreError, quoted
 from gearml.paths import child_path
 
 from .budget import MemoryBudget, array_bytes, budget_of, format_bytes
+from .folders import (
+    HOST,
+    NO_ROOM,
+    deferred_interrupts,
+    interrupt_checkpoint,
+    remove_dead_writers,
+    replace_dir,
+    signals_image,
+    write_bytes,
+    writing_prefix,
+)
 from .metadata import check_metadata, condition_column
 
 SIGNALS_FILE = "signals.h5"
@@ -118,6 +123,7 @@ def resolve_dataset_path(
         return under_root
     root = datasets_root(datasets_dir)
     known = sorted(p.name for p in root.glob("*") if (p / MANIFEST_FILE).is_file()) if root.is_dir() else []
+    known = known[:10] + [f"and {len(known) - 10} more"] if len(known) > 10 else known
     kept = sorted(str(p) for p in root.glob(f".{Path(name_or_path).name}.old-*") if is_dataset_dir(p))
     raise FileNotFoundError(
         f"dataset {str(name_or_path)!r} not found: neither {candidate} nor {under_root} holds a "
@@ -207,16 +213,16 @@ class Dataset:
                     f"{self.path / file_name}: checksum {actual} differs from manifest {expected}"
                 )
 
-    def check(self) -> list[str]:
+    def check(self) -> tuple[list[str], list[str]]:
         """The cheap checks ``gearml dataset info`` runs without ``--verify`` (:class:`StoreError` naming
         the first problem): every data file's size against the manifest's ``sizes``, the SHA-256 of
-        ``metadata.parquet`` (small), and that ``signals.h5`` opens as HDF5 holding the manifest's
-        channels with its shape, float64, with the rate and unit attributes (the row count of the
-        metadata is checked by :func:`load`). Returns what could not be checked this way: the bytes
-        inside ``signals.h5`` (a flipped bit in a chunk: :meth:`verify`, or reading it, which the
-        per-chunk Fletcher-32 checksums turn into an error), and the sizes for a dataset written before
-        the manifest recorded them."""
-        unchecked = []
+        ``metadata.parquet`` (small), and that ``signals.h5`` opens as HDF5 holding exactly the manifest's
+        channels with its shape, float64 and its rate (the metadata's row count is checked by
+        :func:`load`). Returns what was checked and what could not be checked this way: the bytes inside
+        ``signals.h5`` (a flipped bit in a chunk: :meth:`verify`, or reading it, which the per-chunk
+        Fletcher-32 checksums turn into an error), and the sizes of a dataset written before the manifest
+        recorded them."""
+        checked, unchecked = ["the files"], []
         sizes = self.manifest.get("sizes")
         for file_name in (SIGNALS_FILE, METADATA_FILE):
             path = self.path / file_name
@@ -228,38 +234,42 @@ class Dataset:
                         f"{path}: {path.stat().st_size} bytes, the manifest says {sizes[file_name]} (the "
                         "file was truncated, extended or replaced): regenerate or re-import the dataset"
                     )
+                checked.append(f"the size of {file_name}")
             else:
                 unchecked.append(f"the size of {file_name} (written before gearml recorded sizes)")
         expected = self.manifest["checksums"].get(METADATA_FILE)
-        if expected is not None and sha256_file(self.path / METADATA_FILE) != expected:
-            raise StoreError(
-                f"{self.path / METADATA_FILE}: checksum differs from the manifest's (changed since)"
-            )
-        shape = (self.n_records, self.n_samples)
-        with _open_signals(self.path) as h5:
-            for channel in self.channels:
-                if channel not in h5 or not isinstance(h5[channel], h5py.Dataset):
-                    raise StoreError(
-                        f"{self.path / SIGNALS_FILE}: channel {channel!r} of the manifest is missing"
-                    )
-                ds = h5[channel]
-                if ds.shape != shape or ds.dtype != np.float64:
-                    raise StoreError(
-                        f"{self.path / SIGNALS_FILE}: channel {channel!r} is {ds.dtype} {ds.shape}, the "
-                        f"manifest says float64 {shape}"
-                    )
-                if not np.isclose(float(ds.attrs.get("fs_hz", np.nan)), self.fs_hz):
-                    raise StoreError(
-                        f"{self.path / SIGNALS_FILE}: channel {channel!r} says fs_hz="
-                        f"{ds.attrs.get('fs_hz')}, the manifest {self.fs_hz:g}"
-                    )
-            extra = sorted(set(h5) - set(self.channels))
-            if extra:
+        if expected is not None:
+            if sha256_file(self.path / METADATA_FILE) != expected:
                 raise StoreError(
-                    f"{self.path / SIGNALS_FILE}: holds channels {extra} the manifest does not list"
+                    f"{self.path / METADATA_FILE}: checksum differs from the manifest's (changed since)"
                 )
+            checked.append(f"the checksum of {METADATA_FILE}")
+        shape = (self.n_records, self.n_samples)
+        where = self.path / SIGNALS_FILE
+        with _open_signals(self.path) as h5:
+            try:
+                for channel in self.channels:
+                    if channel not in h5 or not isinstance(h5[channel], h5py.Dataset):
+                        raise StoreError(f"{where}: channel {channel!r} of the manifest is missing")
+                    ds = h5[channel]
+                    if ds.shape != shape or ds.dtype != np.float64:
+                        raise StoreError(
+                            f"{where}: channel {channel!r} is {ds.dtype} {ds.shape}, the manifest says "
+                            f"float64 {shape}"
+                        )
+                    if not np.isclose(float(ds.attrs.get("fs_hz", np.nan)), self.fs_hz):
+                        raise StoreError(
+                            f"{where}: channel {channel!r} says fs_hz={ds.attrs.get('fs_hz')}, the manifest "
+                            f"{self.fs_hz:g}"
+                        )
+                extra = sorted(set(h5) - set(self.channels))
+            except _H5_ERRORS as exc:
+                raise _damaged(where, exc) from None
+        if extra:
+            raise StoreError(f"{where}: holds channels {quoted(extra)} the manifest does not list")
+        checked.append(f"the layout of {SIGNALS_FILE} (channels, shapes, rate)")
         unchecked.append(f"the samples inside {SIGNALS_FILE} (--verify recomputes its checksum)")
-        return unchecked
+        return checked, unchecked
 
     def summary(self) -> pd.DataFrame:
         """Records per label and load (the table ``gearml dataset info`` prints)."""
@@ -380,6 +390,16 @@ def _check_manifest(manifest: Any, where: Path) -> None:
         raise StoreError(f"{where}: tachometer_channel {tach!r} is not one of its channels")
 
 
+#: What h5py raises for a damaged file: OSError (a read), RuntimeError (a metadata checksum), KeyError,
+#: ValueError (a bad object header).
+_H5_ERRORS = (OSError, RuntimeError, KeyError, ValueError)
+
+
+def _damaged(file: Path, exc: BaseException) -> StoreError:
+    reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:120]
+    return StoreError(f"{file}: damaged ({reason}); regenerate or re-import the dataset")
+
+
 @contextlib.contextmanager
 def _open_signals(path: Path):
     """``signals.h5`` of the dataset at ``path`` open for reading; :class:`StoreError` when it is missing
@@ -389,7 +409,7 @@ def _open_signals(path: Path):
         h5 = h5py.File(file, "r")
     except FileNotFoundError:
         raise StoreError(f"{file}: missing (the dataset is incomplete)") from None
-    except OSError as exc:
+    except _H5_ERRORS as exc:
         raise StoreError(
             f"{file}: not a readable HDF5 file ({str(exc).splitlines()[0][:120]}): truncated or damaged; "
             "regenerate or re-import the dataset"
@@ -401,11 +421,11 @@ def _open_signals(path: Path):
 def _read_channel(path: Path, h5, channel: str) -> np.ndarray:
     """One channel of an open ``signals.h5`` as float64; :class:`StoreError` when it is missing or a chunk
     cannot be read (a checksum or decompression failure: damaged bytes)."""
-    if channel not in h5:
-        raise StoreError(f"{path / SIGNALS_FILE}: channel {channel!r} of the manifest is missing")
     try:
+        if channel not in h5:
+            raise StoreError(f"{path / SIGNALS_FILE}: channel {channel!r} of the manifest is missing")
         return np.asarray(h5[channel][...], dtype=np.float64)
-    except OSError as exc:
+    except _H5_ERRORS as exc:
         raise StoreError(
             f"{path / SIGNALS_FILE}: channel {channel!r} cannot be read ({str(exc).splitlines()[0][:100]}): "
             "damaged bytes; regenerate or re-import the dataset"
@@ -448,54 +468,6 @@ def _blocks(signals: Mapping[str, Any], n_rows: int) -> tuple[dict[str, list[np.
     if first[0] != n_rows:
         raise ValueError(f"metadata has {n_rows} rows but signals have {first[0]} records")
     return blocks, int(first[0]), int(first[1])
-
-
-#: errno values of a write that failed for lack of room: no space, quota, file too large.
-_NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
-
-
-def _signals_image(
-    blocks: Mapping[str, list[np.ndarray]],
-    n_records: int,
-    n_samples: int,
-    fs_hz: float,
-    units: Mapping[str, str],
-) -> bytes:
-    """The bytes of ``signals.h5``, built in memory (HDF5 core driver without a backing file): writing
-    them is then a plain file write, whose failure (a full disk) the HDF5 library never sees."""
-    h5 = h5py.File(
-        f"gearml-signals-{uuid.uuid4().hex}.h5", "w", driver="core", backing_store=False, track_order=True
-    )
-    try:
-        h5.attrs["fs_hz"] = float(fs_hz)
-        h5.attrs["format_version"] = FORMAT_VERSION
-        for name, parts in blocks.items():
-            ds = h5.create_dataset(
-                name,
-                shape=(n_records, n_samples),
-                dtype=np.float64,
-                chunks=(1, n_samples),
-                compression="gzip",
-                compression_opts=4,
-                shuffle=True,
-                fletcher32=True,
-                track_times=False,
-            )
-            row = 0
-            for part in parts:
-                ds[row : row + part.shape[0]] = np.asarray(part, dtype=np.float64)
-                row += part.shape[0]
-            ds.attrs["fs_hz"] = float(fs_hz)
-            ds.attrs["unit"] = units.get(name, "")
-        h5.flush()
-        return bytes(h5.id.get_file_image())
-    finally:
-        h5.close()
-
-
-def _write_bytes(path: Path, data: bytes) -> None:
-    with open(path, "xb") as handle:
-        handle.write(data)
 
 
 def write_dataset(
@@ -542,80 +514,66 @@ def write_dataset(
     metadata["damage_level"] = metadata["damage_level"].astype(np.int64)
     units = dict(units or {})
     budget = budget_of(budget)
+    manifest_head = {
+        "format_version": FORMAT_VERSION,
+        "name": path.name,
+        "gearml_version": __version__,
+        "fs_hz": float(fs_hz),
+        "channels": list(blocks),
+        "tachometer_channel": tachometer_channel,
+        "units": units,
+        "n_records": n_records,
+        "n_samples": n_samples,
+        "seed": seed,
+        "config": dict(config) if config is not None else None,
+        **dict(extra or {}),
+    }
+
+    with deferred_interrupts():
+        _write_folder(path, blocks, n_records, n_samples, fs_hz, units, metadata, manifest_head, budget)
+    return load(path)
+
+
+def _write_folder(path, blocks, n_records, n_samples, fs_hz, units, metadata, manifest_head, budget) -> None:
+    """The folder of :func:`write_dataset`: written under a temporary name, then renamed into place."""
     image_bytes = budget.charge(
         array_bytes(n_records, n_samples * len(blocks)) + (1 << 20), f"the dataset's {SIGNALS_FILE}"
     )
-
     path.parent.mkdir(parents=True, exist_ok=True)
-    _remove_dead_writers(path)
-    tmp = path.parent / f"{_writing_prefix(path)}{_HOST}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    remove_dead_writers(path)
+    tmp = path.parent / f"{writing_prefix(path)}{HOST}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
     try:
-        image = _signals_image(blocks, n_records, n_samples, fs_hz, units)
-        _write_bytes(tmp / SIGNALS_FILE, image)
+        image = signals_image(blocks, n_records, n_samples, fs_hz, units, FORMAT_VERSION)
+        write_bytes(tmp / SIGNALS_FILE, image)
         signals_sha = hashlib.sha256(image).hexdigest()
         del image
+        interrupt_checkpoint()
         metadata.to_parquet(tmp / METADATA_FILE, index=False)
         manifest = {
-            "format_version": FORMAT_VERSION,
-            "name": path.name,
-            "gearml_version": __version__,
-            "fs_hz": float(fs_hz),
-            "channels": list(blocks),
-            "tachometer_channel": tachometer_channel,
-            "units": units,
-            "n_records": n_records,
-            "n_samples": n_samples,
-            "seed": seed,
-            "config": dict(config) if config is not None else None,
-            **dict(extra or {}),
+            **manifest_head,
             "sizes": {f: (tmp / f).stat().st_size for f in (SIGNALS_FILE, METADATA_FILE)},
             "checksums": {SIGNALS_FILE: signals_sha, METADATA_FILE: sha256_file(tmp / METADATA_FILE)},
         }
-        _write_bytes(tmp / MANIFEST_FILE, json.dumps(manifest, indent=2, default=_json_default).encode())
+        write_bytes(tmp / MANIFEST_FILE, json.dumps(manifest, indent=2, default=_json_default).encode())
+        interrupt_checkpoint()  # the last moment to stop: after it the dataset is renamed into place
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        if isinstance(exc, OSError) and exc.errno in _NO_ROOM:
+        if isinstance(exc, OSError) and exc.errno in NO_ROOM:
             size = format_bytes(array_bytes(n_records, n_samples * len(blocks)))
             raise DiskFullError(
-                f"{path}: {exc.strerror or 'no space left'} while writing the dataset in {path.parent}; the "
-                "partial folder was removed and nothing was replaced: free space (the signals take about "
+                f"{path}: {exc.strerror or 'no space left'} while writing the dataset in {path.parent}; its "
+                "temporary folder was removed and nothing was replaced: free space (the signals take about "
                 f"{size} before compression) and run again"
             ) from None
         raise
     finally:
         budget.release(image_bytes)
     try:
-        _replace_dir(tmp, path)
+        replace_dir(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return load(path)
-
-
-_HOST = re.sub(r"[^A-Za-z0-9.]", "_", socket.gethostname()) or "host"
-
-
-def _writing_prefix(path: Path) -> str:
-    return f".{path.name}.writing-"
-
-
-def _remove_dead_writers(path: Path) -> None:
-    """Remove the temporary folders ``.<name>.writing-<host>-<pid>-<hex>`` of ``path`` that a writer on
-    this host left behind when it was killed outright (its process is gone); a live writer's, another
-    host's and any other folder are kept."""
-    prefix = _writing_prefix(path)
-    for folder in path.parent.glob(f"{glob.escape(prefix)}*"):
-        owner = folder.name[len(prefix) :].rpartition("-")[0]  # <host>-<pid>
-        host, _, pid = owner.rpartition("-")
-        if host != _HOST or not pid.isdigit() or not folder.is_dir() or folder.is_symlink():
-            continue
-        try:
-            os.kill(int(pid), 0)
-        except ProcessLookupError:
-            shutil.rmtree(folder, ignore_errors=True)
-        except (PermissionError, OverflowError):
-            continue
 
 
 def _json_default(value: Any) -> Any:
@@ -626,56 +584,3 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"manifest: cannot store {type(value).__name__} {value!r} as JSON")
-
-
-_AT_FDCWD = -100
-_RENAME_EXCHANGE = 2
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Swap two existing paths atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where the
-    system or file system cannot, ``OSError`` if it can but the swap failed (then nothing moved)."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
-    except (OSError, AttributeError):
-        return False
-    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    renameat2.restype = ctypes.c_int
-    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
-        return True
-    code = ctypes.get_errno()
-    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
-        return False
-    raise OSError(code, os.strerror(code), str(b))
-
-
-def _replace_dir(new: Path, target: Path) -> None:
-    """Move the finished folder ``new`` to ``target``, replacing a dataset there without ever losing it.
-
-    ``target`` must be free or a gearml dataset (checked again here, just before). With an atomic swap
-    the old dataset ends up at ``new`` and is removed; otherwise it is renamed aside first and renamed
-    back if moving ``new`` in fails (if even that fails, :class:`StoreError` says where it is kept).
-    """
-    if not os.path.lexists(target):
-        os.rename(new, target)
-        return
-    check_target(target, overwrite=True)
-    if _exchange(new, target):
-        shutil.rmtree(new, ignore_errors=True)  # the previous dataset, now at the temporary name
-        return
-    old = target.parent / f".{target.name}.old-{uuid.uuid4().hex[:8]}"
-    os.rename(target, old)
-    try:
-        os.rename(new, target)
-    except BaseException as exc:
-        try:
-            os.rename(old, target)
-        except OSError as again:
-            raise StoreError(
-                f"replacing {target} failed ({exc}) and moving the previous dataset back failed ({again}); "
-                f"it is kept at {old}: rename it to {target}"
-            ) from exc
-        raise
-    shutil.rmtree(old, ignore_errors=True)
