@@ -322,9 +322,9 @@ def _load_unit(path: Path, config: GenerationConfig) -> dict[str, Any] | None:
     except Exception:  # a damaged unit file: recompute it
         return None
     if set(records) != set(config.recording.channels) or any(
-        r.shape != shape or r.dtype != np.float64 for r in records.values()
+        r.shape != shape or r.dtype != np.float64 or not np.isfinite(r).all() for r in records.values()
     ):
-        return None
+        return None  # damaged in a way the zip's CRC did not see: recomputed, never stored
     return {"records": records, "start_s": start_s, **info}
 
 
@@ -589,6 +589,17 @@ def _work_folder(root: Path, config: GenerationConfig, config_hash: str) -> Path
     return root / f".{config.name}.partial-{config_hash[:16]}"
 
 
+def _start_clean_if_broken(work: Path) -> None:
+    """Remove a work folder no run could resume (a file or link under its name, a ``units`` that is not a
+    folder): gearml's own hidden name, so only a broken earlier run put it there; a link is removed,
+    never followed."""
+    units = work / "units"
+    if work.is_symlink() or (work.exists() and not work.is_dir()):
+        work.unlink()
+    elif units.is_symlink() or (units.exists() and not units.is_dir()):
+        units.unlink()
+
+
 def _remove_stale_partials(root: Path, config: GenerationConfig, keep: Path) -> None:
     """Remove the ``.partial-*`` folders of other configs under this dataset's name once it holds this
     config's dataset: no rerun finishes them any more (their config would need ``--overwrite``)."""
@@ -615,6 +626,7 @@ def _generate(
 
     work = _work_folder(root, config, config_hash)
     unit_dir = work / "units"
+    _start_clean_if_broken(work)
     fresh = not work.exists()
     try:
         unit_dir.mkdir(parents=True, exist_ok=True)

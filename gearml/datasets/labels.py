@@ -203,8 +203,8 @@ def _check_given_levels(labels: pd.DataFrame, label_order: Sequence[str] | None,
         ordered = [lab for lab in label_order if lab in level_of]
         if [level_of[lab] for lab in ordered] != sorted(level_of[lab] for lab in ordered):
             raise InputError(
-                f"{where}: damage_level {quoted({lab: level_of[lab] for lab in ordered})} contradicts "
-                f"label_order {quoted(list(label_order))} (least to most damaged)"
+                f"{where}: damage_level {', '.join(f'{quoted(lab)}={level_of[lab]}' for lab in ordered[:8])} "
+                f"contradicts label_order {quoted(list(label_order))} (least to most damaged)"
             )
 
 

@@ -268,7 +268,7 @@ def _physical(path: Path, raw: RawSignals, given: float | None) -> dict[str, np.
     if scale is None:
         raise IntegerSamplesError(
             f"{path}: holds integer samples ({dtype}, counts of the recorder) and nothing says what a count "
-            "is; give the physical value of one count with sample_scale=... (gearml dataset import "
+            "is; give the physical value of one count (sample_scale=..., on the command line "
             "--sample-scale), e.g. 9.81/32768 when full scale is 1 g in m/s², or 1 to keep the counts",
             dtype,
         )

@@ -98,6 +98,13 @@ def check_target(path: str | os.PathLike, overwrite: bool = False) -> None:
     :class:`~gearml.errors.StoreError` and is left untouched, ``overwrite`` or not.
     """
     path = Path(path)
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise StoreError(
+            f"{folder}: a file, not a folder; the datasets folder must be a folder (--datasets-dir)"
+        )
     if path.is_symlink():
         raise StoreError(f"{path} is a symbolic link; refusing to write or replace a dataset through it")
     if not path.exists():
