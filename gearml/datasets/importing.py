@@ -12,8 +12,9 @@ to the CSV), a ``label`` column and any of the same optional columns:
 | ``run`` | ``run`` | repetition at one condition (integer) |
 | ``damage_level``, ``recording_id`` | same | override the level from ``label_order`` / the file-name id |
 
-The recordings of a folder (or glob) must lie inside that folder, and a manifest's inside the manifest's
-folder, once symbolic links and ``..`` are resolved (the folder itself may be anywhere, or a link).
+The recordings of a folder (or glob) must lie inside that folder, a file given alone inside its own
+folder, and a manifest's inside the manifest's folder, once symbolic links and ``..`` are resolved (the
+folder itself may be anywhere, or a link); pipes, devices and folders are not recordings.
 
 Everything that can be checked without reading a recording (the dataset name, an existing folder,
 parameters, labels, that every file exists) is checked first; then every file is read and checked, and

@@ -24,6 +24,7 @@ old one back if that fails.
 from __future__ import annotations
 
 import contextlib
+import glob
 import hashlib
 import json
 import os
@@ -131,7 +132,8 @@ def resolve_dataset_path(
     root = datasets_root(datasets_dir)
     known = sorted(p.name for p in root.glob("*") if (p / MANIFEST_FILE).is_file()) if root.is_dir() else []
     known = known[:10] + [f"and {len(known) - 10} more"] if len(known) > 10 else known
-    kept = sorted(str(p) for p in root.glob(f".{Path(name_or_path).name}.old-*") if is_dataset_dir(p))
+    aside = root.glob(f".{glob.escape(Path(name_or_path).name)}.old-*")
+    kept = sorted(str(p) for p in aside if is_dataset_dir(p))
     raise FileNotFoundError(
         f"dataset {str(name_or_path)!r} not found: neither {candidate} nor {under_root} holds a "
         f"{MANIFEST_FILE}; datasets in {root}: {known or 'none'}"
