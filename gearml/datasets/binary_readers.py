@@ -15,12 +15,13 @@ refused (a recording is real-valued; dropping the imaginary part would be a sile
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 import warnings
 import zipfile
 import zlib
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -62,8 +63,16 @@ def held_bytes(shape: Sequence[int], itemsize: int) -> int:
     return n * (int(itemsize) + FLOAT64_BYTES)
 
 
-def _charge(budget: MemoryBudget, path: Path, n_bytes: int, what: str) -> int:
-    return budget.charge(n_bytes, f"{path}: {what} (read and converted to float64)")
+@contextlib.contextmanager
+def _charged(budget: MemoryBudget, path: Path, n_bytes: int, what: str) -> Iterator[int]:
+    """Charge ``n_bytes`` for reading ``path`` (:class:`MemoryBudgetError` beyond the budget), released
+    again if the read fails; on success the charge stays until :func:`read_recording` releases it."""
+    charged = budget.charge(n_bytes, f"{path}: {what} (read and converted to float64)")
+    try:
+        yield charged
+    except BaseException:
+        budget.release(charged)
+        raise
 
 
 def _check_dtype(path: Path, name: str, dtype: np.dtype) -> None:
@@ -106,12 +115,10 @@ def read_npy(path: Path, budget: MemoryBudget) -> RawSignals:
         with open(path, "rb") as handle:
             shape, dtype = _npy_header(handle)
         _check_dtype(path, "the array", dtype)
-        charged = _charge(budget, path, held_bytes(shape, dtype.itemsize), f"shape {shape} of {dtype}")
-        try:
+        with _charged(
+            budget, path, held_bytes(shape, dtype.itemsize), f"shape {shape} of {dtype}"
+        ) as charged:
             array = np.load(path, allow_pickle=False)
-        except BaseException:
-            budget.release(charged)
-            raise
     except InputError:
         raise
     except (ValueError, OSError, EOFError) as exc:
@@ -173,13 +180,11 @@ def _npz_held_bytes(path: Path) -> int:
 
 def read_npz(path: Path, budget: MemoryBudget) -> RawSignals:
     try:
-        charged = _charge(budget, path, _npz_held_bytes(path), "its arrays")
-        try:
-            with np.load(path, allow_pickle=False) as npz:
-                mapping = {k: npz[k] for k in npz.files}
-        except BaseException:
-            budget.release(charged)
-            raise
+        with (
+            _charged(budget, path, _npz_held_bytes(path), "its arrays") as charged,
+            np.load(path, allow_pickle=False) as npz,
+        ):
+            mapping = {k: npz[k] for k in npz.files}
     except InputError:
         raise
     except (ValueError, OSError, EOFError, zlib.error) as exc:
@@ -211,12 +216,8 @@ def read_mat(path: Path, budget: MemoryBudget) -> RawSignals:
         # the sizes first (whosmat reads headers only): compressed variables could inflate without end
         numeric = [(name, shape, cls) for name, shape, cls in scipy.io.whosmat(path) if cls in _MAT_NUMERIC]
         held = sum(held_bytes(shape, _MAT_NUMERIC[cls]) for _, shape, cls in numeric)
-        charged = _charge(budget, path, held, "its variables")
-        try:
+        with _charged(budget, path, held, "its variables") as charged:
             mapping = scipy.io.loadmat(path, variable_names=[name for name, _, _ in numeric])
-        except BaseException:
-            budget.release(charged)
-            raise
     except NotImplementedError:  # MATLAB v7.3 files are HDF5
         mapping, charged = _read_mat_hdf5(path, budget)
     except InputError:
@@ -287,12 +288,8 @@ def _read_mat_hdf5(path: Path, budget: MemoryBudget) -> tuple[dict[str, np.ndarr
                     )
                 datasets[name] = item
             held = sum(held_bytes(d.shape, d.dtype.itemsize) for d in datasets.values())
-            charged = _charge(budget, path, held, "its variables")
-            try:
+            with _charged(budget, path, held, "its variables") as charged:
                 return {name: np.asarray(d[...]).T for name, d in datasets.items()}, charged
-            except BaseException:
-                budget.release(charged)
-                raise
     except InputError:
         raise
     except (OSError, ValueError, KeyError) as exc:
@@ -346,21 +343,18 @@ def read_wav(path: Path, budget: MemoryBudget) -> RawSignals:
     bits = _wav_bits(path)
     stored = path.stat().st_size  # PCM is uncompressed: the data are at most the file
     per_sample = max((bits or 8) // 8, 1)
-    charged = _charge(budget, path, stored + stored // per_sample * FLOAT64_BYTES, "its samples")
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
-            rate, data = scipy.io.wavfile.read(path)
-    except Exception as exc:  # scipy: ValueError, OSError, EOFError, ZeroDivisionError on bad headers
-        budget.release(charged)
-        raise InputError(f"{path}: unreadable or truncated WAV file ({type(exc).__name__}: {exc})") from exc
-    except BaseException:
-        budget.release(charged)
-        raise
-    early_end = [str(w.message) for w in caught if "prematurely" in str(w.message)]
-    if early_end:  # scipy returns the samples up to the end of a cut file, with only a warning
-        budget.release(charged)
-        raise InputError(f"{path}: unreadable or truncated WAV file ({early_end[0]})")
+    with _charged(budget, path, stored + stored // per_sample * FLOAT64_BYTES, "its samples") as charged:
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", scipy.io.wavfile.WavFileWarning)
+                rate, data = scipy.io.wavfile.read(path)
+        except Exception as exc:  # scipy: ValueError, OSError, EOFError, ZeroDivisionError on bad headers
+            raise InputError(
+                f"{path}: unreadable or truncated WAV file ({type(exc).__name__}: {exc})"
+            ) from exc
+        early_end = [str(w.message) for w in caught if "prematurely" in str(w.message)]
+        if early_end:  # scipy returns the samples up to the end of a cut file, with only a warning
+            raise InputError(f"{path}: unreadable or truncated WAV file ({early_end[0]})")
     if data.dtype == np.uint8:  # 8-bit PCM is offset binary: 128 is zero
         data = data.astype(np.int16) - 128
     elif bits == 24 and data.dtype == np.int32:  # scipy left-aligns 24-bit samples in int32
