@@ -2,9 +2,10 @@
 
 Modal damping ratio of mode i with mass-normalised shape φ (φᵀMφ = 1, φᵀKφ = ω²): ζ = φᵀCφ / (2ω).
 
-- Drive line: ``_with_drive_line_damping`` gives the motor-shaft dashpot (sun 1, torsional) the
+- Drive line: ``gearml.physics.build.drive_line_damped`` gives the motor-shaft dashpot (sun 1, torsional) the
   damping c = 2ζω/φ_u² on the lowest mode of the undamped modal analysis, so that this dashpot alone
-  contributes φᵀC_shaftφ/(2ω) = c φ_u²/(2ω) = ζ = 0.1 (PaperDynamics.input_shaft_damping_ratio).
+  contributes φᵀC_shaftφ/(2ω) = c φ_u²/(2ω) = ζ = 0.1 (``[motor] damping_ratio`` of
+  experiments/machines/paper.toml).
   The bearings (c = μ_b k) and meshes (c = μ k) add their own share on top.
 - Meshes: c_j = μ k_j, so C_mesh = μ K_mesh and a mode's mesh damping ratio is exactly
   ζ_mesh = μ ω e_mesh / 2 with e_mesh = φᵀK_meshφ/ω² its fraction of strain energy in the meshes.
@@ -18,9 +19,12 @@ import numpy as np
 import pytest
 
 from gearml.physics.modal import modal_analysis
-from gearml.physics.presets import PaperDynamics, paper_gearset
+from gearml.physics.presets import paper_gearset, paper_machine
 
-DYN = PaperDynamics()
+MACHINE = paper_machine()  # experiments/machines/paper.toml
+DRIVE_LINE_ZETA = MACHINE.motor.damping_ratio
+BEARING_MU_S = MACHINE.defaults.bearing_damping_s
+MESH_MU_S = MACHINE.defaults.mesh_damping_s
 
 
 def _shaft(gs):
@@ -66,7 +70,7 @@ def test_drive_line_mode_has_ten_percent_damping_from_the_shaft(paper):
     shape, w = phi[:, 0], omega[0]
     u = gs.dof("sun1", "u")
     c = _shaft(gs).damping_ns_per_m
-    assert c == pytest.approx(2 * DYN.input_shaft_damping_ratio * w / shape[u] ** 2, rel=1e-12)
+    assert c == pytest.approx(2 * DRIVE_LINE_ZETA * w / shape[u] ** 2, rel=1e-12)
     zeta_shaft = shape @ (p["C"] - p["C_bearings"] - p["C_mesh"]) @ shape / (2 * w)
     assert zeta_shaft == pytest.approx(0.1, rel=1e-9)
     # everything together: 0.1 plus the bearings' and meshes' share, at most μ_b ω/2 (stiffness-
@@ -74,7 +78,7 @@ def test_drive_line_mode_has_ten_percent_damping_from_the_shaft(paper):
     zeta = shape @ p["C"] @ shape / (2 * w)
     others = shape @ (p["C_bearings"] + p["C_mesh"]) @ shape / (2 * w)
     assert zeta == pytest.approx(0.1 + others, rel=1e-12)
-    assert 0.1 < zeta <= 0.1 + DYN.bearing_damping_s * w / 2
+    assert 0.1 < zeta <= 0.1 + BEARING_MU_S * w / 2
     assert zeta == pytest.approx(0.1001, abs=5e-5)
 
 
@@ -85,7 +89,7 @@ def test_drive_line_damping_ratio_is_kept_when_the_shaft_changes(overrides):
     gs = paper_gearset(0.0, **overrides)
     modal = modal_analysis(gs)
     shape, w = modal.shapes[:, 0], 2 * np.pi * modal.frequencies_hz[0]
-    zeta = overrides.get("input_shaft_damping_ratio", DYN.input_shaft_damping_ratio)
+    zeta = overrides.get("input_shaft_damping_ratio", DRIVE_LINE_ZETA)
     c = _shaft(gs).damping_ns_per_m
     assert c * shape[gs.dof("sun1", "u")] ** 2 / (2 * w) == pytest.approx(zeta, rel=1e-9)
     if "input_shaft_torsional_stiffness_nm_per_rad" in overrides:  # a stiffer shaft: a faster mode
@@ -94,7 +98,7 @@ def test_drive_line_damping_ratio_is_kept_when_the_shaft_changes(overrides):
 
 def test_mesh_damping_is_mu_times_the_mesh_stiffness(paper):
     gs, _, p = paper
-    mu = DYN.mesh_damping_s
+    mu = MESH_MU_S
     assert mu == 3e-6  # docs/physics.md: μ = 3e-6 s
     assert all(m.damping_coefficient_s == mu for m in gs.meshes)
     scale = np.abs(p["C"]).max()  # entries cancelling to ~0 carry rounding of the largest terms
@@ -110,7 +114,7 @@ def test_mesh_damping_is_mu_times_the_mesh_stiffness(paper):
     for s in gs.supports:
         if s.body == gs.input_body and s.kind == "torsional":
             continue
-        assert s.damping_ns_per_m == pytest.approx(DYN.bearing_damping_s * s.stiffness_n_per_m, rel=1e-15)
+        assert s.damping_ns_per_m == pytest.approx(BEARING_MU_S * s.stiffness_n_per_m, rel=1e-15)
 
 
 def test_mesh_damping_ratio_of_the_mesh_dominated_modes(paper):
@@ -119,7 +123,7 @@ def test_mesh_damping_ratio_of_the_mesh_dominated_modes(paper):
     Kahraman & Singh (1991) the preset quotes for these modes."""
     gs, modal, p = paper
     phi, omega = modal.shapes, 2 * np.pi * modal.frequencies_hz
-    mu = DYN.mesh_damping_s
+    mu = MESH_MU_S
     e_mesh = np.einsum("ij,ik,kj->j", phi, p["K_mesh"], phi) / omega**2
     zeta_mesh = np.einsum("ij,ik,kj->j", phi, p["C_mesh"], phi) / (2 * omega)
     np.testing.assert_allclose(zeta_mesh, mu * omega * e_mesh / 2, rtol=1e-9, atol=1e-15)
@@ -148,7 +152,7 @@ def test_bearing_modes_are_damped_by_the_bearings(paper):
     e_b = np.einsum("ij,ik,kj->j", phi, p["K_bearings"], phi) / omega**2
     zeta_b = np.einsum("ij,ik,kj->j", phi, p["C_bearings"], phi) / (2 * omega)
     zeta = np.einsum("ij,ik,kj->j", phi, p["C"], phi) / (2 * omega)
-    np.testing.assert_allclose(zeta_b, DYN.bearing_damping_s * omega * e_b / 2, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(zeta_b, BEARING_MU_S * omega * e_b / 2, rtol=1e-9, atol=1e-15)
     band = (modal.frequencies_hz > 500.0) & (modal.frequencies_hz < 3000.0)
     assert band.sum() == 21 and np.all(e_b[band] > 0.95)
     assert zeta[band].min() == pytest.approx(0.0180, abs=5e-4)

@@ -13,6 +13,7 @@ from gearml.physics.gearbox import Gearbox, gearbox_from_dict, load_gearbox, pap
 from gearml.physics.paper_design import paper_design
 
 GEARBOXES = Path(__file__).resolve().parents[1] / "experiments" / "gearboxes"
+MACHINES = Path(__file__).resolve().parents[1] / "experiments" / "machines"
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +62,7 @@ def test_bearing_fault_orders_follow_the_standard_formulas(phm):
 
 def test_paper_gearbox_reproduces_the_paper_and_paper_design():
     gb = paper_gearbox()
-    assert load_gearbox(GEARBOXES / "paper.toml") == gb
+    assert load_gearbox(MACHINES / "paper.toml") == gb
     hz = gb.orders(700.0).set_index(["component", "quantity"])["frequency_hz"]
     assert hz["stage1", "mesh"] == pytest.approx(168.0)  # paper: f1
     assert hz["stage2", "mesh"] == pytest.approx(182.0)  # paper: f2
@@ -78,7 +79,8 @@ def test_paper_gearbox_reproduces_the_paper_and_paper_design():
         planets = [g for g in lines.values() if g.kind == "planet" and g.mesh == name]
         assert [p.fault_order * f_in for p in planets] == pytest.approx(list(st.planet_fault_frequencies_hz))
     assert gb.shaft_orders["carrier"] * f_in == pytest.approx(kin.member_speeds_hz["carrier"])
-    assert gb.shaft_orders["output"] * f_in == pytest.approx(kin.member_speeds_hz["sun2"])
+    assert gb.shaft_orders["sun2"] * f_in == pytest.approx(kin.member_speeds_hz["sun2"])
+    assert gb.shaft_orders["ring"] == 0.0 and gb.held_shafts == ("ring",)
 
 
 def test_planetary_with_the_sun_held_and_an_internal_fixed_axis_mesh():

@@ -21,7 +21,7 @@ def test_mesh_rows_match_lin_parker_deflections():
     rng = np.random.default_rng(1)
     q = rng.normal(size=gs.n_dof)
     for i in range(3):
-        planet = f"planet{i + 1}"
+        planet = f"stage_planet_{i + 1}"
         psi = 2 * math.pi * i / 3
         x_p, y_p = q[gs.dof(planet, "x")], q[gs.dof(planet, "y")]
         zeta = x_p * math.cos(psi) + y_p * math.sin(psi)
@@ -42,8 +42,8 @@ def test_mesh_rows_match_lin_parker_deflections():
             xr * math.sin(psi_r) - yr * math.cos(psi_r) - zeta * math.sin(alpha) + eta * math.cos(alpha)
         )
         rows = {m.name: gs.mesh_row(m) @ q for m in gs.meshes}
-        assert rows[f"sun-{planet}"] == pytest.approx(d_sun, rel=1e-12)
-        ring_row = gs.mesh_row(next(m for m in gs.meshes if m.name == f"ring-{planet}"))
+        assert rows[f"stage_sun_planet_{i + 1}"] == pytest.approx(d_sun, rel=1e-12)
+        ring_row = gs.mesh_row(next(m for m in gs.meshes if m.name == f"stage_planet_ring_{i + 1}"))
         q_t = q.copy()
         for body in gs.bodies:
             q_t[gs.dof(body.name, "u")] = 0.0
@@ -77,13 +77,13 @@ def test_paper_static_load_sharing_and_torque_balance():
     assert all(f > 0 for f in forces.values())  # every loaded flank in contact
     r_s2 = gs.body("sun2").radius_m
     r_s1 = gs.body("sun1").radius_m
-    sun2 = sum(forces[f"sun2_planet_{i}"] for i in (1, 2, 3)) * r_s2
+    sun2 = sum(forces[f"stage2_sun_planet_{i}"] for i in (1, 2, 3)) * r_s2
     assert sun2 == pytest.approx(load + gs.drag_torque_nm, rel=1e-9)
     # power balance: T_s1 ω_s1 = T_s2 |ω_s2| with ω_s2/ω_s1 = -0.32 (ring held)
-    sun1 = sum(forces[f"sun1_planet_{i}"] for i in (1, 2, 3)) * r_s1
+    sun1 = sum(forces[f"stage1_sun_planet_{i}"] for i in (1, 2, 3)) * r_s1
     assert sun1 == pytest.approx((load + gs.drag_torque_nm) * 0.32, rel=1e-6)
     # pin errors: planet 1 of each stage is off its nominal share (unequal load sharing), within 30 %
-    s2 = np.array([forces[f"sun2_planet_{i}"] for i in (1, 2, 3)])
+    s2 = np.array([forces[f"stage2_sun_planet_{i}"] for i in (1, 2, 3)])
     assert s2.max() / s2.min() > 1.01 and s2.max() / s2.mean() < 1.3
 
 

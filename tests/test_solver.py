@@ -35,7 +35,7 @@ from gearml.physics.simulate import (
     stable_substeps,
     substep_bounds,
 )
-from gearml.physics.stiffness_fit import fit_table, ramp_width, smooth_stiffness
+from gearml.physics.stiffness_fit import fit_table, ramp_widths, smooth_stiffness
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from reference_rhs import python_rhs  # noqa: E402
@@ -129,7 +129,7 @@ def _kinematic_times(t, time_params, lanes):
 def test_kinematic_time_of_the_kernel_is_the_integral_of_the_speed():
     """speed / nominal = 1 + a·cos(ωt + φ) (OperatingCondition), so the kinematic time is
     τ(t) = ∫₀ᵗ (1 + a cos(ωs + φ)) ds = t + a/ω·(sin(ωt + φ) − sin φ) and dτ/dt = 1 + a cos(ωt + φ),
-    per recording of a batch (time_params: carrier rate, amplitude, frequency, phase, batch index last):
+    per recording of a batch (time_params: amplitude, frequency, phase, batch index last):
     lanes 0-3 in a vector, lane 4 (lane 1 again) alone, with the same bits."""
     gs, model, _ = _model(crack=0.0)
     lanes = [(0.0, 0.0, 0.0), (0.002, 0.5, 0.7), (0.3, 7.0, -1.1), (0.0, 3.0, 0.4), (0.002, 0.5, 0.7)]
@@ -193,8 +193,8 @@ def test_stiffness_lookup_follows_the_tables_and_the_smooth_definition():
         k = lookup.at(phase)
         rel = np.abs(k - table.at(phase)) / table.mean_n_per_m
         assert np.median(rel) < 1e-4  # the table itself away from the contact changes
-        coef, period, split = fit_table(table)
-        smooth = smooth_stiffness(coef, period, split, ramp_width(coef, split, 0.04), phase)
+        fit = fit_table(table)
+        smooth = smooth_stiffness(fit.coef, fit.bounds, ramp_widths(fit, 0.04), fit.period, phase)
         dev = np.abs(k - smooth) / table.mean_n_per_m  # the lookup of the smooth curve: C² spline of a C²
         assert dev.max() < 1e-4 and np.median(dev) < 1e-7  # curve, largest at the contact ramps' edges
         grid = (np.arange(200 * round(table.period_cycles)) + 0.5) / 200
@@ -210,8 +210,11 @@ def test_stiffness_fit_is_numpys_least_squares_fit_of_each_contact_segment():
     gs = paper_gearset(0.7)
     for mesh in (gs.meshes[0], max(gs.meshes, key=lambda m: m.stiffness.period_cycles)):
         table = mesh.stiffness
-        coef, period, split = fit_table(table)
+        fit = fit_table(table)
+        coef, period = fit.coef, fit.period
+        split = fit.bounds[1]
         assert 0 < split < 1 and coef.shape == (2 * round(period), 9)
+        np.testing.assert_array_equal(fit.bounds[::2], np.arange(round(period) + 1))
         nodes = np.cos(np.pi * (np.arange(32) + 0.5) / 32)
         step = period / len(table.phase_cycles)
         for row in (0, 1, len(coef) - 2, len(coef) - 1):
@@ -408,7 +411,7 @@ def test_sensor_is_the_fixed_frame_acceleration_of_a_point_of_the_carrier_frame(
     a circle in the fixed frame (centripetal acceleration Ω²|d| towards the axis), one moving at constant
     velocity v there has the Coriolis acceleration 2Ω|v| perpendicular to it."""
     gs, packed, kin = _frame_model()
-    omega = 2 * np.pi * kin.carrier_rate_hz
+    omega = 2 * np.pi * kin.frame_rate_hz[0]
     assert omega == pytest.approx(2 * np.pi * 700 / 60 * 0.2, rel=1e-12)  # carrier at 0.2 x input speed
     ix, iy = gs.dof("ring", "x"), gs.dof("ring", "y")
     n = gs.n_dof
@@ -440,7 +443,7 @@ def test_sensor_matches_the_second_derivative_of_the_fixed_frame_position():
     """Independent of the formula: r(t) = R(Ω t)(d + v s + a s²/2) (s = t − t0) differentiated twice by
     central differences (h = 0.1 ms: truncation (Ωh)²/12 ~ 2e-8, rounding ~1e-10 relative)."""
     gs, packed, kin = _frame_model()
-    omega = 2 * np.pi * kin.carrier_rate_hz
+    omega = 2 * np.pi * kin.frame_rate_hz[0]
     ix, iy = gs.dof("ring", "x"), gs.dof("ring", "y")
     d, v, a = np.array([3e-6, -4e-6]), np.array([2e-4, 5e-4]), np.array([1e-3, 3e-3])
     t0, h = 0.37, 1e-4
@@ -470,7 +473,7 @@ def test_sensors_from_states_turn_the_model_accelerations_into_the_fixed_frame()
     for c, t in enumerate(times):
         np.testing.assert_allclose(accs[c], python(t, ys[:, c])[gs.n_dof :], rtol=1e-9, atol=1e-6)
         tau, dtau = kin.kinematic_time(t)
-        theta, omega = 2 * np.pi * kin.carrier_rate_hz * tau, 2 * np.pi * kin.carrier_rate_hz * dtau
+        theta, omega = 2 * np.pi * kin.frame_rate_hz[0] * tau, 2 * np.pi * kin.frame_rate_hz[0] * dtau
         q, v, a = ys[[ix, iy], c], ys[gs.n_dof + np.array([ix, iy]), c], accs[c, [ix, iy]]
         fixed = _rotation(theta) @ (a + 2 * omega * np.array([-v[1], v[0]]) - omega**2 * q)
         expected = [fixed[0], fixed[1], fixed @ [np.cos(0.4), np.sin(0.4)], accs[c, iu]]

@@ -40,18 +40,10 @@ from gearml.signals.noise import NOISE_COLORS
 DESIGNS = ("grid", "random")
 
 
-GENERATOR_REVISION = 8
-"""Bump when the same config would generate different data (simulator, noise, segmentation or metadata
-change), so that an old dataset under the same name is regenerated instead of served as a cache hit.
-Revision 2: noise added per record and channel. Revision 3: the one metadata builder (``run``,
-``load_percent``, ``load_class``, ``segment_index``, ``start_s`` columns). Revision 4: the stiffness
-lookup and the batched solver (issue 10). Revision 5: the kinematic time and the sensors' carrier
-angle from the lane-vector sine (``simd.sin_cos``; signals change at the 1e-10 level). Revision 6:
-the stiffness fits in one least-squares product per contact segment (``stiffness_fit.fit_table``;
-signals change at the 1e-11 level). Revision 7: the multistep kernel in place of RK4
-(``kernels.multistep``; signals change by up to 0.36 % relative RMS, RK4's own error). Revision 8:
-the multistep velocity with the accelerations' second difference (``kernels.VELOCITY_A``) at 19
-instead of 28 substeps (signals change by up to 0.083 % relative RMS at the four corner cases)."""
+GENERATOR_REVISION = 9
+"""The generator's revision, part of every dataset's config hash: bumped whenever the same config would
+generate different data (simulator, noise, segmentation or metadata), so that an old dataset under the
+same name is regenerated instead of served as a cache hit. The history of the bumps is in CHANGELOG.md."""
 
 
 @dataclass(frozen=True)

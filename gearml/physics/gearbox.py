@@ -63,8 +63,9 @@ _MM_PER_IN = 25.4
 
 
 def _clean(x: float) -> float:
-    """Round off the linear solve's last digits (and -0.0): orders are exact ratios of tooth counts."""
-    return float(f"{x:.13g}") + 0.0
+    """Round off the linear solve's last digits (and -0.0, and the round-off of a held shaft's 0): orders
+    are exact ratios of tooth counts."""
+    return 0.0 if abs(x) < 1e-12 else float(f"{x:.13g}") + 0.0
 
 
 def _check_name(name, what: str) -> str:
@@ -116,7 +117,8 @@ class PlanetarySet:
     """A planetary stage: sun, ring and planet teeth (``(Zp,)`` simple, ``(Zp_sun_side, Zp_ring_side)``
     double planet), number of planet sets, the shaft of each member and which member is held.
 
-    The held member (``fixed``) has no shaft; the others name a shaft each. Its gears are named
+    The held member (``fixed``) has no shaft or a held one (``Gearbox.held_shafts``, e.g. one ring
+    body shared by two stages); the others name a shaft each. Its gears are named
     ``<name>_sun``, ``<name>_ring``, ``<name>_planet`` (``_planet1``/``_planet2`` for a double planet).
     """
 
@@ -129,6 +131,8 @@ class PlanetarySet:
     sun_shaft: str | None = None
     ring_shaft: str | None = None
     fixed: str | None = "ring"
+    planet_angles_rad: tuple[float, ...] | None = None
+    """Carrier-frame angle of each planet set (rad), counter-clockwise; None: equally spaced."""
 
     def shaft_of(self, member: str) -> str | None:
         return getattr(self, f"{member}_shaft")
@@ -148,6 +152,7 @@ class PlanetarySet:
             self.ring_teeth,
             tuple(self.planet_teeth),
             self.n_planets,
+            self.planet_angles_rad,
             sun=f"{self.name}_sun",
             ring=f"{self.name}_ring",
             carrier=f"{self.name}_carrier",
@@ -220,6 +225,8 @@ class Gearbox:
     tachometer: Tachometer | None = None
     bearings: tuple[Bearing, ...] = ()
     description: str = field(default="", compare=False)
+    held_shafts: tuple[str, ...] = ()
+    """Shafts held by the housing (speed 0), e.g. a ring gear's body shared by two stages."""
 
     def __post_init__(self):
         self._validate()
@@ -247,6 +254,10 @@ class Gearbox:
                 raise InputError(f"{what}: shaft {shaft!r} is not declared; shafts are {list(self.shafts)}")
 
         need_shaft(self.input_shaft, "input_shaft")
+        for h in self.held_shafts:
+            need_shaft(h, "held shaft")
+        if self.input_shaft in self.held_shafts:
+            raise InputError(f"input_shaft {self.input_shaft!r} is held: the input shaft must turn")
         lo, hi = self.speed_min_rpm, self.speed_max_rpm
         _check_positive(lo, "speed_min_rpm")
         _check_positive(hi, "speed_max_rpm")
@@ -281,10 +292,10 @@ class Gearbox:
                 )
             for member in PLANETARY_MEMBERS:
                 shaft = p.shaft_of(member)
-                if member == p.fixed and shaft is not None:
+                if member == p.fixed and shaft is not None and shaft not in self.held_shafts:
                     raise InputError(
-                        f"planetary stage {p.name!r}: the {member} is fixed, so it has no shaft; "
-                        f"remove {member}_shaft = {shaft!r}"
+                        f"planetary stage {p.name!r}: the {member} is fixed, so it has no shaft or a held "
+                        f"one; remove {member}_shaft = {shaft!r} or declare the shaft held = true"
                     )
                 if member != p.fixed:
                     if shaft is None:
@@ -320,6 +331,11 @@ class Gearbox:
         first[index[self.input_shaft]] = 1.0
         rows.append(first)
         labels.append("input")
+        for h in self.held_shafts:
+            row = np.zeros(len(index))
+            row[index[h]] = 1.0
+            rows.append(row)
+            labels.append(f"held shaft {h!r}")
         for m in self.meshes:
             a, b = m.gears
             row = np.zeros(len(index))
@@ -339,7 +355,7 @@ class Gearbox:
         a = np.asarray(rows)
         a /= np.abs(a).max(axis=1, keepdims=True).clip(min=1e-300)  # rows of similar scale
         rhs = np.zeros(len(rows))
-        rhs[0] = 1.0
+        rhs[0] = 1.0  # the input; held shafts 0
         if np.linalg.matrix_rank(a) < len(index):
             _, _, vt = np.linalg.svd(a)
             free = [s for s, v in zip(self.shafts, vt[-1], strict=True) if abs(v) > 1e-9]
@@ -431,6 +447,21 @@ class Gearbox:
             for b in self.bearings
         }
 
+    def gear_spec_fields(self, gear: str, speed_rpm: float) -> dict[str, float | int]:
+        """What a gear's classical (TSA) indicators need at input speed ``speed_rpm`` (checked against
+        the range): ``rotation_frequency_hz`` (the rotation its TSA follows: its shaft, or relative to
+        the carrier), ``mesh_order`` (its teeth) and ``sideband_order`` (fault / rotation), the fields of
+        ``gearml.features.classical.GearSpec``."""
+        if gear not in self.gear_lines:
+            raise InputError(f"gearbox {self.name!r} has no gear {gear!r}; gears are {list(self.gear_lines)}")
+        g = self.gear_lines[gear]
+        speed_hz = float(self.check_speed(speed_rpm)) / 60.0
+        return {
+            "rotation_frequency_hz": g.sync_order * speed_hz,
+            "mesh_order": g.teeth,
+            "sideband_order": g.sideband_order,
+        }
+
     # -- speed ----------------------------------------------------------------------------------
     def check_speed(self, speed_rpm) -> np.ndarray:
         """``speed_rpm`` (scalar or array, input shaft) as a float array; ``InputError`` naming the
@@ -482,163 +513,27 @@ class Gearbox:
         return pd.DataFrame(rows)
 
 
-# -- TOML -----------------------------------------------------------------------------------------
-_TOP_KEYS = {
-    "name", "description", "input_shaft", "speed_min_rpm", "speed_max_rpm", "shafts", "gears", "meshes",
-    "planetary", "tachometer", "bearings",
-}  # fmt: skip
-_TABLE_KEYS = {
-    "shafts": {"name"},
-    "gears": {"name", "teeth", "shaft"},
-    "meshes": {"name", "gears", "internal"},
-    "planetary": {
-        "name", "sun_teeth", "ring_teeth", "planet_teeth", "n_planets", "fixed", "sun_shaft", "ring_shaft",
-        "carrier_shaft",
-    },
-    "tachometer": {"shaft", "pulses_per_rev"},
-    "bearings": {
-        "name", "shaft", "n_elements", "element_diameter_mm", "pitch_diameter_mm", "element_diameter_in",
-        "pitch_diameter_in", "contact_angle_deg",
-    },
-}  # fmt: skip
-_REQUIRED = {
-    "shafts": {"name"},
-    "gears": {"name", "teeth", "shaft"},
-    "meshes": {"name", "gears"},
-    "planetary": {"name", "sun_teeth", "ring_teeth", "planet_teeth", "n_planets"},
-    "tachometer": {"shaft", "pulses_per_rev"},
-    "bearings": {"name", "shaft", "n_elements"},
-}
-
-
-def _check_keys(entry, allowed, required, where):
-    if not isinstance(entry, dict):
-        raise InputError(f"{where} must be a table, got {type(entry).__name__}")
-    unknown = sorted(set(entry) - allowed)
-    if unknown:
-        raise InputError(f"{where}: unknown key {unknown[0]!r}; allowed keys: {sorted(allowed)}")
-    missing = sorted(required - set(entry))
-    if missing:
-        raise InputError(f"{where}: missing key {missing[0]!r}")
-
-
-def _entries(data, key, source):
-    items = data.get(key, [])
-    if not isinstance(items, list):
-        raise InputError(f"{source}: {key} must be an array of tables ([[{key}]])")
-    out = []
-    for i, e in enumerate(items):
-        label = e.get("name") if isinstance(e, dict) else None
-        where = f"{source}: [[{key}]] entry {i + 1}" + (f" ({label!r})" if label else "")
-        _check_keys(e, _TABLE_KEYS[key], _REQUIRED[key], where)
-        out.append((where, e))
-    return out
-
-
-def _diameter_m(e, what, where):
-    mm, inch = e.get(f"{what}_diameter_mm"), e.get(f"{what}_diameter_in")
-    if (mm is None) == (inch is None):
-        raise InputError(f"{where}: give exactly one of {what}_diameter_mm and {what}_diameter_in")
-    if mm is not None:
-        return _check_positive(mm, f"{where}: {what}_diameter_mm") * 1e-3
-    return _check_positive(inch, f"{where}: {what}_diameter_in") * _MM_PER_IN * 1e-3
-
-
+# -- files ----------------------------------------------------------------------------------------
 def gearbox_from_dict(data: dict, source: str = "gearbox") -> Gearbox:
-    """A :class:`Gearbox` from the parsed TOML (``source`` names the file in messages)."""
-    if not isinstance(data, dict):
-        raise InputError(f"{source}: a gearbox description must be a table")
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise InputError(f"{source}: unknown key {unknown[0]!r}; allowed keys: {sorted(_TOP_KEYS)}")
-    for key in ("name", "input_shaft", "speed_min_rpm", "speed_max_rpm", "shafts"):
-        if key not in data:
-            raise InputError(f"{source}: missing key {key!r}")
-    shafts = tuple(e["name"] for _, e in _entries(data, "shafts", source))
-    gears = tuple(Gear(e["name"], e["teeth"], e["shaft"]) for _, e in _entries(data, "gears", source))
-    meshes = []
-    for where, e in _entries(data, "meshes", source):
-        if not isinstance(e["gears"], list) or len(e["gears"]) != 2:
-            raise InputError(f"{where}: gears must be a list of two gear names")
-        internal = e.get("internal", False)
-        if not isinstance(internal, bool):
-            raise InputError(f"{where}: internal must be true or false")
-        meshes.append(Mesh(e["name"], tuple(e["gears"]), internal))
-    stages = []
-    for where, e in _entries(data, "planetary", source):
-        planets = e["planet_teeth"]
-        if not isinstance(planets, list) or len(planets) not in (1, 2):
-            raise InputError(
-                f"{where}: planet_teeth must be a list of 1 (simple) or 2 (double planet) counts"
-            )
-        teeth = [_check_int(z, f"{where}: planet_teeth", 1) for z in planets]
-        stages.append(
-            PlanetarySet(
-                e["name"],
-                _check_int(e["sun_teeth"], f"{where}: sun_teeth", 1),
-                _check_int(e["ring_teeth"], f"{where}: ring_teeth", 1),
-                tuple(teeth),
-                _check_int(e["n_planets"], f"{where}: n_planets", 1),
-                e.get("carrier_shaft"),
-                e.get("sun_shaft"),
-                e.get("ring_shaft"),
-                e.get("fixed"),
-            )
-        )
-    tach = None
-    if "tachometer" in data:
-        e = data["tachometer"]
-        _check_keys(e, _TABLE_KEYS["tachometer"], _REQUIRED["tachometer"], f"{source}: [tachometer]")
-        tach = Tachometer(e["shaft"], e["pulses_per_rev"])
-    bearings = []
-    for where, e in _entries(data, "bearings", source):
-        angle = e.get("contact_angle_deg", 0.0)
-        if isinstance(angle, bool) or not isinstance(angle, int | float):
-            raise InputError(f"{where}: contact_angle_deg must be a number")
-        bearings.append(
-            Bearing(
-                e["name"], e["shaft"], e["n_elements"], _diameter_m(e, "element", where),
-                _diameter_m(e, "pitch", where), math.radians(angle),
-            )
-        )  # fmt: skip
-    description = data.get("description", "")
-    try:
-        return Gearbox(
-            data["name"], shafts, data["input_shaft"], data["speed_min_rpm"], data["speed_max_rpm"],
-            gears, tuple(meshes), tuple(stages), tach, tuple(bearings), str(description),
-        )  # fmt: skip
-    except InputError as exc:
-        raise InputError(f"{source}: {exc}") from None
+    """The kinematic :class:`Gearbox` of a machine description (a parsed TOML table; ``source`` names
+    the file in messages). Kinematic-only files (shafts, gears, meshes, planetary stages, tachometer,
+    bearings without dynamics) are machine descriptions too: see :mod:`gearml.physics.machine`."""
+    from gearml.physics.machine import machine_from_dict
+
+    return machine_from_dict(data, source).gearbox
 
 
 def load_gearbox(path) -> Gearbox:
-    """Read a gearbox TOML file (``docs/physics.md`` section 7; examples in ``experiments/gearboxes/``)."""
-    from gearml.configfile import read_file
+    """The kinematic :class:`Gearbox` of a machine (or gearbox) TOML file (``docs/physics.md``
+    section 7; examples in ``experiments/machines/`` and ``experiments/gearboxes/``)."""
+    from gearml.physics.machine import load_machine
 
-    return gearbox_from_dict(read_file(path), str(path))
+    return load_machine(path).gearbox
 
 
-def paper_gearbox(design=None, speed_min_rpm: float = 100.0, speed_max_rpm: float = 3000.0) -> Gearbox:
-    """The paper's two-stage planetary set (``gearml.physics.paper_design``): ring held in both
-    stages, one carrier, sun 1 on the input shaft, sun 2 on the output shaft; no tachometer, no
-    bearings. Same as ``experiments/gearboxes/paper.toml``."""
-    from gearml.physics.paper_design import paper_design
+def paper_gearbox() -> Gearbox:
+    """The paper's two-stage planetary set: the kinematic part of ``experiments/machines/paper.toml``
+    (ring held in both stages, one carrier, sun 1 on the input shaft, sun 2 on the output shaft)."""
+    from gearml.physics.presets import paper_machine
 
-    d = design or paper_design()
-    stage1 = PlanetarySet(
-        "stage1", d.sun1_teeth, d.ring1_teeth, (d.planet1_teeth,), d.n_planets_stage1,
-        carrier_shaft="carrier", sun_shaft="input", fixed="ring",
-    )  # fmt: skip
-    stage2 = PlanetarySet(
-        "stage2", d.sun2_teeth, d.ring2_teeth, (d.planet2_sun_side_teeth, d.planet2_ring_side_teeth),
-        d.n_planets_stage2, carrier_shaft="carrier", sun_shaft="output", fixed="ring",
-    )  # fmt: skip
-    return Gearbox(
-        "paper",
-        ("input", "carrier", "output"),
-        "input",
-        speed_min_rpm,
-        speed_max_rpm,
-        planetary=(stage1, stage2),
-        description="The paper's two-stage planetary gear set (gearml.physics.paper_design)",
-    )
+    return paper_machine().gearbox

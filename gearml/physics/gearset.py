@@ -1,20 +1,25 @@
-"""Lumped-parameter description of a planetary gear set and assembly of its matrices.
+"""Lumped-parameter description of a gear train (planetary and fixed-axis stages) and assembly of
+its matrices.
 
-Every body (sun, ring, carrier, planet) has three degrees of freedom: translations ``x``, ``y`` (m)
-and ``u = r·θ`` (m), the rotation times the body's reference radius (base radius of a gear, planet
-circle of a carrier), as in the paper's Eqs. (1)-(6) and Lin & Parker (1999).
+Every body (sun, ring, carrier, planet, fixed-axis gear, housing) has three degrees of freedom:
+translations ``x``, ``y`` (m) and ``u = r·θ`` (m), the rotation times the body's reference radius
+(base radius of a gear, planet circle of a carrier, 1 m for the housing), as in the paper's
+Eqs. (1)-(6) and Lin & Parker (1999).
 
-Frame: the equations are written in the frame rotating with the carrier at its nominal speed, and
-all coordinates are vibratory displacements about the nominal rigid-body motion. Gyroscopic and
+Frames: the bodies of a planetary stage are written in the frame rotating with its carrier at the
+carrier's nominal speed, fixed-axis gears and the housing in the fixed (housing) frame; every
+coordinate is a vibratory displacement about the nominal rigid-body motion. Gyroscopic and
 centripetal terms are neglected (carrier speed 2.3 Hz against natural frequencies above 100 Hz;
-Lin & Parker's Ω_c = 0 benchmark). Sensors in the fixed frame are obtained by rotating the
-carrier-frame accelerations with the carrier angle (see :mod:`gearml.physics.simulate`).
+Lin & Parker's Ω_c = 0 benchmark), so bodies of different frames couple through rotations (shaft
+torsion) and isotropic supports only. Sensors in the fixed frame are obtained by rotating a body's
+accelerations with its frame's angle (see :mod:`gearml.physics.simulate`).
 
 Every linear element is a spring-damper acting on one linear combination ``g·q`` of the DOFs:
 bearings (two springs per radial support, centre body to ground or planet pin to carrier),
-torsional supports (``u`` to ground) and meshes (deflection along the line of action,
-``δ = g·q``, positive in compression). The mesh row vectors ``g`` follow from the positions of the
-bodies and the pressure angle; for Lin & Parker's single-stage set they reproduce their Eq. (1).
+torsional supports (``u`` to ground), couplings between two bodies (shaft torsion, a bearing in
+the housing) and meshes (deflection along the line of action, ``δ = g·q``, positive in
+compression). The mesh row vectors ``g`` follow from the positions of the bodies and the pressure
+angle; for Lin & Parker's single-stage set they reproduce their Eq. (1).
 """
 
 from __future__ import annotations
@@ -25,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-BODY_KINDS = ("sun", "ring", "carrier", "planet")
-TOOTHED_KINDS = ("sun", "ring", "planet")
+BODY_KINDS = ("sun", "ring", "carrier", "planet", "gear", "housing")
+TOOTHED_KINDS = ("sun", "ring", "planet", "gear")
 MESH_KINDS = ("external", "internal")
 SUPPORT_KINDS = ("radial", "torsional")
+SENSOR_KINDS = ("translational", "torsional")
 COORDS = ("x", "y", "u")
 
 
@@ -52,8 +58,12 @@ class Body:
 
     ``mass_kg`` translational mass; ``inertia_over_r2_kg`` = I / r² (kg) with r = ``radius_m``,
     the base radius of a gear or the planet-circle radius of the carrier (u = r·θ).
-    Planets sit on the carrier at ``orbit_radius_m`` and angle ``angle_rad`` (carrier frame,
-    measured from the x axis); centre bodies at the origin. ``teeth`` is None for the carrier.
+    Planets sit on their carrier (``carrier``: its body name; None: the gear set's only carrier) at
+    ``orbit_radius_m`` and angle ``angle_rad`` (carrier frame, measured from the x axis); centre
+    bodies at the origin; a fixed-axis gear's centre at ``orbit_radius_m``, ``angle_rad`` in the
+    housing frame. ``teeth`` is None for the carrier and the housing.
+    ``frame_rev_per_input_rev``: the nominal speed of the frame its coordinates are written in
+    (rev per input rev; None: ``GearSet.carrier_rev_per_input_rev``; 0: the fixed frame).
     """
 
     name: str
@@ -65,6 +75,8 @@ class Body:
     orbit_radius_m: float = 0.0
     angle_rad: float = 0.0
     pin_error_m: tuple[float, float] = (0.0, 0.0)
+    carrier: str | None = None
+    frame_rev_per_input_rev: float | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in BODY_KINDS:
@@ -85,7 +97,7 @@ class Body:
 
     @property
     def position_m(self) -> np.ndarray:
-        """Nominal centre position in the carrier frame (m)."""
+        """Nominal centre position in its frame (m)."""
         return self.orbit_radius_m * np.array([math.cos(self.angle_rad), math.sin(self.angle_rad)])
 
 
@@ -110,11 +122,47 @@ class Support:
 
 
 @dataclass(frozen=True)
+class Coupling:
+    """A spring-damper between two bodies: ``kind="torsional"``: a shaft between the rotations,
+    stiffness in N·m/rad (damping N·m·s/rad) on θ_a − θ_b (θ = u/r); ``kind="radial"``: an isotropic
+    bearing (N/m, N·s/m) from ``body_a``'s centre to the point of ``body_b`` (the housing) under it."""
+
+    body_a: str
+    body_b: str
+    kind: str
+    stiffness: float
+    damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in SUPPORT_KINDS:
+            raise ValueError(f"coupling {self.body_a!r}-{self.body_b!r}: kind must be one of {SUPPORT_KINDS}")
+        _non_negative(self.stiffness, f"coupling {self.body_a!r}-{self.body_b!r} stiffness")
+        _non_negative(self.damping, f"coupling {self.body_a!r}-{self.body_b!r} damping")
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """An output channel: ``kind="translational"``: the fixed-frame acceleration of ``body`` along
+    ``direction_rad`` (None: the simulation's ``sensor_direction_rad``), at ``position_m`` of a
+    housing body (its centre otherwise); ``kind="torsional"``: ü = r·θ̈ of ``body`` (m/s²)."""
+
+    name: str
+    body: str
+    kind: str = "translational"
+    direction_rad: float | None = None
+    position_m: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in SENSOR_KINDS:
+            raise ValueError(f"sensor {self.name!r}: kind must be one of {SENSOR_KINDS}, got {self.kind!r}")
+
+
+@dataclass(frozen=True)
 class Mesh:
     """A gear mesh, a spring-damper along the line of action.
 
-    ``kind="external"``: ``body_a``-``body_b`` (sun-planet or planet-planet);
-    ``kind="internal"``: ``body_a`` is the ring, ``body_b`` the planet.
+    ``kind="external"``: ``body_a``-``body_b`` (sun-planet, planet-planet, two fixed-axis gears);
+    ``kind="internal"``: ``body_a`` carries the internal (ring) gear, ``body_b`` the pinion.
     ``stiffness`` is a constant (N/m) or a :class:`~gearml.physics.stiffness.MeshStiffnessTable`
     (anything with ``phase_cycles``, ``stiffness_n_per_m``, ``period_cycles``, ``mean_n_per_m``).
     The mesh phase is ``cycles_per_input_rev · (input revolutions) + phase_offset_cycles``.
@@ -161,9 +209,16 @@ class Mesh:
         if isinstance(self.stiffness, (int, float)):
             _positive(self.stiffness, f"mesh {self.name!r} stiffness")
         else:
-            values = np.asarray(self.stiffness.stiffness_n_per_m, dtype=float)
-            if values.size == 0 or not np.all(np.isfinite(values)) or np.any(values <= 0.0):
-                raise ValueError(f"mesh {self.name!r}: stiffness table values must be positive and finite")
+            values = np.asarray(self.stiffness.stiffness_n_per_m, dtype=float)  # 0 where a tooth is missing
+            if (
+                values.size == 0
+                or not np.all(np.isfinite(values))
+                or np.any(values < 0.0)
+                or values.max() <= 0
+            ):
+                raise ValueError(
+                    f"mesh {self.name!r}: stiffness table values must be >= 0, finite, not all 0"
+                )
 
     @property
     def mean_stiffness_n_per_m(self) -> float:
@@ -189,9 +244,13 @@ class GearSet:
     ``rated_torque_nm``: largest load the model is meant for (a higher load warns).
     ``carrier_rev_per_input_rev``: nominal carrier speed / input speed (signed).
     ``drag_torque_nm``: load-independent drag (churning, seals, bearings) added to the load torque.
-    ``sensor_bodies``: sensor name -> body whose fixed-frame y acceleration it measures (names ending
-    in ``_torsional_accel``: the body's rotational acceleration ü = r·θ̈ instead).
-    ``frequency_markers``: name -> characteristic frequency per input revolution (plots, checks).
+    ``sensors``: the output channels (:class:`Sensor`); without them ``sensor_bodies``: sensor name ->
+    body whose fixed-frame acceleration it measures (names ending in ``_torsional_accel``: the body's
+    rotational acceleration ü = r·θ̈ instead).
+    ``couplings``: spring-dampers between bodies (shaft torsion, bearings in a housing body).
+    ``frequency_markers``: name -> characteristic frequency per input revolution (plots, checks);
+    ``mesh_markers`` the names among them drawn with their harmonics, ``sideband_markers`` sideband
+    spacing name -> the mesh marker the sidebands sit around.
     ``assumptions``: name -> note for every assumed value (documentation, printed by the CLI).
     """
 
@@ -208,6 +267,10 @@ class GearSet:
     sensor_bodies: dict[str, str] = field(default_factory=dict)
     frequency_markers: dict[str, float] = field(default_factory=dict)
     assumptions: dict[str, str] = field(default_factory=dict)
+    couplings: tuple[Coupling, ...] = ()
+    sensors: tuple[Sensor, ...] = ()
+    mesh_markers: tuple[str, ...] = ()
+    sideband_markers: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = [b.name for b in self.bodies]
@@ -217,8 +280,13 @@ class GearSet:
             raise ValueError(f"gear set {self.name!r}: needs at least one body")
         by_name = {b.name: b for b in self.bodies}
         carriers = [b for b in self.bodies if b.kind == "carrier"]
-        if len(carriers) > 1:
-            raise ValueError(f"gear set {self.name!r}: at most one carrier, got {len(carriers)}")
+        for b in self.bodies:
+            if b.kind != "planet":
+                continue
+            if b.carrier is None and len(carriers) > 1:
+                raise ValueError(f"planet {b.name!r}: name its carrier (the gear set has {len(carriers)})")
+            if b.carrier is not None and (b.carrier not in by_name or by_name[b.carrier].kind != "carrier"):
+                raise ValueError(f"planet {b.name!r}: carrier {b.carrier!r} is not a carrier body")
         for mesh in self.meshes:
             for role in ("body_a", "body_b"):
                 body_name = getattr(mesh, role)
@@ -231,9 +299,10 @@ class GearSet:
                         f"mesh {mesh.name!r}: {body_name!r} is a {by_name[body_name].kind} and has no teeth"
                     )
             a, b = by_name[mesh.body_a], by_name[mesh.body_b]
-            if mesh.kind == "internal" and not (a.kind == "ring" and b.kind == "planet"):
+            if mesh.kind == "internal" and not (a.kind in ("ring", "gear") and b.kind in ("planet", "gear")):
                 raise ValueError(
-                    f"mesh {mesh.name!r}: an internal mesh needs body_a a ring and body_b a planet"
+                    f"mesh {mesh.name!r}: an internal mesh needs body_a a ring (or fixed-axis internal gear) "
+                    "and body_b a planet (or fixed-axis pinion)"
                 )
             if mesh.kind == "external" and "ring" in (a.kind, b.kind):
                 raise ValueError(f"mesh {mesh.name!r}: a ring mesh must be kind='internal'")
@@ -252,11 +321,33 @@ class GearSet:
         if self.load_direction not in (1, -1):
             raise ValueError(f"gear set {self.name!r}: load_direction must be +1 or -1")
         _non_negative(self.drag_torque_nm, f"gear set {self.name!r} drag_torque_nm")
-        for sensor, body_name in self.sensor_bodies.items():
-            if body_name not in by_name:
+        for c in self.couplings:
+            for body_name in (c.body_a, c.body_b):
+                if body_name not in by_name:
+                    raise ValueError(f"coupling: body {body_name!r} is not a body of {self.name!r}")
+        for sensor in self.sensor_list:
+            if sensor.body not in by_name:
                 raise ValueError(
-                    f"gear set {self.name!r}: sensor {sensor!r} names unknown body {body_name!r}"
+                    f"gear set {self.name!r}: sensor {sensor.name!r} names unknown body {sensor.body!r}"
                 )
+            if sensor.position_m is not None and by_name[sensor.body].kind != "housing":
+                raise ValueError(f"sensor {sensor.name!r}: a position is for sensors on a housing body")
+
+    @property
+    def sensor_list(self) -> tuple[Sensor, ...]:
+        """``sensors``, or the sensors of ``sensor_bodies`` (names ending in ``_torsional_accel``:
+        torsional)."""
+        if self.sensors:
+            return self.sensors
+        return tuple(
+            Sensor(name, body, "torsional" if name.endswith("_torsional_accel") else "translational")
+            for name, body in self.sensor_bodies.items()
+        )
+
+    def frame_rev_per_input_rev(self, body: str) -> float:
+        """Nominal speed of the frame ``body``'s coordinates are written in (rev per input rev)."""
+        rate = self.body(body).frame_rev_per_input_rev
+        return self.carrier_rev_per_input_rev if rate is None else rate
 
     # ------------------------------------------------------------------ indexing
     @property
@@ -285,10 +376,14 @@ class GearSet:
 
     @property
     def carrier(self) -> Body | None:
+        """The first carrier body (None without one)."""
         for b in self.bodies:
             if b.kind == "carrier":
                 return b
         return None
+
+    def carrier_of(self, planet: Body) -> Body:
+        return self.body(planet.carrier) if planet.carrier is not None else self.carrier
 
     def replace(self, **changes: Any) -> GearSet:
         return replace(self, **changes)
@@ -313,7 +408,6 @@ class GearSet:
 
     def _support_elements(self):
         rows, k, c, rest = [], [], [], []
-        carrier = self.carrier
         for s in self.supports:
             body = self.body(s.body)
             if s.kind == "torsional":
@@ -322,6 +416,7 @@ class GearSet:
                 rows.append(g), k.append(s.stiffness_n_per_m), c.append(s.damping_ns_per_m), rest.append(0.0)
                 continue
             if body.kind == "planet":
+                carrier = self.carrier_of(body)
                 psi = body.angle_rad
                 e = np.array([math.cos(psi), math.sin(psi)])
                 t = np.array([-math.sin(psi), math.cos(psi)])
@@ -348,6 +443,21 @@ class GearSet:
                         c.append(s.damping_ns_per_m),
                         rest.append(0.0),
                     )
+        for cp in self.couplings:
+            a, b = self.body(cp.body_a), self.body(cp.body_b)
+            if cp.kind == "torsional":
+                g = np.zeros(self.n_dof)
+                g[self.dof(a.name, "u")] += 1.0 / a.radius_m
+                g[self.dof(b.name, "u")] -= 1.0 / b.radius_m
+                rows.append(g), k.append(cp.stiffness), c.append(cp.damping), rest.append(0.0)
+                continue
+            px, py = a.position_m - b.position_m  # the point of b under a's centre, from b's centre
+            for coord, lever in (("x", py / b.radius_m), ("y", -px / b.radius_m)):
+                g = np.zeros(self.n_dof)
+                g[self.dof(a.name, coord)] += 1.0
+                g[self.dof(b.name, coord)] -= 1.0
+                g[self.dof(b.name, "u")] += lever
+                rows.append(g), k.append(cp.stiffness), c.append(cp.damping), rest.append(0.0)
         if not rows:
             return np.zeros((0, self.n_dof)), np.zeros(0), np.zeros(0), np.zeros(0)
         return np.array(rows), np.array(k, dtype=float), np.array(c, dtype=float), np.array(rest, dtype=float)
@@ -461,136 +571,15 @@ class GearSet:
         raise ValueError(f"gear set {self.name!r}: could not find loaded flanks consistent with the load")
 
 
-# ---------------------------------------------------------------------------------------- TOML files
-_TOP_KEYS = {
-    "name",
-    "input_body",
-    "load_body",
-    "load_direction",
-    "carrier_rev_per_input_rev",
-    "drag_torque_nm",
-    "rated_torque_nm",
-    "sensor_bodies",
-    "frequency_markers",
-    "assumptions",
-    "bodies",
-    "meshes",
-    "supports",
-}
-_BODY_KEYS = {
-    "name",
-    "kind",
-    "mass_kg",
-    "inertia_over_r2_kg",
-    "radius_m",
-    "teeth",
-    "orbit_radius_m",
-    "angle_rad",
-    "angle_deg",
-    "pin_error_m",
-}
-_SUPPORT_KEYS = {"body", "kind", "stiffness_n_per_m", "damping_ns_per_m"}
-_MESH_KEYS = {
-    "name",
-    "body_a",
-    "body_b",
-    "kind",
-    "pressure_angle_rad",
-    "pressure_angle_deg",
-    "stiffness_n_per_m",
-    "cycles_per_input_rev",
-    "phase_offset_cycles",
-    "damping_coefficient_s",
-    "flank",
-    "backlash_m",
-    "transmission_error_m",
-    "radius_a_m",
-    "radius_b_m",
-    "stage",
-}
-
-
-def _check_keys(entry: dict, allowed: set, where: str) -> None:
-    unknown = set(entry) - allowed
-    if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(allowed)}")
-
-
-def _angle(entry: dict, base: str, where: str, required: bool) -> float:
-    if f"{base}_rad" in entry and f"{base}_deg" in entry:
-        raise ValueError(f"{where}: give {base}_rad or {base}_deg, not both")
-    if f"{base}_rad" in entry:
-        return float(entry[f"{base}_rad"])
-    if f"{base}_deg" in entry:
-        return math.radians(float(entry[f"{base}_deg"]))
-    if required:
-        raise ValueError(f"{where}: missing {base}_rad (or {base}_deg)")
-    return 0.0
-
-
 def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:
-    """Build a :class:`GearSet` from the TOML layout documented in docs/physics.md section 7 (SI units;
-    angles as ``*_rad`` or ``*_deg``; a mesh without ``backlash_m`` is linear)."""
-    _check_keys(data, _TOP_KEYS, source)
-    try:
-        bodies = []
-        for i, b in enumerate(data.get("bodies", [])):
-            where = f"{source}: bodies[{i}]"
-            _check_keys(b, _BODY_KEYS, where)
-            kw = {k: v for k, v in b.items() if k not in ("angle_rad", "angle_deg")}
-            if "pin_error_m" in kw:
-                kw["pin_error_m"] = tuple(kw["pin_error_m"])
-            bodies.append(Body(angle_rad=_angle(b, "angle", where, False), **kw))
-        supports = []
-        for i, s in enumerate(data.get("supports", [])):
-            _check_keys(s, _SUPPORT_KEYS, f"{source}: supports[{i}]")
-            supports.append(Support(**s))
-        meshes = []
-        for i, m in enumerate(data.get("meshes", [])):
-            where = f"{source}: meshes[{i}]"
-            _check_keys(m, _MESH_KEYS, where)
-            if "stiffness_n_per_m" not in m:
-                raise ValueError(f"{where}: missing stiffness_n_per_m")
-            kw = {
-                k: v
-                for k, v in m.items()
-                if k not in ("pressure_angle_rad", "pressure_angle_deg", "stiffness_n_per_m", "backlash_m")
-            }
-            backlash = m.get("backlash_m")
-            if isinstance(backlash, str):
-                if backlash != "inf":
-                    raise ValueError(f"{where}: backlash_m must be a number or 'inf', got {backlash!r}")
-                backlash = math.inf
-            meshes.append(
-                Mesh(
-                    pressure_angle_rad=_angle(m, "pressure_angle", where, True),
-                    stiffness=float(m["stiffness_n_per_m"]),
-                    backlash_m=backlash,
-                    **kw,
-                )
-            )
-        top = {k: v for k, v in data.items() if k not in ("bodies", "meshes", "supports")}
-        if "name" not in top:
-            raise ValueError(f"{source}: missing top-level 'name'")
-        try:  # the topology checks (a mesh naming an unknown body, ...) name the file too
-            return GearSet(bodies=tuple(bodies), meshes=tuple(meshes), supports=tuple(supports), **top)
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from exc
-    except TypeError as exc:  # missing required field
-        raise ValueError(f"{source}: {exc}") from exc
+    """A :class:`GearSet` from the lumped-parameter TOML layout (:mod:`gearml.physics.gearset_file`)."""
+    from gearml.physics.gearset_file import gearset_from_dict as from_dict
+
+    return from_dict(data, source)
 
 
 def load_gearset(path) -> GearSet:
-    """Read a gear-set TOML file (format: docs/physics.md section 7, example: experiments/gearsets/)."""
-    import tomllib
-    from pathlib import Path
+    """Read a lumped-parameter gear-set TOML file (:mod:`gearml.physics.gearset_file`)."""
+    from gearml.physics.gearset_file import load_gearset as load
 
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"gear-set file {str(path)!r} does not exist")
-    with path.open("rb") as fh:
-        try:
-            data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: invalid TOML: {exc}") from exc
-    return gearset_from_dict(data, str(path))
+    return load(path)

@@ -62,9 +62,9 @@ def kinematic_lanes(t, time_params, b, n_lanes, width):
     """Kinematic time τ(t) (s at nominal speed) and dτ/dt of recordings b .. b + W (W = ``len(width)``)
     as lane vectors: τ = t + a/ω·(sin(ωt + φ) − sin φ) for a sinusoidal speed fluctuation of amplitude
     a at ω = 2π f (rad/s), exactly (t, 1) for a recording without one. Sines from :func:`simd.sin_cos`."""
-    amp = simd.load(time_params, n_lanes + b, width)
-    freq = simd.load(time_params, 2 * n_lanes + b, width)
-    phase = simd.load(time_params, 3 * n_lanes + b, width)
+    amp = simd.load(time_params, b, width)
+    freq = simd.load(time_params, n_lanes + b, width)
+    phase = simd.load(time_params, 2 * n_lanes + b, width)
     time, zero, one = simd.splat(t, width), simd.splat(0.0, width), simd.splat(1.0, width)
     steady = ~((amp > zero) | (amp < zero)) | ~((freq > zero) | (freq < zero))
     if not simd.any_lane(~steady):  # no lane fluctuates: no sines to evaluate
@@ -187,8 +187,9 @@ def _accelerations_of_lanes(q, v, acc, k_mesh, te, dte, contact, model, n_lanes,
 
 @numba.njit(cache=True, inline="always")
 def sensor_values(t, q, v, acc, model, out, col, lanes):
-    """Fixed-frame acceleration of each sensor body along its direction, R(θc)(a + 2Ω J v − Ω² d);
-    a rotational sensor gives ü of its DOF. Writes ``out[b, s, col]``."""
+    """Fixed-frame acceleration of each sensor body along its direction, R(θ)(a + 2Ω J v − Ω² d) with θ,
+    Ω its frame's angle and rate (a point p of a housing adds θ̈_h × p); a rotational sensor gives ü of
+    its DOF. Writes ``out[b, s, col]``."""
     n_lanes = np.uint64(len(lanes))
     n_wide = n_lanes - n_lanes % np.uint64(simd.WIDE)
     for b in range(np.uint64(0), n_wide, np.uint64(simd.WIDE)):
@@ -200,26 +201,34 @@ def sensor_values(t, q, v, acc, model, out, col, lanes):
 @numba.njit(cache=True)
 def _sensor_values_of_lanes(t, q, v, acc, model, out, col, n_lanes, b, width):
     time_params, sensor_xy, sensor_cos, sensor_sin = model[18], model[19], model[20], model[21]
+    lever, frame_rate, frame_start, frame_sensors = model[22], model[23], model[24], model[25]
     tau, dtau = kinematic_lanes(t, time_params, b, n_lanes, width)
-    carrier = simd.splat(2.0 * math.pi, width) * simd.load(time_params, b, width)
-    omega = carrier * dtau
-    sn, c = simd.sin_cos(carrier * tau, width)
     two = simd.splat(2.0, width)
-    for s in range(sensor_xy.shape[0]):
-        ix = np.uint64(sensor_xy[s, 0]) * n_lanes + b
-        if sensor_xy[s, 1] < 0:
-            value = simd.load(acc, ix, width)
-        else:
-            iy = np.uint64(sensor_xy[s, 1]) * n_lanes + b
-            qx, qy = simd.load(q, ix, width), simd.load(q, iy, width)
-            vx, vy = simd.load(v, ix, width), simd.load(v, iy, width)
-            ax = simd.load(acc, ix, width) - two * omega * vy - omega * omega * qx
-            ay = simd.load(acc, iy, width) + two * omega * vx - omega * omega * qy
-            fx = c * ax - sn * ay
-            fy = sn * ax + c * ay
-            value = fx * simd.splat(sensor_cos[s], width) + fy * simd.splat(sensor_sin[s], width)
-        for lane in range(np.uint64(len(width))):
-            out[b + lane, s, col] = simd.lane(value, lane)
+    for f in range(frame_start.shape[0] - 1):  # the sensors of each frame, turned by its angle
+        carrier = simd.splat(2.0 * math.pi, width) * simd.load(frame_rate, np.uint64(f) * n_lanes + b, width)
+        omega = carrier * dtau
+        sn, c = simd.sin_cos(carrier * tau, width)
+        for p in range(frame_start[f], frame_start[f + 1]):
+            s = frame_sensors[p]
+            ix = np.uint64(sensor_xy[s, 0]) * n_lanes + b
+            if sensor_xy[s, 1] < 0:
+                value = simd.load(acc, ix, width)
+            else:
+                iy = np.uint64(sensor_xy[s, 1]) * n_lanes + b
+                qx, qy = simd.load(q, ix, width), simd.load(q, iy, width)
+                vx, vy = simd.load(v, ix, width), simd.load(v, iy, width)
+                ax, ay = simd.load(acc, ix, width), simd.load(acc, iy, width)
+                if sensor_xy[s, 2] >= 0:  # a point of a housing: its rotation's share
+                    au = simd.load(acc, np.uint64(sensor_xy[s, 2]) * n_lanes + b, width)
+                    ax = ax + simd.splat(lever[s, 0], width) * au
+                    ay = ay + simd.splat(lever[s, 1], width) * au
+                ax = ax - two * omega * vy - omega * omega * qx
+                ay = ay + two * omega * vx - omega * omega * qy
+                fx = c * ax - sn * ay
+                fy = sn * ax + c * ay
+                value = fx * simd.splat(sensor_cos[s], width) + fy * simd.splat(sensor_sin[s], width)
+            for lane in range(np.uint64(len(width))):
+                out[b + lane, s, col] = simd.lane(value, lane)
 
 
 @numba.njit(cache=True)
@@ -450,7 +459,7 @@ def sensors_from_states(times, ys, model):
     nt = times.shape[0]
     n_mesh = model[5].shape[0]
     n_sensor = model[19].shape[0]
-    out = np.empty((1, n_sensor, nt))
+    out = np.empty((1, n_sensor, nt))  # sensors by index
     accs = np.empty((nt, n))
     q = np.empty(n)
     v = np.empty(n)

@@ -20,26 +20,37 @@ from gearml.physics.stiffness_fit import CONTACT_RAMP_CYCLES, StiffnessLookup, l
 MAX_MESH_NNZ = 6
 
 
+def sensor_frames(gearset: GearSet, sensors: dict) -> tuple[tuple[float, ...], np.ndarray]:
+    """The distinct frames of the sensors (nominal speed, rev per input rev, in order of first
+    appearance) and each sensor's frame index: a body's translations are turned into the fixed frame
+    with the angle of the frame they are written in (a torsional sensor needs none: frame 0)."""
+    frames: list[float] = []
+    index = np.zeros(len(sensors), dtype=np.int64)
+    for s, (body, direction, *_) in enumerate(sensors.values()):
+        if direction == "u":
+            continue
+        rate = float(gearset.frame_rev_per_input_rev(body))
+        if rate not in frames:
+            frames.append(rate)
+        index[s] = frames.index(rate)
+    return tuple(frames) or (0.0,), index
+
+
 @dataclass(frozen=True)
 class KinematicParameters:
-    """Nominal motion entering the time-varying terms: mesh rates (cycles/s), carrier rate (rev/s),
-    and a sinusoidal speed fluctuation: speed = nominal·(1 + amplitude·cos(2π f t + phase))."""
+    """Nominal motion entering the time-varying terms: mesh rates (cycles/s), the sensors' frame rates
+    (rev/s, :func:`sensor_frames`), and a sinusoidal speed fluctuation:
+    speed = nominal·(1 + amplitude·cos(2π f t + phase))."""
 
     mesh_rate_hz: np.ndarray
-    carrier_rate_hz: float
+    frame_rate_hz: np.ndarray
     fluctuation_amplitude: float = 0.0
     fluctuation_hz: float = 0.0
     fluctuation_phase_rad: float = 0.0
 
     def time_params(self) -> np.ndarray:
         return np.array(
-            [
-                self.carrier_rate_hz,
-                self.fluctuation_amplitude,
-                self.fluctuation_hz,
-                self.fluctuation_phase_rad,
-            ],
-            dtype=np.float64,
+            [self.fluctuation_amplitude, self.fluctuation_hz, self.fluctuation_phase_rad], dtype=np.float64
         )
 
     def kinematic_time(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -55,7 +66,10 @@ class KinematicParameters:
 @dataclass(frozen=True)
 class CompiledModel:
     """One gear set as arrays (SI). ``k_support``/``c_support`` dense (n, n); ``g_idx``/``g_val`` the
-    mesh rows (n_mesh, MAX_MESH_NNZ); ``stiffness`` one lookup per mesh."""
+    mesh rows (n_mesh, MAX_MESH_NNZ); ``stiffness`` one lookup per mesh. Sensors: ``sensor_xy`` (S, 3)
+    DOF indices (x, y and the housing's u for a point of a housing; (u, -1, -1) torsional),
+    ``sensor_dir`` direction (rad), ``sensor_lever`` (S, 2) (−p_y, p_x)/R of a housing point;
+    ``frame_sensors`` the sensors grouped by frame, frame f's from ``frame_start[f]``."""
 
     n_dof: int
     inv_mass: np.ndarray
@@ -72,6 +86,9 @@ class CompiledModel:
     sensor_xy: np.ndarray
     sensor_dir: np.ndarray
     force: np.ndarray
+    sensor_lever: np.ndarray
+    frame_start: np.ndarray
+    frame_sensors: np.ndarray
 
     @property
     def n_mesh(self) -> int:
@@ -98,8 +115,8 @@ def compile_model(
 ) -> CompiledModel:
     """Flatten ``gearset`` at load ``load_nm`` (N·m).
 
-    ``sensors``: name -> (body, direction in the fixed frame, rad; π/2 = y), or (body, "u") for the
-    body's rotational acceleration ü = r·θ̈ (m/s²).
+    ``sensors``: name -> (body, direction in the fixed frame, rad; π/2 = y[, (x, y) position on a
+    housing body, m]), or (body, "u") for the body's rotational acceleration ü = r·θ̈ (m/s²).
     ``mesh_overrides``: optional per-mesh arrays ``phase_offset_cycles`` replacing the gear set's.
     ``contact_ramp_cycles``: width (mesh cycles) over which each contact change is blended.
     """
@@ -120,14 +137,23 @@ def compile_model(
         offsets = np.asarray(mesh_overrides["phase_offset_cycles"], dtype=np.float64)
         if offsets.shape != (n_mesh,):
             raise ValueError(f"phase_offset_cycles must have shape ({n_mesh},), got {offsets.shape}")
-    sensor_xy = np.zeros((len(sensors), 2), dtype=np.int64)
+    sensor_xy = np.full((len(sensors), 3), -1, dtype=np.int64)
     sensor_dir = np.zeros(len(sensors), dtype=np.float64)
-    for s, (body, direction) in enumerate(sensors.values()):
+    lever = np.zeros((len(sensors), 2), dtype=np.float64)
+    for s, (body, direction, *position) in enumerate(sensors.values()):
         if direction == "u":
-            sensor_xy[s] = (gearset.dof(body, "u"), -1)
+            sensor_xy[s, 0] = gearset.dof(body, "u")
             continue
-        sensor_xy[s] = (gearset.dof(body, "x"), gearset.dof(body, "y"))
+        sensor_xy[s, :2] = (gearset.dof(body, "x"), gearset.dof(body, "y"))
         sensor_dir[s] = direction
+        if position and position[0] is not None:
+            px, py = position[0]
+            radius = gearset.body(body).radius_m
+            sensor_xy[s, 2] = gearset.dof(body, "u")
+            lever[s] = (-py / radius, px / radius)
+    frames, frame_of = sensor_frames(gearset, sensors)
+    order = np.argsort(frame_of, kind="stable")
+    start = np.searchsorted(frame_of[order], np.arange(len(frames) + 1))
     return CompiledModel(
         n_dof=n,
         inv_mass=1.0 / gearset.mass_vector(),
@@ -146,6 +172,9 @@ def compile_model(
         sensor_xy=sensor_xy,
         sensor_dir=sensor_dir,
         force=gearset.load_vector(load_nm),
+        sensor_lever=lever,
+        frame_start=start.astype(np.uint64),
+        frame_sensors=order.astype(np.uint64),
     )
 
 
@@ -175,10 +204,14 @@ BATCH_FIELDS = (
     "mesh_linear",  # (m,)
     "mesh_te_amp",  # (m, B)
     "force",  # (n, B)
-    "time_params",  # (4, B)
-    "sensor_xy",  # (S, 2)
+    "time_params",  # (3, B)   fluctuation amplitude, frequency (Hz), phase (rad)
+    "sensor_xy",  # (S, 3)
     "sensor_cos",  # (S,)
     "sensor_sin",  # (S,)
+    "sensor_lever",  # (S, 2)
+    "frame_rate",  # (F, B)    the sensors' frame rates (rev/s)
+    "frame_start",  # (F + 1,)
+    "frame_sensors",  # (S,)
 )
 """Order of the arrays in the tuple the kernels take (:func:`pack_batch`); B = recordings in the batch.
 Arrays with a batch index are stored flat (C order, the batch index last: element ``(r, b)`` at
@@ -201,6 +234,9 @@ def pack_batch(models: list[CompiledModel], kins: list[KinematicParameters]) -> 
             and np.array_equal(m.mesh_linear, first.mesh_linear)
             and np.array_equal(m.sensor_xy, first.sensor_xy)
             and np.array_equal(m.sensor_dir, first.sensor_dir)
+            and np.array_equal(m.sensor_lever, first.sensor_lever)
+            and np.array_equal(m.frame_start, first.frame_start)
+            and np.array_equal(m.frame_sensors, first.frame_sensors)
         )
         if not same:
             raise ValueError(
@@ -256,4 +292,8 @@ def pack_batch(models: list[CompiledModel], kins: list[KinematicParameters]) -> 
         np.ascontiguousarray(first.sensor_xy),
         np.cos(first.sensor_dir),
         np.sin(first.sensor_dir),
+        np.ascontiguousarray(first.sensor_lever),
+        stack([np.asarray(k.frame_rate_hz, dtype=np.float64) for k in kins]),
+        np.ascontiguousarray(first.frame_start),
+        np.ascontiguousarray(first.frame_sensors),
     )

@@ -1,9 +1,10 @@
-"""The paper's two-stage planetary gear set: geometry, kinematics, crack model, mesh-stiffness tables.
+"""The paper's two-stage planetary gear set: geometry, kinematics, crack model, mesh-stiffness tables,
+read from ``experiments/machines/paper.toml`` (:func:`gearml.physics.presets.paper_machine`).
 
 What the paper fixes (physics.md section 1): drive 700 rpm, f1 = 168 Hz, f2 = 182 Hz,
 fs2 = 18.2 Hz, healthy sun2-planet mean stiffness 1.783e9 N/m, crack levels 10..70 % of a 9.42 mm
-total crack length starting at the sun-2 tooth root. Everything else is an assumption, each a named
-field of ``PaperDesign`` with its unit and reason (see docs/physics.md section 3):
+total crack length starting at the sun-2 tooth root. Everything else is an assumption of the file
+(docs/physics.md section 3):
 
 - stage 1: sun 18, planet 27, ring 72, 3 planets (physics.md section 2); stage 2 (double planet):
   sun 30, planets 18 (meshing the sun) and 21 (meshing the ring), ring 78, 3 planet sets. The ring
@@ -18,23 +19,21 @@ field of ``PaperDesign`` with its unit and reason (see docs/physics.md section 3
 
 Crack level c (fraction): crack length q = c * 9.42 mm along a straight path at 45 deg to the
 tooth centre line, from the root of the loaded flank of one sun-2 tooth.
+
+:class:`PaperDesign` is a view of that machine under the paper's names (gears ``sun1``,
+``planet1``, ``ring1``, ``sun2``, ``planet2_sun_side``, ``planet2_ring_side``, ``ring2``; meshes
+:data:`MESH_NAMES`); ``paper_design(**overrides)`` takes the names of
+``gearml.physics.presets.PAPER_OVERRIDES``.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 
-from gearml.physics.geometry import STEEL, GearPair, Material, SpurGear
-from gearml.physics.kinematics import (
-    PlanetaryStage,
-    PlanetaryTrain,
-    TrainKinematics,
-    geometric_mesh_phase_offsets_cycles,
-)
+from gearml.physics.geometry import GearPair, SpurGear
+from gearml.physics.kinematics import PlanetaryStage, PlanetaryTrain, TrainKinematics
 from gearml.physics.stiffness import (
     MeshStiffnessTable,
     StiffnessOptions,
@@ -70,6 +69,18 @@ PAPER_MEAN_STIFFNESS_N_PER_M: dict[float, float] = {
 MESH_NAMES: tuple[str, ...] = ("sun1_planet", "planet_ring1", "sun2_planet", "planet_planet", "planet_ring2")
 """Keys of ``PaperDesign.pairs`` and ``paper_mesh_tables``."""
 
+_MESHES = {  # paper name -> (stage, the stage's mesh key)
+    "sun1_planet": ("stage1", "sun_planet"),
+    "planet_ring1": ("stage1", "planet_ring"),
+    "sun2_planet": ("stage2", "sun_planet"),
+    "planet_planet": ("stage2", "planet_planet"),
+    "planet_ring2": ("stage2", "planet_ring"),
+}
+_GEARS = {
+    "sun1": "stage1_sun", "planet1": "stage1_planet", "ring1": "stage1_ring", "sun2": "stage2_sun",
+    "planet2_sun_side": "stage2_planet1", "planet2_ring_side": "stage2_planet2", "ring2": "stage2_ring",
+}  # fmt: skip
+
 
 def _check_level(crack_level: float) -> float:
     if isinstance(crack_level, bool) or not isinstance(crack_level, (int, float, np.floating, np.integer)):
@@ -80,190 +91,132 @@ def _check_level(crack_level: float) -> float:
     return c
 
 
-@dataclass(frozen=True)
 class PaperDesign:
-    """Every parameter of the paper's two-stage gear set; SI units (m, rad, Hz).
+    """The paper's two-stage gear set under the paper's names, a view of its :class:`Machine`
+    (``machine``; SI units: m, rad, Hz). Build with ``paper_design(**overrides)``."""
 
-    Build with ``paper_design(**overrides)``; the derived gears, pairs, kinematics and tables are
-    properties.
-    """
+    def __init__(self, machine):
+        self.machine = machine
+        self.layout = _layout(machine)
 
-    speed_rpm: float = 700.0
-    """Input (drive, sun-1) shaft speed (rev/min); the ring is held (paper: 700 rpm drive motor)."""
-    sun1_teeth: int = 18
-    planet1_teeth: int = 27
-    ring1_teeth: int = 72
-    n_planets_stage1: int = 3
-    sun2_teeth: int = 30
-    planet2_sun_side_teeth: int = 18
-    """Stage-2 planet meshing the sun (assumed; the paper does not give it)."""
-    planet2_ring_side_teeth: int = 21
-    """Stage-2 planet meshing the ring (assumed)."""
-    ring2_teeth: int = 78
-    n_planets_stage2: int = 3
-    module_stage1_m: float = 3.5e-3
-    """Stage-1 module (m), assumed equal to stage 2's."""
-    module_stage2_m: float = 3.5e-3
-    """Stage-2 module (m): 45 deg crack through the sun-2 root section = 9.38 mm ~ 9.42 mm."""
-    face_width_m: float = 0.0416
-    """Face width of every gear (m): fitted so the healthy sun2-planet mean is 1.783e9 N/m."""
-    pressure_angle_rad: float = math.radians(20.0)
-    addendum_coef: float = 1.0
-    dedendum_coef: float = 1.25
-    material: Material = field(default=STEEL)
-    """Steel, E = 206.8 GPa, nu = 0.3 (assumed)."""
-    total_crack_length_m: float = 9.42e-3
-    """Crack length at crack level 1.0 (m) (paper)."""
-    crack_angle_rad: float = math.radians(45.0)
-    """Crack angle to the sun-2 tooth centre line (assumed, common in the crack literature)."""
-    crack_section_rule: str = "liang"
-    """How the crack weakens the tooth sections (see gearml.physics.stiffness.ToothCrack)."""
-    gear2_driven_meshes: tuple[str, ...] = ("sun2_planet", "planet_planet", "planet_ring2")
-    """Meshes whose gear2 drives (the contact runs from gear2's root to its tip). In the carrier
-    frame power flows sun 1 -> planet -> ring in stage 1 and ring -> planets -> sun 2 in stage 2
-    (sun 1 input, sun 2 loaded output, ring held)."""
-    stiffness_options: StiffnessOptions = field(default_factory=StiffnessOptions)
-    """Potential-energy model switches (no fillet foundation for the paper preset)."""
+    def __eq__(self, other):
+        return isinstance(other, PaperDesign) and other.machine == self.machine
+
+    def __hash__(self):
+        return hash(self.machine)
+
+    # --- the file's values under the paper's names -------------------------------------------------
+    @property
+    def speed_rpm(self) -> float:
+        """Input (drive, sun-1) speed the kinematics refer to (rev/min); the ring is held."""
+        return self.machine.nominal_speed_rpm
+
+    def _stage(self, name):
+        return next(p for p in self.machine.gearbox.planetary if p.name == name)
+
+    sun1_teeth = property(lambda self: self._stage("stage1").sun_teeth)
+    planet1_teeth = property(lambda self: self._stage("stage1").planet_teeth[0])
+    ring1_teeth = property(lambda self: self._stage("stage1").ring_teeth)
+    n_planets_stage1 = property(lambda self: self._stage("stage1").n_planets)
+    sun2_teeth = property(lambda self: self._stage("stage2").sun_teeth)
+    planet2_sun_side_teeth = property(lambda self: self._stage("stage2").planet_teeth[0])
+    planet2_ring_side_teeth = property(lambda self: self._stage("stage2").planet_teeth[1])
+    ring2_teeth = property(lambda self: self._stage("stage2").ring_teeth)
+    n_planets_stage2 = property(lambda self: self._stage("stage2").n_planets)
+    module_stage1_m = property(lambda self: self.gears["sun1"].module_m)
+    module_stage2_m = property(lambda self: self.gears["sun2"].module_m)
+    face_width_m = property(lambda self: self.gears["sun2"].face_width_m)
+    pressure_angle_rad = property(lambda self: self.gears["sun2"].pressure_angle_rad)
+    addendum_coef = property(lambda self: self.gears["sun2"].addendum_coef)
+    dedendum_coef = property(lambda self: self.gears["sun2"].dedendum_coef)
+    material = property(lambda self: self.gears["sun2"].material)
+
+    @property
+    def total_crack_length_m(self) -> float:
+        """Crack length at crack level 1.0 (m) (paper: 9.42 mm)."""
+        from gearml.physics.damage import full_crack_length_m
+
+        return full_crack_length_m(self.machine, "stage2_sun")
+
+    crack_angle_rad = property(lambda self: self.machine.crack_model.angle_rad)
+    crack_section_rule = property(lambda self: self.machine.crack_model.section_rule)
+
+    @property
+    def stiffness_options(self) -> StiffnessOptions:
+        s = self.machine.stiffness
+        return StiffnessOptions(s.fillet_foundation, None, s.improved, s.shear_factor)
+
+    @cached_property
+    def gear2_driven_meshes(self) -> tuple[str, ...]:
+        """Meshes whose gear2 drives (the contact runs from gear2's root to its tip), from the power
+        flow: in the carrier frame power flows sun 1 -> planet -> ring in stage 1 and ring -> planets ->
+        sun 2 in stage 2 (sun 1 input, sun 2 loaded output, ring held)."""
+        from gearml.physics.build import mesh_drivers
+
+        drivers = mesh_drivers(self.machine)
+        return tuple(n for n, (st, key) in _MESHES.items() if drivers[f"{st}_{key}_1"] == 2)
 
     # --- gears -----------------------------------------------------------------------------------
-    def _gear(self, teeth: int, module: float, name: str, internal: bool = False) -> SpurGear:
-        return SpurGear(
-            teeth,
-            module,
-            self.face_width_m,
-            self.pressure_angle_rad,
-            self.addendum_coef,
-            self.dedendum_coef,
-            internal=internal,
-            material=self.material,
-            name=name,
-        )
-
     @cached_property
     def gears(self) -> dict[str, SpurGear]:
         """``sun1, planet1, ring1, sun2, planet2_sun_side, planet2_ring_side, ring2``."""
-        m1, m2 = self.module_stage1_m, self.module_stage2_m
-        return {
-            "sun1": self._gear(self.sun1_teeth, m1, "sun1"),
-            "planet1": self._gear(self.planet1_teeth, m1, "planet1"),
-            "ring1": self._gear(self.ring1_teeth, m1, "ring1", internal=True),
-            "sun2": self._gear(self.sun2_teeth, m2, "sun2"),
-            "planet2_sun_side": self._gear(self.planet2_sun_side_teeth, m2, "planet2_sun_side"),
-            "planet2_ring_side": self._gear(self.planet2_ring_side_teeth, m2, "planet2_ring_side"),
-            "ring2": self._gear(self.ring2_teeth, m2, "ring2", internal=True),
-        }
+        return {name: self.machine.gear(gear).spur_gear() for name, gear in _GEARS.items()}
 
     @cached_property
     def pairs(self) -> dict[str, GearPair]:
         """The five meshes (keys ``MESH_NAMES``); gear1 of each is the sun-side gear."""
-        g = self.gears
-        return {
-            "sun1_planet": GearPair(g["sun1"], g["planet1"], name="sun1_planet"),
-            "planet_ring1": GearPair(g["planet1"], g["ring1"], name="planet_ring1"),
-            "sun2_planet": GearPair(g["sun2"], g["planet2_sun_side"], name="sun2_planet"),
-            "planet_planet": GearPair(g["planet2_sun_side"], g["planet2_ring_side"], name="planet_planet"),
-            "planet_ring2": GearPair(g["planet2_ring_side"], g["ring2"], name="planet_ring2"),
-        }
+        out = {}
+        for name, (stage, key) in _MESHES.items():
+            pair = self.layout.stages[stage].pairs[key]
+            out[name] = GearPair(pair.gear1, pair.gear2, name=name)
+        return out
 
     # --- layout ------------------------------------------------------------------------------------
     @property
     def carrier_radius_stage1_m(self) -> float:
         """Carrier radius of the stage-1 planets (m) = sun1-planet centre distance."""
-        return self.pairs["sun1_planet"].operating_centre_distance_m
+        return self.layout.stages["stage1"].planet_radii_m[0]
 
     @property
     def carrier_radius_stage2_sun_side_m(self) -> float:
         """Radius of the stage-2 sun-side planet centres (m) = sun2-planet centre distance."""
-        return self.pairs["sun2_planet"].operating_centre_distance_m
+        return self.layout.stages["stage2"].planet_radii_m[0]
 
     @property
     def carrier_radius_stage2_ring_side_m(self) -> float:
         """Radius of the stage-2 ring-side planet centres (m) = ring centre distance."""
-        return self.pairs["planet_ring2"].operating_centre_distance_m
+        return self.layout.stages["stage2"].planet_radii_m[1]
 
-    @cached_property
+    @property
     def planet2_offset_angle_rad(self) -> float:
-        """Carrier-frame angle from a sun-side planet to its ring-side partner (rad, > 0).
-
-        From the triangle (sun-side radius, ring-side radius, planet-planet centre distance).
-        """
-        a = self.carrier_radius_stage2_sun_side_m
-        b = self.carrier_radius_stage2_ring_side_m
-        c = self.pairs["planet_planet"].operating_centre_distance_m
-        cos_g = (a * a + b * b - c * c) / (2 * a * b)
-        if not -1.0 < cos_g < 1.0:
-            raise ValueError(
-                f"stage-2 planets do not close: sun-side radius {a:.4g} m, ring-side radius {b:.4g} m and "
-                f"planet-planet distance {c:.4g} m violate the triangle inequality"
-            )
-        return math.acos(cos_g)
+        """Carrier-frame angle from a sun-side planet to its ring-side partner (rad, > 0), from the
+        triangle (sun-side radius, ring-side radius, planet-planet centre distance)."""
+        return self.layout.stages["stage2"].planet_offsets_rad[1]
 
     @property
     def planet_angles_stage1_rad(self) -> np.ndarray:
-        """Carrier-frame angles of the stage-1 planets (rad), equally spaced."""
-        return 2 * np.pi * np.arange(self.n_planets_stage1) / self.n_planets_stage1
+        """Carrier-frame angles of the stage-1 planets (rad)."""
+        return np.asarray(self.layout.stages["stage1"].angles_rad)
 
     @property
     def planet_angles_stage2_rad(self) -> dict[str, np.ndarray]:
         """Carrier-frame angles of the stage-2 planets (rad): ``sun_side`` and ``ring_side``."""
-        sun_side = 2 * np.pi * np.arange(self.n_planets_stage2) / self.n_planets_stage2
+        sun_side = np.asarray(self.layout.stages["stage2"].angles_rad)
         return {"sun_side": sun_side, "ring_side": sun_side + self.planet2_offset_angle_rad}
 
     def check_geometry(self) -> None:
-        """Raise ValueError if planets overlap each other or the sun/ring, or the stages do not close."""
-        g = self.gears
-        tol = 1e-9
-        # stage 1: sun-planet and planet-ring centre distances must coincide
-        a_sp = self.pairs["sun1_planet"].operating_centre_distance_m
-        a_pr = self.pairs["planet_ring1"].operating_centre_distance_m
-        if abs(a_sp - a_pr) > tol:
-            raise ValueError(f"stage 1 does not close: sun-planet {a_sp:.6g} m vs planet-ring {a_pr:.6g} m")
-        _ = self.planet2_offset_angle_rad  # raises when the stage-2 triangle does not close
-        # planet tip circles must clear every other body
-        ang = self.planet_angles_stage2_rad
-        rows = (
-            (self.carrier_radius_stage2_sun_side_m, ang["sun_side"], g["planet2_sun_side"].tip_radius_m),
-            (self.carrier_radius_stage2_ring_side_m, ang["ring_side"], g["planet2_ring_side"].tip_radius_m),
-        )
-        pts = [(r * math.cos(a), r * math.sin(a), tip) for r, angles, tip in rows for a in angles]
-        for i in range(len(pts)):
-            for j in range(i + 1, len(pts)):
-                d = math.hypot(pts[i][0] - pts[j][0], pts[i][1] - pts[j][1])
-                meshing = abs(d - self.pairs["planet_planet"].operating_centre_distance_m) < 1e-9
-                if not meshing and d < pts[i][2] + pts[j][2]:
-                    raise ValueError(f"stage-2 planets {i} and {j} overlap ({d:.4g} m between centres)")
-        r_ring_side = self.carrier_radius_stage2_ring_side_m
-        if r_ring_side - g["planet2_ring_side"].tip_radius_m < g["sun2"].tip_radius_m:
-            raise ValueError("stage-2 ring-side planets touch the sun")
-        if (
-            self.carrier_radius_stage2_sun_side_m + g["planet2_sun_side"].tip_radius_m
-            > g["ring2"].tip_radius_m
-        ):
-            raise ValueError("stage-2 sun-side planets touch the ring")
-        d1 = 2 * self.carrier_radius_stage1_m * math.sin(math.pi / self.n_planets_stage1)
-        if self.n_planets_stage1 > 1 and d1 < 2 * g["planet1"].tip_radius_m:
-            raise ValueError("stage-1 planets overlap")
+        """Raise ValueError if planets overlap each other or the sun/ring, or the stages do not close
+        (the machine's layout checks, run when the design is built)."""
+        _layout(self.machine).stages  # noqa: B018
 
     # --- kinematics ----------------------------------------------------------------------------
     @cached_property
     def train(self) -> PlanetaryTrain:
-        s1 = PlanetaryStage(
-            "stage1",
-            self.sun1_teeth,
-            self.ring1_teeth,
-            (self.planet1_teeth,),
-            self.n_planets_stage1,
-            sun="sun1",
-        )
-        s2 = PlanetaryStage(
-            "stage2",
-            self.sun2_teeth,
-            self.ring2_teeth,
-            (self.planet2_sun_side_teeth, self.planet2_ring_side_teeth),
-            self.n_planets_stage2,
-            sun="sun2",
-        )
-        return PlanetaryTrain((s1, s2))
+        s1, s2 = self._stage("stage1"), self._stage("stage2")
+        return PlanetaryTrain((
+            PlanetaryStage("stage1", s1.sun_teeth, s1.ring_teeth, s1.planet_teeth, s1.n_planets, sun="sun1"),
+            PlanetaryStage("stage2", s2.sun_teeth, s2.ring_teeth, s2.planet_teeth, s2.n_planets, sun="sun2"),
+        ))  # fmt: skip
 
     @cached_property
     def kinematics(self) -> TrainKinematics:
@@ -273,28 +226,15 @@ class PaperDesign:
     @property
     def mesh_frequencies_hz(self) -> dict[str, float]:
         """Mesh frequency of each mesh (Hz), keys ``MESH_NAMES``."""
-        f1 = self.kinematics.stages["stage1"].mesh_frequency_hz
-        f2 = self.kinematics.stages["stage2"].mesh_frequency_hz
-        return {
-            "sun1_planet": f1,
-            "planet_ring1": f1,
-            "sun2_planet": f2,
-            "planet_planet": f2,
-            "planet_ring2": f2,
-        }
+        return {n: self.kinematics.stages[st].mesh_frequency_hz for n, (st, _) in _MESHES.items()}
 
     @property
     def planet_phase_offsets_cycles(self) -> dict[str, np.ndarray]:
         """Per mesh (keys ``MESH_NAMES``), the phase offset of each planet set (cycles), shape (N,)."""
-        o1 = self.kinematics.stages["stage1"].planet_phase_offsets_cycles()
-        o2 = self.kinematics.stages["stage2"].planet_phase_offsets_cycles()
-        return {
-            "sun1_planet": o1["sun_planet"],
-            "planet_ring1": o1["planet_ring"],
-            "sun2_planet": o2["sun_planet"],
-            "planet_planet": o2["planet_planet"],
-            "planet_ring2": o2["planet_ring"],
+        offsets = {
+            st: self.kinematics.stages[st].planet_phase_offsets_cycles() for st in ("stage1", "stage2")
         }
+        return {n: offsets[st][key] for n, (st, key) in _MESHES.items()}
 
     def driver(self, mesh: str) -> int:
         """Driving gear (1 or 2) of a mesh (see ``gear2_driven_meshes``)."""
@@ -310,27 +250,19 @@ class PaperDesign:
         fraction from the tooth geometry of each planet (see
         ``gearml.physics.kinematics.geometric_mesh_phase_offsets_cycles``).
         """
-        p = self.pairs
-        st = self.kinematics.stages
-        o1 = geometric_mesh_phase_offsets_cycles(
-            st["stage1"],
-            (p["sun1_planet"], p["planet_ring1"]),
-            (self.driver("sun1_planet"), self.driver("planet_ring1")),
-        )
-        o2 = geometric_mesh_phase_offsets_cycles(
-            st["stage2"],
-            (p["sun2_planet"], p["planet_planet"], p["planet_ring2"]),
-            tuple(self.driver(n) for n in ("sun2_planet", "planet_planet", "planet_ring2")),
-            planet_offsets_rad=(0.0, self.planet2_offset_angle_rad),
-            planet_radii_m=(self.carrier_radius_stage2_sun_side_m, self.carrier_radius_stage2_ring_side_m),
-        )
-        return {
-            "sun1_planet": o1["sun_planet"],
-            "planet_ring1": o1["planet_ring"],
-            "sun2_planet": o2["sun_planet"],
-            "planet_planet": o2["planet_planet"],
-            "planet_ring2": o2["planet_ring"],
-        }
+        from gearml.physics.kinematics import geometric_mesh_phase_offsets_cycles
+
+        out = {}
+        for stage in ("stage1", "stage2"):
+            names = [n for n, (st, _) in _MESHES.items() if st == stage]
+            lay = self.layout.stages[stage]
+            geo = geometric_mesh_phase_offsets_cycles(
+                self.kinematics.stages[stage], [self.pairs[n] for n in names],
+                [self.driver(n) for n in names],
+                planet_offsets_rad=lay.planet_offsets_rad, planet_radii_m=lay.planet_radii_m,
+            )  # fmt: skip
+            out.update({n: geo[_MESHES[n][1]] for n in names})
+        return out
 
     # --- crack and stiffness -----------------------------------------------------------------
     def crack(self, crack_level: float) -> ToothCrack | None:
@@ -378,22 +310,35 @@ class PaperDesign:
         return pd.DataFrame(rows)
 
 
+def _layout(machine):
+    from gearml.physics.layout import MachineLayout
+
+    layout = MachineLayout(machine)
+    _ = layout.stages  # the layout checks (closing, clearances) run now
+    return layout
+
+
 def paper_design(**overrides) -> PaperDesign:
-    """The paper preset, with any field replaced (e.g. ``paper_design(face_width_m=0.04)``)."""
-    unknown = set(overrides) - set(PaperDesign.__dataclass_fields__)
-    if unknown:
-        raise TypeError(f"paper_design: unknown parameters {sorted(unknown)}")
-    design = replace(PaperDesign(), **overrides) if overrides else PaperDesign()
-    bad = set(design.gear2_driven_meshes) - set(MESH_NAMES)
-    if bad:
-        raise ValueError(f"gear2_driven_meshes names unknown meshes {sorted(bad)}; meshes are {MESH_NAMES}")
-    design.check_geometry()
-    return design
+    """The paper preset, with any of ``gearml.physics.presets.PAPER_OVERRIDES`` replaced (e.g.
+    ``paper_design(face_width_m=0.04)``)."""
+    from gearml.physics.presets import paper_machine
+
+    try:
+        machine = paper_machine(**overrides)
+    except TypeError as exc:
+        raise TypeError(str(exc).replace("paper preset", "paper_design")) from None
+    return _cached_design(machine)
 
 
-@lru_cache(maxsize=64)
-def _default_design() -> PaperDesign:
-    return paper_design()
+_DESIGNS: dict = {}
+
+
+def _cached_design(machine) -> PaperDesign:
+    if machine not in _DESIGNS:
+        if len(_DESIGNS) > 64:
+            _DESIGNS.clear()
+        _DESIGNS[machine] = PaperDesign(machine)
+    return _DESIGNS[machine]
 
 
 def paper_mesh_tables(
@@ -404,4 +349,4 @@ def paper_mesh_tables(
     Keys ``MESH_NAMES``; healthy tables have period 1 cycle, the cracked ``sun2_planet`` table
     Z_s2 = 30 cycles with phase 0 at the cracked tooth's first contact. Cached.
     """
-    return (design or _default_design()).mesh_tables(crack_level, points_per_cycle)
+    return (design or paper_design()).mesh_tables(crack_level, points_per_cycle)

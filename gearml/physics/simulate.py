@@ -34,7 +34,13 @@ import scipy.signal
 from gearml.errors import InputError
 from gearml.physics import integrators, kernels
 from gearml.physics.gearset import GearSet
-from gearml.physics.model import CompiledModel, KinematicParameters, compile_model, initial_state
+from gearml.physics.model import (
+    CompiledModel,
+    KinematicParameters,
+    compile_model,
+    initial_state,
+    sensor_frames,
+)
 
 DEFAULT_SENSOR_DIRECTION_RAD = math.pi / 2  # fixed y
 DECIMATION_HALF_SAMPLES = 10  # the anti-alias filter's half length in output samples (resample_poly's)
@@ -290,11 +296,14 @@ class SimulationResult:
 
 
 # ------------------------------------------------------------------------------------ set-up
-def kinematic_parameters(gearset: GearSet, condition: OperatingCondition) -> KinematicParameters:
+def kinematic_parameters(
+    gearset: GearSet, condition: OperatingCondition, options: SimulationOptions | None = None
+) -> KinematicParameters:
     f_in = condition.speed_hz
+    frames, _ = sensor_frames(gearset, _sensors(gearset, options or SimulationOptions()))
     return KinematicParameters(
         mesh_rate_hz=np.array([m.cycles_per_input_rev * f_in for m in gearset.meshes], dtype=float),
-        carrier_rate_hz=gearset.carrier_rev_per_input_rev * f_in,
+        frame_rate_hz=np.array([rate * f_in for rate in frames], dtype=float),
         fluctuation_amplitude=condition.speed_fluctuation,
         fluctuation_hz=condition.speed_fluctuation_hz,
         fluctuation_phase_rad=condition.speed_fluctuation_phase_rad,
@@ -459,15 +468,21 @@ def _phase_offsets(gearset: GearSet, options: SimulationOptions) -> np.ndarray:
     return offsets
 
 
-def _sensors(gearset: GearSet, options: SimulationOptions) -> dict[str, tuple[str, float | str]]:
-    if not gearset.sensor_bodies:
+def _sensors(gearset: GearSet, options: SimulationOptions) -> dict[str, tuple]:
+    """name -> (body, direction rad or "u", housing position or None) of every sensor."""
+    sensors = gearset.sensor_list
+    if not sensors:
         raise InputError(
-            f"gear set {gearset.name!r} defines no sensor_bodies (e.g. {{'sun2_accel': 'sun2'}})"
+            f"gear set {gearset.name!r} defines no sensors (e.g. sensor_bodies={{'sun2_accel': 'sun2'}})"
         )
-    return {
-        name: (body, "u") if name.endswith("_torsional_accel") else (body, options.sensor_direction_rad)
-        for name, body in gearset.sensor_bodies.items()
-    }
+    out = {}
+    for s in sensors:
+        if s.kind == "torsional":
+            out[s.name] = (s.body, "u", None)
+        else:
+            direction = options.sensor_direction_rad if s.direction_rad is None else s.direction_rad
+            out[s.name] = (s.body, direction, s.position_m)
+    return out
 
 
 @dataclass
@@ -510,7 +525,7 @@ def _prepare(gearset: GearSet, condition: OperatingCondition, options: Simulatio
         _sensors(gearset, options),
         mesh_overrides={"phase_offset_cycles": _phase_offsets(gearset, options)},
     )
-    kin = kinematic_parameters(gearset, condition)
+    kin = kinematic_parameters(gearset, condition, options)
     try:
         q0, v0 = initial_state(model, kin)
     except np.linalg.LinAlgError as exc:
@@ -550,8 +565,8 @@ def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np
     gearset, condition, options = setup.gearset, setup.condition, setup.options
     sl = slice(setup.n_transient, setup.n_transient + setup.n_record)
     sensors = {
-        name: decimate(solution.sensor_signals[s], setup.substeps, setup.n_transient, setup.n_record)
-        for s, name in enumerate(gearset.sensor_bodies)
+        sensor.name: decimate(solution.sensor_signals[s], setup.substeps, setup.n_transient, setup.n_record)
+        for s, sensor in enumerate(gearset.sensor_list)
     }
     dofs = [solution.displacement, solution.velocity, solution.acceleration]
     dofs = [np.ascontiguousarray(x[sl]) if len(x) else np.zeros((0, gearset.n_dof)) for x in dofs]

@@ -27,6 +27,11 @@ sections below the crack tip, x <= x_mouth + q cos(nu), and h_e = h_x (the unloa
 it. Both cases meet continuously at h_q = 0. ``"tip_line"`` is case 1 alone; ``"crack_extent"``
 weakens only the sections spanned by the crack. See docs/physics.md section 2.
 
+Damage (``ToothDamage``) on one tooth of either gear: a crack (above; external and internal teeth:
+on a ring tooth the crack runs from the root, the outer circle, towards the tip), a chipped tip
+(``tip_loss_m`` of the addendum gone: the tooth carries no load where the contact would lie on the
+lost tip) or a missing tooth (no load at all).
+
 Phase convention: a mesh cycle is one base pitch travelled along the line of action; at phase 0
 a tooth pair (for a cracked gear: the cracked tooth) enters contact at the start of the active
 line of action, and the contact moves from the driver's root towards its tip (gear1 drives by
@@ -41,11 +46,22 @@ from functools import lru_cache
 
 import numpy as np
 
-from gearml.errors import CrackTooDeepError
-from gearml.physics.geometry import GearPair, SpurGear
+from gearml.physics.geometry import GearPair
+from gearml.physics.tooth import (
+    SECTION_RULES,
+    StiffnessOptions,
+    ToothCompliance,
+    ToothCrack,
+    _profile,
+    _tooth_shape,
+    hertz_stiffness,
+    pair_stiffness,
+    tooth_compliance,
+)
 
 __all__ = [
     "ToothCrack",
+    "ToothDamage",
     "StiffnessOptions",
     "MeshStiffnessTable",
     "ToothCompliance",
@@ -55,339 +71,47 @@ __all__ = [
     "mesh_stiffness",
     "mesh_stiffness_table",
     "cracked_tooth_mean_stiffness",
+    "damage_breakpoints_cycles",
     "SECTION_RULES",
 ]
+_ = (_profile, _tooth_shape)  # the tooth geometry's helpers, for benchmarks/bench_stiffness.py
 
-SECTION_RULES = ("liang", "tip_line", "crack_extent")
-_GAUSS_NODES = 24
-_GX, _GW = np.polynomial.legendre.leggauss(_GAUSS_NODES)
+DAMAGE_KINDS = ("crack", "chip", "missing")
 
 
 @dataclass(frozen=True)
-class ToothCrack:
-    """A straight tooth-root crack through the whole face width.
+class ToothDamage:
+    """Damage of one tooth as the stiffness model takes it: ``kind="crack"`` with its ``crack``,
+    ``"chip"`` with ``tip_loss_m`` (radial depth of the tip removed, m) or ``"missing"``."""
 
-    Parameters
-    ----------
-    depth_m: crack length q along its path (m), >= 0.
-    angle_rad: angle nu between the crack and the tooth centre line (rad), in (0, 90 deg).
-    section_rule: how the crack weakens the tooth sections, one of ``SECTION_RULES``.
-    """
-
-    depth_m: float
-    angle_rad: float = math.radians(45.0)
-    section_rule: str = "liang"
+    kind: str
+    crack: ToothCrack | None = None
+    tip_loss_m: float = 0.0
 
     def __post_init__(self) -> None:
-        if not self.depth_m >= 0:
-            raise ValueError(f"depth_m must be >= 0 (m), got {self.depth_m}")
-        if not 0.0 < self.angle_rad < math.pi / 2:
-            raise ValueError(f"angle_rad must be in (0, 90 deg), got {math.degrees(self.angle_rad):.3f} deg")
-        if self.section_rule not in SECTION_RULES:
-            raise ValueError(f"section_rule must be one of {SECTION_RULES}, got {self.section_rule!r}")
-
-    def tip_height_m(self, mouth_half_thickness_m: float) -> float:
-        """h_q = h_c - q sin(nu): signed distance of the crack tip from the centre line (m)."""
-        return mouth_half_thickness_m - self.depth_m * math.sin(self.angle_rad)
+        if self.kind not in DAMAGE_KINDS:
+            raise ValueError(f"damage kind must be one of {DAMAGE_KINDS}, got {self.kind!r}")
+        if (self.kind == "crack") != (self.crack is not None):
+            raise ValueError("a crack damage needs its ToothCrack (and only a crack has one)")
+        if self.kind == "chip" and not self.tip_loss_m > 0:
+            raise ValueError(f"a chip needs tip_loss_m > 0 (m), got {self.tip_loss_m!r}")
 
 
-@dataclass(frozen=True)
-class StiffnessOptions:
-    """Switches of the potential-energy model.
-
-    include_foundation: add the fillet-foundation compliance of Sainsot, Velex & Duverger (2004)
-        for external gears (needs ``bore_radius_m``); off for the paper preset.
-    bore_radius_m: hub bore radius of external gears for the foundation term (m).
-    improved: model the root-circle-to-base-circle segment (the "improved" method); False clamps
-        the tooth on its base circle (the original method).
-    shear_factor: Timoshenko shear factor (1.2 for a rectangular section).
-    """
-
-    include_foundation: bool = False
-    bore_radius_m: float | None = None
-    improved: bool = True
-    shear_factor: float = 1.2
-
-    def __post_init__(self) -> None:
-        if self.include_foundation and not (self.bore_radius_m and self.bore_radius_m > 0):
-            raise ValueError("include_foundation=True needs bore_radius_m > 0 (m)")
-
-
-# ---------------------------------------------------------------------------------------------
-# tooth geometry along the centre line
-# ---------------------------------------------------------------------------------------------
-def _profile(gear: SpurGear, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Involute point with pressure angle ``a``: (x, h, dx/da, theta) in the tooth frame."""
-    rb = gear.base_radius_m
-    rho = rb / np.cos(a)
-    ta = np.tan(a)
-    if gear.internal:
-        theta = gear.half_tooth_angle_base_rad + (ta - a)
-        dxda = rho * ta * (np.cos(theta) - ta * np.sin(theta))
-    else:
-        theta = gear.half_tooth_angle_base_rad - (ta - a)
-        dxda = rho * ta * (np.cos(theta) + ta * np.sin(theta))
-    return rho * np.cos(theta), rho * np.sin(theta), dxda, theta
-
-
-@dataclass(frozen=True)
-class _ToothShape:
-    """Clamp and segment data of one gear's tooth."""
-
-    a_root: (
-        float  # pressure angle where the involute part starts (0 = base circle) [ext] / ends at root [int]
-    )
-    x_root: float  # centre-line coordinate of the clamped root section (m)
-    x_base: float  # end of the straight segment (= x_root when there is none) (m)
-    h_seg: float  # half thickness of the straight segment (m)
-    h_mouth: float  # half thickness at the crack mouth (root of the loaded flank) (m)
-
-
-@lru_cache(maxsize=256)
-def _tooth_shape(gear: SpurGear, improved: bool) -> _ToothShape:
-    rb, rf = gear.base_radius_m, gear.root_radius_m
-    if gear.internal:
-        a_root = math.acos(rb / rf)
-        x, h, _, _ = _profile(gear, np.array([a_root]))
-        return _ToothShape(a_root, float(x[0]), float(x[0]), float(h[0]), float(h[0]))
-    a2 = gear.half_tooth_angle_base_rad
-    h_b = rb * math.sin(a2)
-    x_b = rb * math.cos(a2)
-    if rf < rb and improved:
-        if rf <= h_b:
-            raise ValueError(f"gear with {gear.teeth} teeth: root radius below the base half thickness")
-        x_f = math.sqrt(rf**2 - h_b**2)
-        return _ToothShape(0.0, x_f, x_b, h_b, h_b)
-    if rf < rb:  # original method: clamp on the base circle
-        return _ToothShape(0.0, x_b, x_b, h_b, h_b)
-    a_root = math.acos(rb / rf)
-    x, h, _, _ = _profile(gear, np.array([a_root]))
-    return _ToothShape(a_root, float(x[0]), float(x[0]), float(h[0]), float(h[0]))
-
-
-@dataclass(frozen=True)
-class ToothCompliance:
-    """Compliances (m/N) of one tooth for contacts along its profile; arrays of equal shape."""
-
-    bending_m_per_n: np.ndarray
-    shear_m_per_n: np.ndarray
-    axial_m_per_n: np.ndarray
-    foundation_m_per_n: np.ndarray
-
-    @property
-    def total_m_per_n(self) -> np.ndarray:
-        return self.bending_m_per_n + self.shear_m_per_n + self.axial_m_per_n + self.foundation_m_per_n
-
-
-def _gauss(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes (n, G) and weights (n, G) on the intervals [lo, hi] (hi < lo gives zero weights)."""
-    lo = np.asarray(lo, dtype=float)[..., None]
-    hi = np.asarray(hi, dtype=float)[..., None]
-    half = 0.5 * np.maximum(hi - lo, 0.0)
-    return lo + half * (1.0 + _GX), half * _GW
-
-
-def _effective_height(
-    x: np.ndarray, h: np.ndarray, crack: ToothCrack | None, shape: _ToothShape
-) -> np.ndarray:
-    """Effective section height (m): 2 h intact, h + h_q where the crack weakens the section."""
-    full = 2.0 * h
-    if crack is None or crack.depth_m == 0.0:
-        return full
-    h_q = crack.tip_height_m(shape.h_mouth)
-    x_tip = shape.x_root + crack.depth_m * math.cos(crack.angle_rad)
-    if crack.section_rule == "tip_line" and h_q < 0:
-        raise ValueError(
-            "section_rule='tip_line' is only defined while the crack has not passed the centre line "
-            f"(h_q = {h_q:.3e} m < 0); use 'liang'"
-        )
-    if crack.section_rule == "crack_extent":
-        eff = np.where(x <= x_tip, h + h_q, full)
-    elif h_q >= 0:  # 'tip_line', and 'liang' case 1
-        eff = np.where(h > h_q, h + h_q, full)
-    else:  # 'liang' case 2: ligament below the crack tip, loaded half lost above it
-        eff = np.where(x <= x_tip, h + h_q, h)
-    if np.any(eff <= 0):
-        raise CrackTooDeepError(
-            f"crack depth_m={crack.depth_m:.4g} m leaves no material in a tooth section (the crack "
-            "reaches the opposite flank): reduce the depth"
-        )
-    return eff
-
-
-def _crack_breakpoint_a(gear: SpurGear, crack: ToothCrack | None, shape: _ToothShape) -> float | None:
-    """Involute pressure angle where the crack's weakened region ends (None if not on the involute)."""
-    if crack is None or crack.depth_m == 0.0 or gear.internal:
+def _as_damage(damage) -> ToothDamage | None:
+    """A ToothCrack, a ToothDamage or None as a ToothDamage (None for no or a zero-depth crack)."""
+    if damage is None:
         return None
-    a_tip = math.acos(gear.base_radius_m / gear.tip_radius_m)
-    h_q = crack.tip_height_m(shape.h_mouth)
-    by_height = crack.section_rule != "crack_extent" and h_q >= 0
-    if by_height:
-        fun = lambda a: float(_profile(gear, np.array([a]))[1][0]) - h_q  # noqa: E731
-    else:
-        x_tip = shape.x_root + crack.depth_m * math.cos(crack.angle_rad)
-        fun = lambda a: float(_profile(gear, np.array([a]))[0][0]) - x_tip  # noqa: E731
-    grid = np.linspace(shape.a_root, a_tip, 257)
-    vals = np.array([fun(a) for a in grid])
-    sign = np.sign(vals)
-    idx = np.nonzero(sign[:-1] * sign[1:] < 0)[0]
-    if len(idx) == 0:
+    if isinstance(damage, ToothCrack):
+        return ToothDamage("crack", damage) if damage.depth_m > 0 else None
+    if damage.kind == "crack" and damage.crack.depth_m == 0:
         return None
-    from scipy.optimize import brentq
-
-    i = int(idx[-1] if by_height else idx[0])
-    return float(brentq(fun, grid[i], grid[i + 1], xtol=1e-14))
-
-
-def _section_integrals(
-    gear: SpurGear,
-    x: np.ndarray,
-    h: np.ndarray,
-    w: np.ndarray,
-    px: np.ndarray,
-    py: np.ndarray,
-    fx: np.ndarray,
-    fy: np.ndarray,
-    crack: ToothCrack | None,
-    shape: _ToothShape,
-    shear_factor: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Quadrature sums of the three energy integrals; x, h, w are (n, G); px.. are (n, 1)."""
-    e = gear.material.youngs_modulus_pa
-    g = gear.material.shear_modulus_pa
-    width = gear.face_width_m
-    height = _effective_height(x, h, crack, shape)
-    inertia = height**3 * width / 12.0
-    area = height * width
-    moment = (px - x) * fy - py * fx
-    bend = np.sum(w * moment**2 / (e * inertia), axis=-1)
-    shear = np.sum(w * shear_factor * fy**2 / (g * area), axis=-1)
-    axial = np.sum(w * fx**2 / (e * area), axis=-1)
-    return bend, shear, axial
-
-
-_SAINSOT = {  # Sainsot, Velex & Duverger (2004) coefficients A..F for L*, M*, P*, Q*
-    "L": (-5.574e-5, -1.9986e-3, -2.3015e-4, 4.7702e-3, 0.0271, 6.8045),
-    "M": (60.111e-5, 28.100e-3, -83.431e-4, -9.9256e-3, 0.1624, 0.9086),
-    "P": (-50.952e-5, 185.50e-3, 0.0538e-4, 53.300e-3, 0.2895, 0.9236),
-    "Q": (-6.2042e-5, 9.0889e-3, -4.0964e-4, 7.8297e-3, -0.1472, 0.6904),
-}
-
-
-def _sainsot(name: str, h_fi: float, theta_f: float) -> float:
-    a, b, c, d, e, f = _SAINSOT[name]
-    return a / theta_f**2 + b * h_fi**2 + c * h_fi / theta_f + d / theta_f + e * h_fi + f
-
-
-def tooth_compliance(
-    gear: SpurGear,
-    contact_distance_m: np.ndarray | float,
-    crack: ToothCrack | None = None,
-    options: StiffnessOptions | None = None,
-) -> ToothCompliance:
-    """Bending, shear, axial (and foundation) compliance of one tooth (m/N).
-
-    ``contact_distance_m``: distance l of the contact point from the gear's base-circle tangent
-    point along the line of action (m); the contact's pressure angle is atan(l / r_b).
-    """
-    options = options or StiffnessOptions()
-    if crack is not None and crack.depth_m > 0 and gear.internal:
-        raise ValueError("crack: tooth-root cracks are modelled on external gears only (got a ring gear)")
-    l = np.atleast_1d(np.asarray(contact_distance_m, dtype=float))
-    rb = gear.base_radius_m
-    shape = _tooth_shape(gear, options.improved)
-    a_c = np.arctan(l / rb)
-    px, py, _, theta_c = _profile(gear, a_c)
-    phi = theta_c + a_c if gear.internal else theta_c - a_c
-    fx, fy = np.sin(phi), -np.cos(phi)  # unit force on the tooth, tooth frame
-    cols = [v[:, None] for v in (px, py, fx, fy)]
-    bend = np.zeros_like(l)
-    shear = np.zeros_like(l)
-    axial = np.zeros_like(l)
-
-    def add(x, h, w):
-        b, s, a = _section_integrals(gear, x, h, w, *cols, crack, shape, options.shear_factor)
-        bend[:] += b
-        shear[:] += s
-        axial[:] += a
-
-    if gear.internal:
-        # sections from the contact (inner) out to the root circle
-        a_nodes, wa = _gauss(a_c, np.full_like(a_c, shape.a_root))
-        x, h, dxda, _ = _profile(gear, a_nodes)
-        add(x, h, wa * np.abs(dxda))
-    else:
-        if shape.x_base > shape.x_root:  # straight segment root circle -> base circle
-            bps = [shape.x_root, shape.x_base]
-            if (
-                crack is not None
-                and crack.depth_m > 0
-                and not (crack.section_rule != "crack_extent" and crack.tip_height_m(shape.h_mouth) >= 0)
-            ):
-                x_tip = shape.x_root + crack.depth_m * math.cos(crack.angle_rad)
-                if shape.x_root < x_tip < shape.x_base:
-                    bps = [shape.x_root, x_tip, shape.x_base]
-            for lo, hi in zip(bps[:-1], bps[1:], strict=True):
-                xs, ws = _gauss(np.full_like(l, lo), np.full_like(l, hi))
-                add(xs, np.full_like(xs, shape.h_seg), ws)
-        a_bp = _crack_breakpoint_a(gear, crack, shape)
-        pieces = [(np.full_like(a_c, shape.a_root), a_c)]
-        if a_bp is not None:
-            mid = np.clip(a_bp, shape.a_root, a_c)
-            pieces = [(np.full_like(a_c, shape.a_root), mid), (mid, a_c)]
-        for lo, hi in pieces:
-            a_nodes, wa = _gauss(lo, hi)
-            x, h, dxda, _ = _profile(gear, a_nodes)
-            add(x, h, wa * dxda)
-
-    found = np.zeros_like(l)
-    if options.include_foundation and not gear.internal:
-        rf = gear.root_radius_m
-        theta_f = math.asin(shape.h_mouth / rf)  # half angle of the tooth on the root circle
-        h_fi = rf / options.bore_radius_m
-        s_f = 2.0 * rf * theta_f
-        alpha_m = np.arctan2(-fx, -fy)  # angle between the force and the section normal
-        u_f = px - py * np.tan(alpha_m) - shape.x_root
-        lam = u_f / s_f
-        found = (np.cos(alpha_m) ** 2 / (gear.material.youngs_modulus_pa * gear.face_width_m)) * (
-            _sainsot("L", h_fi, theta_f) * lam**2
-            + _sainsot("M", h_fi, theta_f) * lam
-            + _sainsot("P", h_fi, theta_f) * (1.0 + _sainsot("Q", h_fi, theta_f) * np.tan(alpha_m) ** 2)
-        )
-    return ToothCompliance(bend, shear, axial, found)
-
-
-def hertz_stiffness(gear1: SpurGear, gear2: SpurGear) -> float:
-    """Hertzian contact stiffness pi E* L / 4 (N/m), 1/E* = ((1-nu1^2)/E1 + (1-nu2^2)/E2) / 2.
-
-    For equal materials this is Yang & Lin's k_h = pi E L / (4 (1 - nu^2)); L is the common face width.
-    """
-    m1, m2 = gear1.material, gear2.material
-    inv_e = 0.5 * (
-        (1 - m1.poisson_ratio**2) / m1.youngs_modulus_pa + (1 - m2.poisson_ratio**2) / m2.youngs_modulus_pa
-    )
-    width = min(gear1.face_width_m, gear2.face_width_m)
-    return math.pi * width / (4.0 * inv_e)
-
-
-def pair_stiffness(
-    pair: GearPair,
-    contact_distance_m: np.ndarray | float,
-    crack1: ToothCrack | None = None,
-    crack2: ToothCrack | None = None,
-    options: StiffnessOptions | None = None,
-) -> np.ndarray:
-    """Stiffness of one tooth pair (N/m) for contacts at distance l1 from gear1's tangent point (m)."""
-    l1 = np.atleast_1d(np.asarray(contact_distance_m, dtype=float))
-    c1 = tooth_compliance(pair.gear1, l1, crack1, options).total_m_per_n
-    c2 = tooth_compliance(pair.gear2, pair.contact_distance_gear2_m(l1), crack2, options).total_m_per_n
-    return 1.0 / (1.0 / hertz_stiffness(pair.gear1, pair.gear2) + c1 + c2)
+    return damage
 
 
 def mesh_stiffness(
     pair: GearPair,
     phase_cycles: np.ndarray | float,
-    crack: ToothCrack | None = None,
+    crack: ToothCrack | ToothDamage | None = None,
     cracked_gear: int = 1,
     options: StiffnessOptions | None = None,
     driver: int = 1,
@@ -395,10 +119,10 @@ def mesh_stiffness(
     """Total mesh stiffness (N/m) at mesh phases (cycles), summed over the pairs in contact.
 
     The tooth pair entering contact at phase k (integer) is in contact for k <= phase < k + eps
-    (eps the contact ratio); with a crack, gear ``cracked_gear`` (1 or 2)'s tooth that enters at
-    phase 0 (and every Z cycles after) is the cracked one. ``driver`` (1 or 2) is the driving
-    gear: the contact moves from the driver's root to its tip, so ``driver=2`` runs the same
-    curve backwards, k(phase) = k_(driver=1)(eps - phase).
+    (eps the contact ratio); with damage (a :class:`ToothCrack` or a :class:`ToothDamage`), gear
+    ``cracked_gear`` (1 or 2)'s tooth that enters at phase 0 (and every Z cycles after) is the damaged
+    one. ``driver`` (1 or 2) is the driving gear: the contact moves from the driver's root to its tip,
+    so ``driver=2`` runs the same curve backwards, k(phase) = k_(driver=1)(eps - phase).
     """
     if driver not in (1, 2):
         raise ValueError(f"driver must be 1 or 2, got {driver!r}")
@@ -407,6 +131,7 @@ def mesh_stiffness(
         return mesh_stiffness(pair, phase, crack, cracked_gear, options, driver=1)
     if cracked_gear not in (1, 2):
         raise ValueError(f"cracked_gear must be 1 or 2, got {cracked_gear!r}")
+    damage = _as_damage(crack)
     phase = np.atleast_1d(np.asarray(phase_cycles, dtype=float))
     eps = pair.contact_ratio
     start, _ = pair.contact_limits_m
@@ -415,7 +140,7 @@ def mesh_stiffness(
     k0 = np.floor(phase)
     total = np.zeros_like(phase)
     z = pair.gear1.teeth if cracked_gear == 1 else pair.gear2.teeth
-    has_crack = crack is not None and crack.depth_m > 0
+    lost = None if damage is None or damage.kind != "chip" else _chip_window(pair, damage, cracked_gear)
     for j in range(n_pairs):
         s = phase - (k0 - j)
         inside = s < eps
@@ -423,13 +148,51 @@ def mesh_stiffness(
             continue
         l1 = start + s[inside] * pb
         k = pair_stiffness(pair, l1, options=options)
-        if has_crack:
-            cracked = np.mod(k0[inside] - j, z) == 0
-            if np.any(cracked):
-                kw = {"crack1": crack} if cracked_gear == 1 else {"crack2": crack}
-                k[cracked] = pair_stiffness(pair, l1[cracked], options=options, **kw)
+        if damage is not None:
+            damaged = np.mod(k0[inside] - j, z) == 0
+            if damage.kind == "missing":
+                k[damaged] = 0.0
+            elif damage.kind == "chip":
+                k[damaged & (s[inside] >= lost[0]) & (s[inside] < lost[1])] = 0.0
+            elif np.any(damaged):
+                kw = {"crack1": damage.crack} if cracked_gear == 1 else {"crack2": damage.crack}
+                k[damaged] = pair_stiffness(pair, l1[damaged], options=options, **kw)
         total[inside] += k
     return total
+
+
+def _chip_window(pair: GearPair, damage: ToothDamage, gear: int) -> tuple[float, float]:
+    """The part (s0, s1) of a tooth pair's contact, in cycles from its first contact (driver-1
+    convention: 0 <= s < eps), that would lie on the chipped gear's lost tip."""
+    eps, (start, _) = pair.contact_ratio, pair.contact_limits_m
+    g = pair.gear1 if gear == 1 else pair.gear2
+    rb, h = g.base_radius_m, damage.tip_loss_m
+    if gear == 1:  # gear1's contact radius grows towards the end of the path (its tip)
+        r_new = g.tip_radius_m - h
+        if r_new <= rb:
+            return 0.0, eps
+        return (math.sqrt(r_new**2 - rb**2) - start) / pair.base_pitch_m, eps
+    # gear 2 enters at its tip: its contact radius shrinks (external) / grows (ring) from the start
+    r_new = g.tip_radius_m + h if g.internal else g.tip_radius_m - h
+    if r_new <= rb:
+        return 0.0, eps
+    l2 = math.sqrt(r_new**2 - rb**2)
+    l1 = l2 - pair.tangent_distance_m if g.internal else pair.tangent_distance_m - l2
+    return 0.0, min(max((l1 - start) / pair.base_pitch_m, 0.0), eps)
+
+
+def damage_breakpoints_cycles(pair: GearPair, damage, cracked_gear: int = 1, driver: int = 1) -> tuple:
+    """Phases (cycles, in [0, eps)) where a damaged tooth's contribution starts or stops inside a
+    contact segment (a chip's edge): the stiffness fit cuts its segments there."""
+    damage = _as_damage(damage)
+    if damage is None or damage.kind != "chip":
+        return ()
+    s0, s1 = _chip_window(pair, damage, cracked_gear)
+    eps = pair.contact_ratio
+    edges = [e for e in (s0, s1) if 1e-9 < e < eps - 1e-9]
+    if driver == 2:
+        edges = [eps - e for e in edges]
+    return tuple(sorted(float(e) for e in edges))
 
 
 @dataclass(frozen=True)
@@ -439,8 +202,8 @@ class MeshStiffnessTable:
     phase_cycles: (n,) phases in [0, period_cycles), uniformly spaced (mesh cycles = base pitches
         travelled along the line of action).
     stiffness_n_per_m: (n,) mesh stiffness (N/m).
-    period_cycles: 1 for a healthy pair; the cracked gear's tooth count for a cracked one
-        (phase 0 = the cracked tooth's first contact).
+    period_cycles: 1 for a healthy pair; the damaged gear's tooth count for a damaged one
+        (phase 0 = the damaged tooth's first contact).
     contact_ratio: the pair's contact ratio (the cracked tooth is in contact for 0 <= phase < it).
     name: mesh label, e.g. ``"sun2_planet"``.
     """
@@ -451,6 +214,8 @@ class MeshStiffnessTable:
     contact_ratio: float = float("nan")
     name: str = ""
     metadata: dict = field(default_factory=dict, compare=False)
+    breakpoints_cycles: tuple[float, ...] = ()
+    """Phases (cycles) where the curve jumps inside a contact segment (a chipped tooth's edges)."""
 
     def __post_init__(self) -> None:
         p = np.asarray(self.phase_cycles, dtype=float)
@@ -513,63 +278,69 @@ class MeshStiffnessTable:
 def mesh_stiffness_table(
     pair: GearPair,
     points_per_cycle: int = 200,
-    crack: ToothCrack | None = None,
+    crack: ToothCrack | ToothDamage | None = None,
     cracked_gear: int = 1,
     options: StiffnessOptions | None = None,
     name: str = "",
     driver: int = 1,
 ) -> MeshStiffnessTable:
-    """Tabulate ``mesh_stiffness`` over one period (1 cycle healthy, Z cycles with a crack).
+    """Tabulate ``mesh_stiffness`` over one period (1 cycle healthy, Z cycles with a damaged tooth).
 
+    ``crack``: a :class:`ToothCrack` or any :class:`ToothDamage` of gear ``cracked_gear``.
     ``driver``: the driving gear of the pair (1 or 2), see ``mesh_stiffness``; phase 0 is the
-    cracked tooth's first contact either way.
+    damaged tooth's first contact either way.
 
-    The healthy tables are cached (pairs, cracks and options are frozen, hashable dataclasses).
+    The tables are cached (pairs, damage and options are frozen, hashable dataclasses).
     """
     if isinstance(points_per_cycle, bool) or not isinstance(points_per_cycle, (int, np.integer)):
         raise TypeError(f"points_per_cycle must be an integer, got {points_per_cycle!r}")
     if points_per_cycle < 8:
         raise ValueError(f"points_per_cycle must be >= 8, got {points_per_cycle}")
-    if crack is not None and crack.depth_m == 0:
-        crack = None
     if driver not in (1, 2):
         raise ValueError(f"driver must be 1 or 2, got {driver!r}")
     return _table_cached(
-        pair, int(points_per_cycle), crack, cracked_gear, options or StiffnessOptions(), name, driver
+        pair,
+        int(points_per_cycle),
+        _as_damage(crack),
+        cracked_gear,
+        options or StiffnessOptions(),
+        name,
+        driver,
     )
 
 
 @lru_cache(maxsize=512)
-def _table_cached(pair, points_per_cycle, crack, cracked_gear, options, name, driver) -> MeshStiffnessTable:
+def _table_cached(pair, points_per_cycle, damage, cracked_gear, options, name, driver) -> MeshStiffnessTable:
     healthy_phase = np.arange(points_per_cycle) / points_per_cycle
     healthy = mesh_stiffness(pair, healthy_phase, options=options, driver=driver)
-    if crack is None:
+    if damage is None:
         return MeshStiffnessTable(healthy_phase, healthy, 1.0, pair.contact_ratio, name or pair.name)
     z = pair.gear1.teeth if cracked_gear == 1 else pair.gear2.teeth
-    # only the cycles in which the cracked tooth is in contact differ from the healthy curve
+    # only the cycles in which the damaged tooth is in contact differ from the healthy curve
     n_affected = int(math.ceil(pair.contact_ratio))
     phase = np.arange(z * points_per_cycle) / points_per_cycle
     stiff = np.tile(healthy, z)
     m = n_affected * points_per_cycle
-    stiff[:m] = mesh_stiffness(pair, phase[:m], crack, cracked_gear, options, driver)
+    stiff[:m] = mesh_stiffness(pair, phase[:m], damage, cracked_gear, options, driver)
+    meta = {"damage": damage.kind, "damaged_gear": cracked_gear}
+    if damage.crack is not None:
+        meta.update(crack_depth_m=damage.crack.depth_m, crack_angle_rad=damage.crack.angle_rad)
+    if damage.kind == "chip":
+        meta["tip_loss_m"] = damage.tip_loss_m
     return MeshStiffnessTable(
-        phase,
-        stiff,
-        float(z),
-        pair.contact_ratio,
-        name or pair.name,
-        {"crack_depth_m": crack.depth_m, "crack_angle_rad": crack.angle_rad},
-    )
+        phase, stiff, float(z), pair.contact_ratio, name or pair.name, meta,
+        damage_breakpoints_cycles(pair, damage, cracked_gear, driver),
+    )  # fmt: skip
 
 
 def cracked_tooth_mean_stiffness(
     pair: GearPair,
-    crack: ToothCrack | None = None,
+    crack: ToothCrack | ToothDamage | None = None,
     cracked_gear: int = 1,
     options: StiffnessOptions | None = None,
     n: int = 4000,
 ) -> float:
-    """Mean mesh stiffness (N/m) over the cracked tooth's mesh duration, 0 <= phase < eps.
+    """Mean mesh stiffness (N/m) over the damaged tooth's mesh duration, 0 <= phase < eps.
 
     This is the paper's averaging window ("from the cracked sun gear starting to mesh to the
     ending of mesh"); with ``crack=None`` the same window on the healthy pair.

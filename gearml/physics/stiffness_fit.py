@@ -5,7 +5,8 @@ curve with kinks and smeared jumps. The solvers integrate a smooth version of it
 
 1. **Smooth definition** (:func:`fit_table`, :func:`smooth_stiffness`): each mesh cycle is cut at the
    contact changes (phase fraction 0 and ε − 1, ε the contact ratio) into a double- and a
-   single-contact segment; on each, the table is fitted by a degree-8 Chebyshev polynomial from
+   single-contact segment (and at a chipped tooth's edges, the table's ``breakpoints_cycles``); on
+   each, the table is fitted by a degree-8 Chebyshev polynomial from
    interior samples, and every contact change is blended over ``CONTACT_RAMP_CYCLES`` with a C²
    smoothstep (an assumption standing in for tip relief / load-induced early contact).
 2. **Lookup** (:func:`lookup_table`, :func:`lookup_lanes`): the smooth curve sampled at
@@ -36,17 +37,29 @@ CONTACT_RAMP_CYCLES = 0.04
 LOOKUP_POINTS_PER_CYCLE = 512
 
 
-def fit_table(stiffness, degree: int = POLY_DEGREE) -> tuple[np.ndarray, float, float]:
-    """Piecewise-polynomial form of a stiffness table: (coefficients (n_seg, degree+1), period, split).
+@dataclass(frozen=True)
+class PiecewiseFit:
+    """A table's smooth definition: polynomial ``coef`` (n_seg, degree+1), the power basis in
+    s ∈ [−1, 1] over segment i = [``bounds[i]``, ``bounds[i+1]``) (phases, cycles), over ``period``."""
 
-    Each mesh cycle is cut at the contact changes into a double- and a single-contact segment; on
-    each, the table is fitted by a Chebyshev polynomial (power basis in s ∈ [−1, 1] over the
-    segment) from interior samples, away from the table's smeared jumps.
+    coef: np.ndarray
+    bounds: np.ndarray
+    period: float
+
+
+def fit_table(stiffness, degree: int = POLY_DEGREE) -> PiecewiseFit:
+    """Piecewise-polynomial form of a stiffness table.
+
+    Each mesh cycle is cut at the contact changes into a double- and a single-contact segment (and
+    further at the table's ``breakpoints_cycles``, a chipped tooth's edges); on each, the table is
+    fitted by a Chebyshev polynomial (power basis in s ∈ [−1, 1] over the segment) from interior
+    samples, away from the table's smeared jumps. The cycles' standard segments are fitted in one
+    least-squares product.
     """
     if isinstance(stiffness, (int, float)):
         coef = np.zeros((1, degree + 1))
         coef[0, 0] = float(stiffness)
-        return coef, 1.0, 0.0
+        return PiecewiseFit(coef, np.array([0.0, 1.0]), 1.0)
     period = float(stiffness.period_cycles)
     n_cycles = max(int(round(period)), 1)
     eps = float(getattr(stiffness, "contact_ratio", float("nan")))
@@ -57,26 +70,49 @@ def fit_table(stiffness, degree: int = POLY_DEGREE) -> tuple[np.ndarray, float, 
     for d in range(degree + 1):
         power = np.polynomial.chebyshev.cheb2poly(np.eye(degree + 1)[d])
         cheb_to_power[d, : len(power)] = power
-    segments = [(0.0, split), (split, 1.0)] if split > 0 else [(0.0, 1.0)]
-    out = np.empty((n_cycles, len(segments), degree + 1))
-    for k, (lo, hi) in enumerate(segments):  # the same interior nodes, in s, on every cycle
+
+    def fit(lo, hi, offsets):
+        """Fits of the segment [lo, hi) shifted by each of ``offsets`` (cycles): (len(offsets), degree+1)."""
         margin = min(1.5 * table_step, 0.1 * (hi - lo))
         a, b = lo + margin, hi - margin
         x = 0.5 * (a + b) + 0.5 * (b - a) * nodes
         s_local = 2.0 * (x - lo) / (hi - lo) - 1.0
-        fit = np.linalg.pinv(np.polynomial.chebyshev.chebvander(s_local, degree))  # least squares
-        grid = np.arange(n_cycles)[:, None] + x[None, :]  # (n_cycles, nodes)
+        solve = np.linalg.pinv(np.polynomial.chebyshev.chebvander(s_local, degree))  # least squares
+        grid = np.asarray(offsets, dtype=float)[:, None] + x[None, :]
         samples = np.asarray(stiffness.at(grid.ravel())).reshape(grid.shape)
-        out[:, k] = samples @ (fit.T @ cheb_to_power)
-    return out.reshape(n_cycles * len(segments), degree + 1), period, split
+        return samples @ (solve.T @ cheb_to_power)
+
+    segments = [(0.0, split), (split, 1.0)] if split > 0 else [(0.0, 1.0)]
+    out = np.empty((n_cycles, len(segments), degree + 1))
+    for k, (lo, hi) in enumerate(segments):  # the same interior nodes, in s, on every cycle
+        out[:, k] = fit(lo, hi, np.arange(n_cycles))
+    breaks = np.asarray(getattr(stiffness, "breakpoints_cycles", ()), dtype=float)
+    coef, bounds = [], []
+    for c in range(n_cycles):
+        for k in range(len(segments)):
+            lo, hi = _segment_bounds(c * len(segments) + k, split)
+            inner = np.sort(breaks[(breaks > lo + 1e-9) & (breaks < hi - 1e-9)])
+            if not len(inner):
+                coef.append(out[c, k])
+                bounds.append(lo)
+                continue
+            edges = [lo, *inner, hi]
+            for a, b in zip(edges[:-1], edges[1:], strict=True):
+                coef.append(fit(a, b, [0.0])[0])
+                bounds.append(a)
+    bounds.append(period)
+    return PiecewiseFit(np.array(coef), np.array(bounds), period)
 
 
-def ramp_width(coef: np.ndarray, split: float, contact_ramp_cycles: float) -> float:
-    """Blend width (cycles) of the contact changes: at most half the shorter contact segment."""
-    if len(coef) <= 1:
-        return 0.0
-    shortest = min(split, 1.0 - split) if split > 0 else 1.0
-    return min(contact_ramp_cycles, 0.5 * shortest)
+def ramp_widths(fit: PiecewiseFit, contact_ramp_cycles: float) -> np.ndarray:
+    """Blend width (cycles) of each segment boundary (n_seg + 1, the last = the first): at most half
+    the shorter segment beside it; 0 for a constant."""
+    lengths = np.diff(fit.bounds)
+    if len(lengths) <= 1:
+        return np.zeros(len(fit.bounds))
+    shortest = np.minimum(lengths, np.roll(lengths, 1))  # boundary i between segments i-1 and i
+    ramps = np.minimum(contact_ramp_cycles, 0.5 * shortest)
+    return np.append(ramps, ramps[0])
 
 
 @numba.njit(cache=True)
@@ -109,45 +145,40 @@ def _smoothstep(z):
 
 
 @numba.njit(cache=True)
-def smooth_stiffness(coef, period, split, ramp, phases):
-    """The smooth definition at ``phases`` (cycles): piecewise polynomial, contact changes blended
-    over ``ramp`` cycles with a C² smoothstep. Returns N/m, same shape as ``phases``."""
+def smooth_stiffness(coef, bounds, ramps, period, phases):
+    """The smooth definition at ``phases`` (cycles): piecewise polynomial on the segments of
+    ``bounds``, each boundary i blended over ``ramps[i]`` cycles with a C² smoothstep. Returns N/m,
+    same shape as ``phases``."""
     out = np.empty(phases.shape[0])
     nseg = coef.shape[0]
     for n in range(phases.shape[0]):
         p = phases[n] % period
-        cycle = math.floor(p)
-        frac = p - cycle
-        if split > 0.0:
-            seg = 2 * int(cycle) + (1 if frac >= split else 0)
-        else:
-            seg = int(cycle)
+        seg = np.searchsorted(bounds, p, side="right") - 1
         if seg >= nseg:
             seg = nseg - 1
-        lo, hi = _segment_bounds(seg, split)
+        if seg < 0:
+            seg = 0
+        lo, hi = bounds[seg], bounds[seg + 1]
         k = _segment_poly(seg, p, lo, hi, coef)
-        if ramp > 0.0:
-            hw = 0.5 * ramp
-            if p - lo < hw:
-                prev = seg - 1
-                x = p
-                if prev < 0:
-                    prev = nseg - 1
-                    x = p + period
-                plo, phi = _segment_bounds(prev, split)
-                kp = _segment_poly(prev, x, plo, phi, coef)
-                h = _smoothstep((p - lo + hw) / ramp)
-                k = (1.0 - h) * kp + h * k
-            elif hi - p < hw:
-                nxt = seg + 1
-                x = p
-                if nxt >= nseg:
-                    nxt = 0
-                    x = p - period
-                nlo, nhi = _segment_bounds(nxt, split)
-                kn = _segment_poly(nxt, x, nlo, nhi, coef)
-                h = _smoothstep((p - hi + hw) / ramp)
-                k = (1.0 - h) * k + h * kn
+        hw_lo, hw_hi = 0.5 * ramps[seg], 0.5 * ramps[seg + 1]
+        if p - lo < hw_lo:
+            prev = seg - 1
+            x = p
+            if prev < 0:
+                prev = nseg - 1
+                x = p + period
+            kp = _segment_poly(prev, x, bounds[prev], bounds[prev + 1], coef)
+            h = _smoothstep((p - lo + hw_lo) / ramps[seg])
+            k = (1.0 - h) * kp + h * k
+        elif hi - p < hw_hi:
+            nxt = seg + 1
+            x = p
+            if nxt >= nseg:
+                nxt = 0
+                x = p - period
+            kn = _segment_poly(nxt, x, bounds[nxt], bounds[nxt + 1], coef)
+            h = _smoothstep((p - hi + hw_hi) / ramps[seg + 1])
+            k = (1.0 - h) * k + h * kn
         out[n] = k
     return out
 
@@ -183,13 +214,13 @@ def build_lookup(
     points_per_cycle: int = LOOKUP_POINTS_PER_CYCLE,
 ) -> StiffnessLookup:
     """The lookup of a table (or a constant stiffness): spline of the smooth definition."""
-    coef, period, split = fit_table(stiffness)
+    fit = fit_table(stiffness)
+    coef, period = fit.coef, fit.period
     if len(coef) == 1 and not np.any(coef[0, 1:]):
         return StiffnessLookup(np.array([[coef[0, 0], 0.0, 0.0, 0.0]]), 1.0)
-    ramp = ramp_width(coef, split, contact_ramp_cycles)
     n = int(round(points_per_cycle * period))
     x = np.arange(n + 1) * (period / n)
-    y = smooth_stiffness(coef, period, split, ramp, x)
+    y = smooth_stiffness(coef, fit.bounds, ramp_widths(fit, contact_ramp_cycles), period, x)
     y[-1] = y[0]
     spline = scipy.interpolate.CubicSpline(x, y, bc_type="periodic")
     h = period / n

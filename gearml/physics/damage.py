@@ -1,0 +1,204 @@
+"""Tooth damage on a named gear: a root crack, a chipped tip or a missing (broken) tooth.
+
+A :class:`Damage` names the gear and the damage as the user gives it (``"stage2_sun:crack=0.3"``,
+``"input_32t:chip=0.5"``, ``"output_80t:missing"``; a planet of set i: ``"stage1_planet_2:crack=0.2"``);
+:func:`tooth_damage` turns it into the :class:`ToothDamage` the stiffness model takes, from the gear's
+geometry:
+
+- ``crack=c``: a straight crack from the root of the loaded flank at the machine's crack angle ν to
+  the tooth centre line (``[damage] crack_angle_deg``, 45° by default), of length
+  q = c·q_full; q_full is the gear's ``full_crack_length_m`` or, by default, the straight path
+  across the root section, 2 h_c / sin ν (h_c the half thickness at the crack mouth), so c = 1 reaches
+  the opposite flank (deeper cracks are refused once a section has no ligament left). External and
+  internal (ring) teeth; on a planet the crack sits on the flank loaded by the sun-side mesh.
+- ``chip=c``: tip loss, the tooth's addendum shortened by c·h_a (h_a = addendum coefficient ×
+  module) across the face width: the tooth carries no load where the contact would lie on the lost
+  tip (:func:`gearml.physics.stiffness.mesh_stiffness`), 0 < c ≤ 1.
+- ``missing``: the tooth carries no load at all (broken off at the root).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from gearml.errors import InputError
+from gearml.physics.stiffness import ToothCrack, ToothDamage
+
+__all__ = [
+    "DAMAGE_KINDS",
+    "Damage",
+    "ToothDamage",
+    "parse_damage",
+    "resolve_gear",
+    "tooth_damage",
+    "full_crack_length_m",
+    "check_damage",
+]
+
+DAMAGE_KINDS = ("crack", "chip", "missing")
+_SPEC = re.compile(
+    r"^\s*(?P<gear>[A-Za-z][A-Za-z0-9_]*)\s*:\s*(?P<kind>[a-z]+)\s*(=\s*(?P<level>[^,]+))?\s*$"
+)
+
+
+@dataclass(frozen=True)
+class Damage:
+    """Damage on one gear: ``kind`` one of :data:`DAMAGE_KINDS`, ``level`` a fraction (crack: of the
+    full crack length; chip: of the addendum; missing: 1), ``planet`` the planet set (1-based) of a
+    planet gear (None: set 1)."""
+
+    gear: str
+    kind: str
+    level: float = 1.0
+    planet: int | None = None
+
+    def __post_init__(self):
+        if self.kind not in DAMAGE_KINDS:
+            raise InputError(
+                f"damage on {self.gear!r}: kind must be one of {DAMAGE_KINDS}, got {self.kind!r}"
+            )
+        level = self.level
+        if isinstance(level, bool) or not isinstance(level, int | float) or not math.isfinite(level):
+            raise InputError(f"damage {self.label}: the level must be a number, got {level!r}")
+        if self.kind == "crack" and not 0.0 <= level <= 1.0:
+            raise InputError(f"damage {self.label}: a crack level is a fraction in [0, 1]")
+        if self.kind == "chip" and not 0.0 < level <= 1.0:
+            raise InputError(f"damage {self.label}: a chip is a fraction of the addendum in (0, 1]")
+        if self.kind == "missing" and level != 1.0:
+            raise InputError(f"damage {self.label}: a missing tooth takes no level")
+        if self.planet is not None and (isinstance(self.planet, bool) or not isinstance(self.planet, int)
+                                        or self.planet < 1):  # fmt: skip
+            raise InputError(f"damage on {self.gear!r}: planet must be a planet set number >= 1")
+
+    @property
+    def label(self) -> str:
+        """The spec as text: ``gear[_i]:kind[=level]``."""
+        gear = self.gear if self.planet is None else f"{self.gear}_{self.planet}"
+        return f"{gear}:{self.kind}" + ("" if self.kind == "missing" else f"={self.level:g}")
+
+    @property
+    def is_healthy(self) -> bool:
+        return self.kind == "crack" and self.level == 0.0
+
+
+def parse_damage(text: str) -> tuple[Damage, ...]:
+    """``"GEAR:crack=0.3"``, ``"GEAR:chip=0.5"``, ``"GEAR:missing"``, several joined by ``,``, or
+    ``"healthy"`` (no damage). A planet of set i is ``<planet gear>_<i>``; the gear name is checked
+    against a machine by :func:`tooth_damage`."""
+    if text.strip() == "healthy":
+        return ()
+    out = []
+    for part in text.split(","):
+        m = _SPEC.match(part)
+        if not m:
+            raise InputError(
+                f"damage {part.strip()!r}: expected GEAR:crack=LEVEL, GEAR:chip=LEVEL, GEAR:missing or "
+                "healthy"
+            )
+        kind, level = m["kind"], m["level"]
+        if kind not in DAMAGE_KINDS:
+            raise InputError(f"damage {part.strip()!r}: kind must be one of {DAMAGE_KINDS}, got {kind!r}")
+        if kind == "missing" and level is not None:
+            raise InputError(f"damage {part.strip()!r}: a missing tooth takes no level")
+        if kind != "missing" and level is None:
+            raise InputError(f"damage {part.strip()!r}: give its level, e.g. {m['gear']}:{kind}=0.3")
+        try:
+            value = 1.0 if level is None else float(level)
+        except ValueError:
+            raise InputError(f"damage {part.strip()!r}: the level {level!r} is not a number") from None
+        out.append(Damage(m["gear"], kind, value))
+    gears = [d.gear for d in out]
+    if len(set(gears)) != len(gears):
+        raise InputError(f"damage {text!r}: at most one damage per gear")
+    return tuple(out)
+
+
+def resolve_gear(machine, damage: Damage) -> Damage:
+    """``damage`` with a planet body name (``stage1_planet_2``) split into its gear and planet set;
+    ``InputError`` naming the machine's gears if the gear is unknown."""
+    names = {g.name for g in machine.gears}
+    if damage.gear in names:
+        return damage
+    head, _, tail = damage.gear.rpartition("_")
+    planets = {n for p in machine.gearbox.planetary for n in p.planet_names}
+    if head in planets and tail.isdigit():
+        stage = next(p for p in machine.gearbox.planetary if head in p.planet_names)
+        if not 1 <= int(tail) <= stage.n_planets:
+            raise InputError(f"damage {damage.label}: stage {stage.name!r} has planets 1-{stage.n_planets}")
+        return Damage(head, damage.kind, damage.level, int(tail))
+    raise InputError(
+        f"damage {damage.label}: machine {machine.name!r} has no gear {damage.gear!r}; "
+        f"gears are {sorted(names)}"
+        + (f" (a planet of set i: <planet gear>_<i>, e.g. {sorted(planets)[0]}_2)" if planets else "")
+    )
+
+
+def full_crack_length_m(machine, gear: str, angle_rad: float | None = None) -> float:
+    """Crack length at crack level 1 (m): the gear's ``full_crack_length_m`` or the straight path across
+    its root section at the crack angle, 2 h_c / sin ν."""
+    from gearml.physics.stiffness import StiffnessOptions, _tooth_shape
+
+    geometry = machine.gear(gear)
+    if geometry.full_crack_length_m is not None:
+        return geometry.full_crack_length_m
+    nu = machine.crack_model.angle_rad if angle_rad is None else angle_rad
+    shape = _tooth_shape(geometry.spur_gear(), StiffnessOptions(improved=machine.stiffness.improved).improved)
+    return 2.0 * shape.h_mouth / math.sin(nu)
+
+
+def tooth_damage(machine, damage: Damage) -> ToothDamage | None:
+    """The stiffness model's :class:`ToothDamage` of ``damage`` on ``machine`` (None for a 0 crack)."""
+    damage = resolve_gear(machine, damage)
+    if damage.is_healthy:
+        return None
+    if damage.kind == "crack":
+        depth = damage.level * full_crack_length_m(machine, damage.gear)
+        return ToothDamage(
+            "crack", ToothCrack(depth, machine.crack_model.angle_rad, machine.crack_model.section_rule)
+        )
+    if damage.kind == "chip":
+        gear = machine.gear(damage.gear).spur_gear()
+        return ToothDamage("chip", tip_loss_m=damage.level * gear.addendum_coef * gear.module_m)
+    return ToothDamage("missing")
+
+
+def check_damage(machine, damage: Damage) -> None:
+    """Raise ``CrackTooDeepError`` (a ``ValueError``) when a crack leaves no ligament in some tooth section
+    of its gear, naming the largest crack level the gear takes (to 0.001); cheap (the compliance of the
+    cracked tooth loaded at its tip, where every section carries the load), so a config can check every
+    level before any simulation."""
+    from gearml.errors import CrackTooDeepError
+    from gearml.physics.stiffness import StiffnessOptions, tooth_compliance
+
+    damage = resolve_gear(machine, damage)
+    if damage.kind != "crack" or damage.level == 0.0:
+        return
+    gear = machine.gear(damage.gear).spur_gear()
+    tip = math.sqrt(gear.tip_radius_m**2 - gear.base_radius_m**2)
+    options = StiffnessOptions(improved=machine.stiffness.improved)
+
+    def builds(level: float) -> bool:
+        td = tooth_damage(machine, Damage(damage.gear, "crack", level, damage.planet))
+        if td is None:
+            return True
+        try:
+            tooth_compliance(gear, tip, td.crack, options)
+        except CrackTooDeepError:
+            return False
+        return True
+
+    if builds(damage.level):
+        return
+    low, high = 0.0, 1.0  # the largest level that builds (the same answer whatever level was asked)
+    while high - low > 1e-4:
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if builds(mid) else (low, mid)
+    low = math.floor(low * 1000.0) / 1000.0  # printed to 0.001, never above the limit
+    depth_mm = 1e3 * damage.level * full_crack_length_m(machine, damage.gear)
+    raise CrackTooDeepError(
+        f"damage {damage.label} is a crack {depth_mm:.2f} mm deep, which leaves no material in a tooth "
+        f"section of gear {damage.gear} (the crack reaches the opposite flank); this design takes crack "
+        f"levels up to {low:.3f}"
+    )
