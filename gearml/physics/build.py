@@ -112,12 +112,15 @@ class _Builder:
         for shaft in self.m.shafts:
             gears = gears_on[shaft.name]
             if shaft.name in carriers:
-                if gears:
+                self._add_carrier(shaft, carriers[shaft.name])
+                if gears and not shaft.flexible:
                     raise InputError(
                         f"machine {self.m.name!r}: shaft {shaft.name!r} is a carrier and carries gears "
-                        f"{[g for g, _ in gears]}: give the gears their own shaft"
+                        f"{[g for g, _ in gears]}: give it a torsional_stiffness_nm_per_rad (each gear then "
+                        "is a body joined to the carrier by the shaft's torsion)"
                     )
-                self._add_carrier(shaft, carriers[shaft.name])
+                for gear, frame in gears:
+                    self._add_gear_body(gear, shaft, [gear], frame, centres.get(shaft.name))
                 continue
             if not gears:
                 raise InputError(
@@ -537,17 +540,19 @@ class _Builder:
 
 
 def drive_line_damped(gs: GearSet, zeta: float) -> GearSet:
-    """Set the input body's torsional (motor) damping so the lowest mode (the drive line's) has damping
-    ratio ``zeta`` (c φ_u² = 2 ζ ω for the mass-normalised mode φ)."""
+    """Set the motor's damping (the input body's last torsional support) so the drive-line mode has
+    damping ratio ``zeta``: c φ_u² = 2 ζ ω for the mass-normalised mode φ that holds the largest share
+    of its strain energy in the motor's spring (the lowest mode of the paper's set)."""
     from gearml.physics.modal import modal_analysis
 
     modal = modal_analysis(gs)
-    i = int(np.argmax(modal.frequencies_hz > 0))
-    omega = 2 * math.pi * modal.frequencies_hz[i]
-    shape = modal.shapes[:, i]  # mass-normalised
     u = gs.dof(gs.input_body, "u")
-    c = 2 * zeta * omega / max(shape[u] ** 2, 1e-30)
     motor = max(j for j, s in enumerate(gs.supports) if s.body == gs.input_body and s.kind == "torsional")
+    k_motor = gs.supports[motor].stiffness_n_per_m
+    omega = 2 * math.pi * modal.frequencies_hz
+    share = np.where(omega > 0, k_motor * modal.shapes[u] ** 2 / np.maximum(omega, 1e-300) ** 2, -1.0)
+    i = int(np.argmax(share))
+    c = 2 * zeta * omega[i] / max(modal.shapes[u, i] ** 2, 1e-30)
     supports = tuple(
         Support(s.body, s.kind, s.stiffness_n_per_m, c) if j == motor else s
         for j, s in enumerate(gs.supports)

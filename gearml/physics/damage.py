@@ -23,6 +23,8 @@ import math
 import re
 from dataclasses import dataclass
 
+import numpy as np
+
 from gearml.errors import InputError
 from gearml.physics.stiffness import ToothCrack, ToothDamage
 
@@ -35,6 +37,8 @@ __all__ = [
     "tooth_damage",
     "full_crack_length_m",
     "check_damage",
+    "damaged_mesh_stiffness",
+    "DamagedMeshStiffness",
 ]
 
 DAMAGE_KINDS = ("crack", "chip", "missing")
@@ -202,3 +206,101 @@ def check_damage(machine, damage: Damage) -> None:
         f"section of gear {damage.gear} (the crack reaches the opposite flank); this design takes crack "
         f"levels up to {low:.3f}"
     )
+
+
+@dataclass(frozen=True)
+class DamagedMesh:
+    """One mesh a damage acts in: its name (the first planet set's in a planetary stage), the healthy and
+    the damaged :class:`~gearml.physics.stiffness.MeshStiffnessTable` (period: the damaged gear's teeth,
+    phase 0 the damaged tooth's first contact), and the damaged gear's tooth count."""
+
+    name: str
+    healthy: object
+    damaged: object
+    teeth: int
+
+    @property
+    def window_cycles(self) -> float:
+        """The damaged tooth's mesh duration (cycles): the contact ratio."""
+        return float(self.damaged.contact_ratio)
+
+    def window_means_n_per_m(self) -> tuple[float, float]:
+        """Healthy and damaged mean stiffness (N/m) over the damaged tooth's mesh duration."""
+        eps = self.window_cycles
+        return self.healthy.window_mean(0.0, eps), self.damaged.window_mean(0.0, eps)
+
+
+@dataclass(frozen=True)
+class DamagedMeshStiffness:
+    """The mesh stiffness a damage changes (:func:`damaged_mesh_stiffness`): ``meshes`` one
+    :class:`DamagedMesh` per distinct damaged table; ``to_dataframe()``, ``summary()``, ``plot()``."""
+
+    machine: str
+    damage: tuple[Damage, ...]
+    meshes: tuple[DamagedMesh, ...]
+
+    def summary(self):
+        """DataFrame, one row per mesh: healthy and damaged mean (N/m) over the damaged tooth's mesh
+        duration and the relative change."""
+        import pandas as pd
+
+        rows = []
+        for m in self.meshes:
+            healthy, damaged = m.window_means_n_per_m()
+            rows.append({"mesh": m.name, "window_cycles": m.window_cycles, "healthy_mean_n_per_m": healthy,
+                         "damaged_mean_n_per_m": damaged, "change": damaged / healthy - 1.0})  # fmt: skip
+        return pd.DataFrame(rows)
+
+    def to_dataframe(self):
+        """Long table: mesh, phase_cycles, healthy_n_per_m, damaged_n_per_m over each damaged table."""
+        import pandas as pd
+
+        frames = []
+        for m in self.meshes:
+            phase = m.damaged.phase_cycles
+            frames.append(pd.DataFrame({"mesh": m.name, "phase_cycles": phase,
+                                        "healthy_n_per_m": m.healthy.at(phase),
+                                        "damaged_n_per_m": m.damaged.stiffness_n_per_m}))  # fmt: skip
+        return pd.concat(frames, ignore_index=True)
+
+    def plot(self, cycles_before: float = 1.0, cycles_after: float = 1.0, fig=None):
+        """Healthy and damaged stiffness around the damaged tooth's mesh duration (shaded), one panel per
+        mesh, against the mesh phase (cycles; one cycle = one base pitch)."""
+        import matplotlib.pyplot as plt
+
+        n = max(len(self.meshes), 1)
+        if fig is None:
+            fig = plt.figure(figsize=(8, 2.8 * n))
+        axes = fig.subplots(n, 1, squeeze=False)[:, 0]
+        for ax, m in zip(axes, self.meshes, strict=False):
+            eps = m.window_cycles
+            phase = np.linspace(-cycles_before, math.ceil(eps) + cycles_after, 2000)
+            ax.plot(phase, m.healthy.at(phase) / 1e9, color="0.5", lw=1.0, label="healthy")
+            ax.plot(phase, m.damaged.at(phase) / 1e9, color="tab:red", lw=1.2,
+                    label=", ".join(d.label for d in self.damage))  # fmt: skip
+            ax.axvspan(0.0, eps, color="0.92", zorder=0, label="damaged tooth in mesh")
+            ax.set_ylabel("stiffness (1e9 N/m)")
+            ax.set_title(f"{self.machine}: mesh {m.name} ({m.teeth}-tooth gear damaged)")
+            ax.legend(fontsize=8, loc="lower right")
+            ax.grid(alpha=0.3)
+        axes[-1].set_xlabel("mesh phase (cycles from the damaged tooth's first contact)")
+        fig.tight_layout()
+        return fig
+
+
+def damaged_mesh_stiffness(machine, damage) -> DamagedMeshStiffness:
+    """The meshes ``damage`` (one :class:`Damage` or several) changes on ``machine``, with their healthy and
+    damaged stiffness tables as the dynamic model uses them."""
+    from gearml.physics.build import build_gearset
+
+    damage = (damage,) if isinstance(damage, Damage) else tuple(damage)
+    damage = tuple(resolve_gear(machine, d) for d in damage)
+    healthy = {m.name: m for m in build_gearset(machine).meshes}
+    out, seen = [], set()
+    for mesh in build_gearset(machine, damage).meshes:
+        table = mesh.stiffness
+        if isinstance(table, int | float) or table.period_cycles == 1.0 or id(table) in seen:
+            continue
+        seen.add(id(table))
+        out.append(DamagedMesh(mesh.name, healthy[mesh.name].stiffness, table, int(table.period_cycles)))
+    return DamagedMeshStiffness(machine.name, damage, tuple(out))

@@ -204,10 +204,15 @@ def _sensor_values_of_lanes(t, q, v, acc, model, out, col, n_lanes, b, width):
     lever, frame_rate, frame_start, frame_sensors = model[22], model[23], model[24], model[25]
     tau, dtau = kinematic_lanes(t, time_params, b, n_lanes, width)
     two = simd.splat(2.0, width)
+    zero, one = simd.splat(0.0, width), simd.splat(1.0, width)
     for f in range(frame_start.shape[0] - 1):  # the sensors of each frame, turned by its angle
-        carrier = simd.splat(2.0 * math.pi, width) * simd.load(frame_rate, np.uint64(f) * n_lanes + b, width)
-        omega = carrier * dtau
-        sn, c = simd.sin_cos(carrier * tau, width)
+        rate = simd.load(frame_rate, np.uint64(f) * n_lanes + b, width)
+        if simd.any_lane((rate > zero) | (rate < zero)):
+            carrier = simd.splat(2.0 * math.pi, width) * rate
+            omega = carrier * dtau
+            sn, c = simd.sin_cos(carrier * tau, width)
+        else:  # the fixed frame: no rotation to undo
+            omega, sn, c = zero, zero, one
         for p in range(frame_start[f], frame_start[f + 1]):
             s = frame_sensors[p]
             ix = np.uint64(sensor_xy[s, 0]) * n_lanes + b

@@ -148,11 +148,9 @@ def fixed_axis_layout(machine: Machine) -> FixedAxisLayout:
             if sa not in centres and sb not in centres:
                 continue
             pair = pairs[m.name]
-            if pair is None:
-                raise InputError(
-                    f"machine {machine.name!r}: mesh {m.name!r} has no tooth geometry to place its gears "
-                    "(give module and face width)"
-                )
+            if pair is None:  # no tooth geometry to place the gears: name the missing value
+                for g in m.gears:
+                    machine.gear(g).spur_gear()
             dist = pair.operating_centre_distance_m
             angle = machine.mesh(m.name).angle_rad
             step = np.array([math.cos(angle), math.sin(angle)]) * dist  # gear a's centre to gear b's
