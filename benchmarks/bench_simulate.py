@@ -2,6 +2,10 @@
 
 - gearml's compiled fixed-step multistep kernel (fourth-order Störmer, one right-hand-side evaluation
   per step, batched, stiffness lookup) on one record, and per record in a batch;
+- the kernel of the last release before the machine description (gearml of commit ddaa7b5, exported
+  from git and run in a subprocess: the same scheme, the paper preset built in code);
+- a fixed-axis two-stage train (the PHM 2009 spur gearbox of ``experiments/machines/phm09_spur.toml``,
+  12 DOF) beside the paper set (39 DOF): wall time per step and degree of freedom;
 - the multistep kernel before its velocity took the accelerations' second difference (gearml of
   commit 40bc0e9, exported from git and run in a subprocess: 28 steps per sample, per-step calls not
   inlined);
@@ -21,6 +25,7 @@
 
     python benchmarks/bench_simulate.py               # everything (about 30 min: the baseline takes 15-25)
     python benchmarks/bench_simulate.py --no-baseline # skip the plain-Python LSODA run
+    python benchmarks/bench_simulate.py --quick       # this kernel, ddaa7b5's and the fixed-axis row only
 
 Prints tables and writes benchmarks/results/simulate.json.
 """
@@ -47,6 +52,8 @@ RESULTS = HERE / "results" / "simulate.json"
 OLD_COMMIT = "a4e74bf"
 RK4_COMMIT = "e3e8e82"
 MULTISTEP_COMMIT = "40bc0e9"
+MAIN_COMMIT = "ddaa7b5"
+PHM_MACHINE = HERE.parent / "experiments" / "machines" / "phm09_spur.toml"
 sys.path.insert(0, str(HERE))
 
 _COMPILE_PROBE = """
@@ -103,13 +110,16 @@ print(json.dumps({"single": single, "batch_per_record": per_record, "cpu_single"
 
 def kernel_at(commit, duration_s, transient_s, load_nm, batch, repeats) -> dict:
     """Times of the simulator of an earlier ``commit`` (its gearml exported from git, run in a
-    subprocess that imports it instead of this checkout's), same records as this checkout's."""
+    subprocess that imports it instead of this checkout's; None: this checkout), same records."""
     with tempfile.TemporaryDirectory() as tree:
-        archive = subprocess.run(
-            ["git", "archive", commit, "gearml"], cwd=HERE.parent, capture_output=True, check=True
-        ).stdout
-        subprocess.run(["tar", "-x", "-C", tree], input=archive, check=True)
-        env = dict(os.environ, PYTHONPATH=tree, NUMBA_CACHE_DIR=str(Path(tree) / "numba"))
+        if commit is None:  # this checkout, in the same kind of subprocess (its own numba cache)
+            env = dict(os.environ, PYTHONPATH=str(HERE.parent))
+        else:
+            archive = subprocess.run(
+                ["git", "archive", commit, "gearml"], cwd=HERE.parent, capture_output=True, check=True
+            ).stdout
+            subprocess.run(["tar", "-x", "-C", tree], input=archive, check=True)
+            env = dict(os.environ, PYTHONPATH=tree, NUMBA_CACHE_DIR=str(Path(tree) / "numba"))
         spec = json.dumps([duration_s, transient_s, load_nm, batch, repeats])
         out = subprocess.run(
             [sys.executable, "-c", _KERNEL_PROBE, spec], cwd=tree, env=env, capture_output=True, text=True
@@ -304,6 +314,42 @@ def step_floor(gs, condition, options) -> dict:
     }
 
 
+def fixed_axis_costs(duration_s, transient_s, batch, repeats) -> dict:
+    """One record and a batch of the PHM 2009 two-stage train at the paper's rate (5120 Hz, 1800 rpm,
+    50 N·m; the batch: healthy and damaged gears, seeds), wall s per record, per step and per DOF."""
+    from gearml.physics.damage import parse_damage
+    from gearml.physics.machine import load_machine
+    from gearml.physics.simulate import OperatingCondition, SimulationOptions, simulate, simulate_batch
+
+    machine = load_machine(PHM_MACHINE)
+    gs = machine.gearset()
+    condition = OperatingCondition(speed_rpm=1800.0, load_nm=50.0)
+    options = SimulationOptions(duration_s=duration_s, transient_s=transient_s)
+    damages = ["healthy", "input_32t:chip=0.5", "output_80t:missing", "idler_48t:crack=0.5"]
+    runs = [
+        (machine.gearset(parse_damage(damages[i % len(damages)])), condition,
+         SimulationOptions(duration_s=duration_s, transient_s=transient_s, seed=i, store_dofs=False))
+        for i in range(batch)
+    ]  # fmt: skip
+    simulate(gs, condition, SimulationOptions(duration_s=0.01, transient_s=0.0))
+    simulate_batch([(gs, condition, SimulationOptions(duration_s=0.01, transient_s=0.0))] * batch)
+    single, per_record, cpu_single, cpu_batch = [], [], [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = simulate(gs, condition, options)
+        single.append(time.perf_counter() - t0)
+        cpu_single.append(time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
+        simulate_batch(runs)
+        per_record.append((time.perf_counter() - t0) / batch)
+        cpu_batch.append((time.process_time() - c0) / batch)
+    return {
+        "machine": str(PHM_MACHINE.relative_to(HERE.parent)), "n_dof": gs.n_dof, "n_mesh": len(gs.meshes),
+        "steps": r.stats["steps"], "substeps": r.stats["substeps"], "single": single,
+        "batch_per_record": per_record, "cpu_single": cpu_single, "cpu_batch_per_record": cpu_batch,
+    }  # fmt: skip
+
+
 def print_corners(corners: list[dict], key: str) -> None:
     """One line per corner case: its ``key`` mapping (name -> relative error, None: diverged) in %."""
     for c in corners:
@@ -320,6 +366,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--baseline-rtol", type=float, default=1e-6)
     parser.add_argument("--no-baseline", action="store_true")
+    parser.add_argument(
+        "--quick", action="store_true", help="only this kernel, ddaa7b5's and the fixed-axis train (no LSODA)"
+    )
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
@@ -338,6 +387,8 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     warnings.simplefilter("ignore", RuntimeWarning)  # tooth separation notices at 0 N·m
+    if args.quick:
+        return quick(args)
     compile_s = compile_time_s()
     gs = paper_gearset(0.0)
     condition = OperatingCondition(speed_rpm=700.0, load_nm=args.load_nm)
@@ -368,6 +419,9 @@ def main(argv: list[str] | None = None) -> int:
     single_s, batch_s = min(single_runs), min(batch_times)
 
     same_records = (args.duration_s, args.transient_s, args.load_nm, args.batch, args.repeats)
+    main_kernel = kernel_at(MAIN_COMMIT, *same_records)
+    main_single_s, main_batch_s = min(main_kernel["single"]), min(main_kernel["batch_per_record"])
+    fixed = fixed_axis_costs(args.duration_s, args.transient_s, args.batch, args.repeats)
     rk4 = kernel_at(RK4_COMMIT, *same_records)
     rk4_single_s, rk4_batch_s = min(rk4["single"]), min(rk4["batch_per_record"])
     before = kernel_at(MULTISTEP_COMMIT, *same_records)
@@ -451,6 +505,12 @@ def main(argv: list[str] | None = None) -> int:
         "single_time_per_rhs_evaluation_s": st["time_per_rhs_evaluation_s"],
         "batch_size": args.batch,
         "batch_per_record_s": batch_s,
+        "main_kernel": {**main_kernel, "commit": MAIN_COMMIT},
+        "main_kernel_single_s": main_single_s,
+        "main_kernel_batch_per_record_s": main_batch_s,
+        "speedup_vs_main_single": main_single_s / single_s,
+        "speedup_vs_main_batch": main_batch_s / batch_s,
+        "fixed_axis": fixed,
         "rk4_kernel": {**rk4, "commit": RK4_COMMIT},
         "rk4_kernel_single_s": rk4_single_s,
         "rk4_kernel_batch_per_record_s": rk4_batch_s,
@@ -507,6 +567,18 @@ def main(argv: list[str] | None = None) -> int:
             min(before["cpu_batch_per_record"]),
             before_batch_s / before["rhs_evaluations"],
         ),
+        (
+            f"{MAIN_COMMIT} (before), one record",
+            main_single_s,
+            min(main_kernel["cpu_single"]),
+            main_single_s / main_kernel["rhs_evaluations"],
+        ),
+        (
+            f"{MAIN_COMMIT} (before), batch",
+            main_batch_s,
+            min(main_kernel["cpu_batch_per_record"]),
+            main_batch_s / main_kernel["rhs_evaluations"],
+        ),
         ("gearml, one record", single_s, min(single_cpu), single_s / st["rhs_evaluations"]),
         (f"gearml, batch of {args.batch}", batch_s, min(batch_cpu), batch_s / st["rhs_evaluations"]),
     ]
@@ -518,6 +590,13 @@ def main(argv: list[str] | None = None) -> int:
         name, wall, cpu = "solve_ivp LSODA, python RHS", baseline["wall_s"], baseline["cpu_s"]
         print(f"{name:34s}{wall:10.1f}{cpu:8.1f}{per_eval:13.0f}"
               f"   ({baseline['rhs_evaluations']} RHS calls)")  # fmt: skip
+    per_dof = print_per_dof(
+        {"steps": st["steps"], "n_dof": gs.n_dof, "single": single_runs, "cpu_single": single_cpu,
+         "cpu_batch_per_record": batch_cpu}, fixed,
+    )  # fmt: skip
+    result["per_dof"] = per_dof
+    print(f"vs {MAIN_COMMIT}: {main_single_s / single_s:.2f}x one record, {main_batch_s / batch_s:.2f}x per "
+          "record in a batch")  # fmt: skip
     print(f"multistep vs the {RK4_COMMIT} RK4 kernel: {rk4_single_s / single_s:.2f}x one record, "
           f"{rk4_batch_s / batch_s:.2f}x per record in a batch")  # fmt: skip
     print(f"multistep vs the {MULTISTEP_COMMIT} multistep kernel ({before['substeps']} substeps): "
@@ -548,6 +627,45 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, default=float))
     print(f"wrote {args.out}")
+    return 0
+
+
+def print_per_dof(paper: dict, fixed: dict) -> dict:
+    """The paper set and the fixed-axis train side by side (records of the same length and rate): wall
+    and CPU ns per step and per step and DOF, one record and per record in a batch."""
+    print(f"{'':24s}{'DOF':>4s}{'steps':>8s}{'s/record':>9s}{'CPU s':>7s}{'CPU ns/step/DOF':>16s}"
+          f"{'batch CPU ns/step/DOF':>22s}")  # fmt: skip
+    out = {}
+    for name, r in (("paper", paper), ("fixed-axis (PHM 2009)", fixed)):
+        steps, dof = r["steps"], r["n_dof"]
+        cpu, cpu_batch = min(r["cpu_single"]), min(r["cpu_batch_per_record"])
+        out[name] = {"cpu_ns_per_step_per_dof": 1e9 * cpu / steps / dof,
+                     "batch_cpu_ns_per_step_per_dof": 1e9 * cpu_batch / steps / dof,
+                     "wall_ns_per_step_per_dof": 1e9 * min(r["single"]) / steps / dof}  # fmt: skip
+        one, many = out[name]["cpu_ns_per_step_per_dof"], out[name]["batch_cpu_ns_per_step_per_dof"]
+        print(f"{name:24s}{dof:4d}{steps:8d}{min(r['single']):9.3f}{cpu:7.3f}{one:16.1f}{many:22.1f}")
+    return out
+
+
+def quick(args) -> int:
+    """This checkout's kernel and ddaa7b5's on the paper preset, interleaved, and the fixed-axis train."""
+    from gearml.physics.presets import paper_gearset
+
+    same = (args.duration_s, args.transient_s, args.load_nm, args.batch, args.repeats)
+    here = kernel_at(None, *same)
+    before = kernel_at(MAIN_COMMIT, *same)
+    fixed = fixed_axis_costs(args.duration_s, args.transient_s, args.batch, args.repeats)
+    print(f"{'':30s}{'one record s':>14s}{'CPU s':>8s}{'batch s/record':>16s}{'CPU s':>8s}")
+    for name, r in ((f"{MAIN_COMMIT} (before)", before), ("gearml (this checkout)", here)):
+        print(f"{name:30s}{min(r['single']):14.3f}{min(r['cpu_single']):8.3f}"
+              f"{min(r['batch_per_record']):16.3f}{min(r['cpu_batch_per_record']):8.3f}")  # fmt: skip
+    per_dof = print_per_dof({**here, "n_dof": paper_gearset(0.0).n_dof}, fixed)
+    result = {"quick": True, "here": here, "main_kernel": {**before, "commit": MAIN_COMMIT},
+              "fixed_axis": fixed, "per_dof": per_dof, "load_average": os.getloadavg()[0]}  # fmt: skip
+    out = args.out.with_name("simulate_quick.json") if args.out == RESULTS else args.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2, default=float))
+    print(f"wrote {out}")
     return 0
 
 

@@ -166,3 +166,25 @@ def test_modal_cli_table_and_file(capsys):
     ):
         assert main(["modal", *argv]) == 2
         assert unused in capsys.readouterr().err
+
+
+def test_modal_cli_takes_a_machine_file_and_its_damage(capsys):
+    """The machine file of Lin & Parker (1999) gives their published frequencies through the CLI; a damaged
+    machine's modes move (a missing tooth of 80 lowers the mesh's mean stiffness by about 1 %: the
+    mesh-dominated modes by up to 0.6 %); --damage needs tooth geometry."""
+    path = REPO_ROOT / "experiments" / "machines" / "lin_parker_1999.toml"
+    assert main(["modal", str(path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    rotational = sorted(d["frequency_hz"] for d in data if d["kind"] == "rotational")
+    np.testing.assert_allclose(rotational, LP_ROTATIONAL, rtol=0, atol=LP_ATOL_HZ)
+    phm = str(REPO_ROOT / "experiments" / "machines" / "phm09_spur.toml")
+    assert main(["modal", phm, "--json"]) == 0
+    healthy = [d["frequency_hz"] for d in json.loads(capsys.readouterr().out)]
+    assert main(["modal", phm, "--damage", "output_80t:missing", "--json"]) == 0
+    missing = [d["frequency_hz"] for d in json.loads(capsys.readouterr().out)]
+    assert len(missing) == len(healthy) and min(m / h for m, h in zip(missing, healthy, strict=True)) < 0.999
+    lumped = str(REPO_ROOT / "experiments/gearsets/lin_parker_1999_3p.toml")
+    assert main(["modal", lumped, "--damage", "sun:crack=0.1"]) == 2
+    assert "--damage needs a machine file" in capsys.readouterr().err
+    assert main(["modal", phm, "--damage", "moon:missing"]) == 1
+    assert "has no gear 'moon'" in capsys.readouterr().err

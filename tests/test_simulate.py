@@ -18,6 +18,7 @@ from gearml.physics import kernels
 from gearml.physics.presets import paper_gearset
 from gearml.physics.simulate import OperatingCondition, SimulationOptions, decimate, simulate
 from gearml.signals.spectrum import amplitude_spectrum, one_sided_spectrum
+from tests.conftest import REPO_ROOT
 
 FS = 5120.0
 F1, F2, FS2, FC = 168.0, 182.0, 18.2, 700 / 60 * 0.2
@@ -387,3 +388,32 @@ def test_simulate_cli_refuses_unresolvable_inputs_in_one_line(tmp_path, capsys):
     assert not out.exists()
     assert main(["simulate", "--fs-hz", "200", "--allow-aliasing", *short]) == 0
     assert (out / "summary.json").is_file()
+
+
+def test_simulate_cli_takes_a_machine_file_and_damage_specs(tmp_path, capsys):
+    """One simulation per --damage spec on any machine file, the channels named by its sensors, the file
+    names by the damage; bad specs and options that do not go together are refused in one line."""
+    phm = str(REPO_ROOT / "experiments" / "machines" / "phm09_spur.toml")
+    out = tmp_path / "sim"
+    short = ["--duration-s", "0.05", "--transient-s", "0.02", "--fs-hz", "10240", "--out", str(out)]
+    assert main(["simulate", phm, "--damage", "healthy", "input_32t:chip=0.5", *short]) == 0
+    capsys.readouterr()
+    data = np.load(out / "sim_input_32t-chip50_50nm_1800rpm.npz")  # the file's nominal load and speed
+    assert data["sensor_input_accel"].shape == (512,) and "sensor_output_accel" in data
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["damage"] for s in summary] == ["healthy", "input_32t:chip=0.5"]
+    assert set(summary[0]["rms_m_per_s2"]) == {"input_accel", "output_accel"}
+    assert summary[0]["frequencies_hz"]["mesh_stage1"] == pytest.approx(960.0)
+    paper = ["--damage", "stage2_sun:crack=0.3", *short[:4], "--out", str(tmp_path / "p")]
+    assert main(["simulate", *paper]) == 0
+    assert (tmp_path / "p" / "sim_stage2_sun-crack30_500nm_700rpm.npz").is_file()  # the paper preset
+    for argv, code, message in (
+        ([phm, "--damage", "moon:crack=0.2"], 1, "has no gear 'moon'"),
+        ([phm, "--damage", "input_32t:dent=0.2"], 1, "kind must be one of"),
+        ([phm, "--crack-level", "0.3"], 2, "--crack-level is the paper preset's sun-2 crack"),
+        ([phm, "--speed-rpm", "100"], 1, "outside gearbox 'phm09_spur' range 1620-3300 rpm"),
+        ([phm, "--damage", "input_32t:crack=1.0"], 1, "up to 0."),
+    ):
+        assert main(["simulate", *argv, *short, "--overwrite"]) == code
+        err = capsys.readouterr().err.strip().splitlines()
+        assert message in err[-1], err

@@ -347,3 +347,20 @@ def test_cli_json_and_figure(design, tmp_path, capsys):
     table = design.comparison(PAPER_CRACK_LEVELS)
     assert rows == table[["crack_level", "mean_stiffness", "paper"]].to_dict("records")
     assert (tmp_path / "stiffness_vs_sun_angle.png").stat().st_size > 10_000
+
+
+def test_cli_damage_on_a_machine_file(tmp_path, capsys):
+    """``gearml stiffness MACHINE --damage SPEC``: the meshes the damage changes, their means over the
+    damaged tooth's mesh duration (a missing 80-tooth gear tooth: the neighbours alone, -54 %) and the
+    curves' figure."""
+    from gearml.cli import main
+    from tests.conftest import REPO_ROOT
+
+    phm = str(REPO_ROOT / "experiments" / "machines" / "phm09_spur.toml")
+    assert main(["stiffness", phm, "--damage", "output_80t:missing", "--json", "--out", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    rows = json.loads(captured.out)
+    assert [r["mesh"] for r in rows] == ["stage2"] and rows[0]["change"] == pytest.approx(-0.54, abs=0.01)
+    assert (tmp_path / "damaged_mesh_stiffness.png").stat().st_size > 10_000
+    assert main(["stiffness", phm]) == 1
+    assert "goes with --damage" in capsys.readouterr().err

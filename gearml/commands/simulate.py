@@ -1,4 +1,10 @@
-"""``gearml simulate``: time response of the paper preset (or a gear-set file), signals + plots."""
+"""``gearml simulate``: time response of a machine file (default: the paper preset), signals + plots.
+
+    gearml simulate --crack-level 0 0.3 0.5 0.7 --load-nm 500          # the paper preset, sun-2 cracks
+    gearml simulate experiments/machines/phm09_spur.toml --damage healthy input_32t:chip=0.5 \
+        output_80t:missing
+    gearml simulate MACHINE --damage "stage2_sun:crack=0.3,stage1_ring:chip=0.2"   # two damages in one run
+"""
 
 from __future__ import annotations
 
@@ -7,20 +13,33 @@ import json
 import warnings
 from pathlib import Path
 
+PAPER_SPEED_RPM, PAPER_LOAD_NM = 700.0, 500.0
+
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "machine", nargs="?", type=Path, help="machine TOML file (docs/physics.md section 7; default: paper)"
+    )
+    parser.add_argument(
+        "--damage",
+        nargs="+",
+        default=None,
+        metavar="SPEC",
+        help="one simulation per SPEC: healthy, GEAR:crack=LEVEL, GEAR:chip=LEVEL, GEAR:missing, or several "
+        "joined by ',' (a planet of set i: <planet gear>_<i>); default healthy",
+    )
     parser.add_argument(
         "--crack-level",
         type=float,
         nargs="+",
-        default=[0.0],
-        help="sun-2 crack level(s), fractions (e.g. 0 0.3 0.5 0.7; default 0)",
+        default=None,
+        help="the paper preset's sun-2 crack level(s), fractions (e.g. 0 0.3 0.5 0.7; default 0)",
     )
     parser.add_argument(
-        "--speed-rpm", type=float, default=700.0, help="input (sun 1) speed, rpm (default 700)"
+        "--speed-rpm", type=float, default=None, help="input speed, rpm (default: the file's nominal, 700)"
     )
     parser.add_argument(
-        "--load-nm", type=float, default=500.0, help="load torque on sun 2, N·m (default 500)"
+        "--load-nm", type=float, default=None, help="load torque, N·m (default: the file's nominal, 500)"
     )
     parser.add_argument("--fs-hz", type=float, default=5120.0, help="output sampling rate, Hz (default 5120)")
     parser.add_argument("--fs", type=float, dest="fs_hz", help=argparse.SUPPRESS)  # hidden alias, one release
@@ -47,12 +66,73 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace output files that exist in --out")
 
 
+def _number(value: float) -> str:
+    """A value to 10 significant digits, an exponent's ``+`` left out."""
+    return f"{value:.10g}".replace("+", "")
+
+
 def file_stem(crack_level: float, load_nm: float, speed_rpm: float) -> str:
     """``sim_crack<percent>_<load>nm_<speed>rpm``: the percentage as two digits when whole, else to 10
     significant digits (so do the load and speed; an exponent's ``+`` is left out)."""
     percent = crack_level * 100.0
-    shown = f"{round(percent):02d}" if abs(percent - round(percent)) < 1e-9 else f"{percent:.10g}"
-    return f"sim_crack{shown}_{load_nm:.10g}nm_{speed_rpm:.10g}rpm".replace("+", "")
+    shown = f"{round(percent):02d}" if abs(percent - round(percent)) < 1e-9 else _number(percent)
+    return f"sim_crack{shown}_{_number(load_nm)}nm_{_number(speed_rpm)}rpm"
+
+
+def damage_stem(damage, load_nm: float, speed_rpm: float) -> str:
+    """``sim_<gear>-<kind><percent>[__...]_<load>nm_<speed>rpm`` (``sim_healthy_...`` without damage)."""
+    parts = []
+    for d in damage:
+        gear = d.gear if d.planet is None else f"{d.gear}_{d.planet}"
+        parts.append(f"{gear}-{d.kind}" + ("" if d.kind == "missing" else _number(100.0 * d.level)))
+    return f"sim_{'__'.join(parts) or 'healthy'}_{_number(load_nm)}nm_{_number(speed_rpm)}rpm"
+
+
+def _runs(args):
+    """[(label, the summary's damage or crack level, gear set, file stem)], the machine, speed, load."""
+    from gearml.errors import UsageError
+    from gearml.physics.damage import check_damage, parse_damage
+    from gearml.physics.presets import check_crack_level, paper_gearset, paper_machine
+
+    if args.crack_level is not None and (args.machine is not None or args.damage is not None):
+        raise UsageError(
+            "--crack-level is the paper preset's sun-2 crack; with a machine file or --damage give "
+            "--damage GEAR:crack=LEVEL"
+        )
+    if args.machine is None and args.damage is None:  # the paper preset, by crack level
+        speed = PAPER_SPEED_RPM if args.speed_rpm is None else args.speed_rpm
+        load = PAPER_LOAD_NM if args.load_nm is None else args.load_nm
+        levels = args.crack_level or [0.0]
+        for level in levels:  # every level before the first simulation
+            check_crack_level(level)
+        runs = []
+        for c in levels:
+            runs.append((f"crack {c:.0%}", {"crack_level": c}, paper_gearset(c), file_stem(c, load, speed)))
+        return runs, paper_machine(), speed, load
+    if args.machine is None:
+        machine = paper_machine()
+        speed = PAPER_SPEED_RPM if args.speed_rpm is None else args.speed_rpm
+        load = PAPER_LOAD_NM if args.load_nm is None else args.load_nm
+    else:
+        from gearml.physics.machine import load_machine
+
+        machine = load_machine(args.machine)
+        gb = machine.gearbox
+        speed = args.speed_rpm
+        if speed is None:
+            speed = machine.nominal_speed_rpm or 0.5 * (gb.speed_min_rpm + gb.speed_max_rpm)
+        load = args.load_nm if args.load_nm is not None else (machine.nominal_load_nm or 0.0)
+        gb.check_speed(speed)
+    specs = [parse_damage(text) for text in (args.damage or ["healthy"])]
+    for damage in specs:
+        for d in damage:
+            check_damage(machine, d)
+    runs = []
+    for damage in specs:
+        label = ", ".join(d.label for d in damage) or "healthy"
+        gs = machine.gearset(damage)
+        runs.append((label, {"damage": label}, gs, damage_stem(damage, load, speed)))
+    return runs, machine, speed, load
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,7 +142,6 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
 
     from gearml.paths import output_files, written_atomically
-    from gearml.physics.presets import check_crack_level, paper_gearset
     from gearml.physics.simulate import (
         OperatingCondition,
         SimulationOptions,
@@ -71,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
         simulate,
     )
 
-    condition = OperatingCondition(speed_rpm=args.speed_rpm, load_nm=args.load_nm)
+    runs, machine, speed, load = _runs(args)
+    condition = OperatingCondition(speed_rpm=speed, load_nm=load)
     options = SimulationOptions(
         fs_hz=args.fs_hz,
         duration_s=args.duration_s,
@@ -79,19 +159,16 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         allow_aliasing=args.allow_aliasing,
     )
-    for level in args.crack_level:  # every level before the first simulation
-        check_crack_level(level)
-    gearsets = [(c, paper_gearset(c)) for c in args.crack_level]
-    for _, gearset in gearsets:  # every input checked before anything is written (simulate warns itself)
+    for _, _, gearset, _ in runs:  # every input checked before anything is written (simulate warns itself)
         check_sampling(gearset, condition, options)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             choose_substeps(gearset, condition, options)
-    stems = [file_stem(c, args.load_nm, args.speed_rpm) for c, _ in gearsets]
+    stems = [stem for *_, stem in runs]
     names = [f"{stem}{suffix}" for stem in stems for suffix in (f".{args.format}", ".png")]
     paths = output_files(args.out, [*names, "summary.json"], overwrite=args.overwrite)
     summary = []
-    for (crack, gearset), stem in zip(gearsets, stems, strict=True):
+    for label, what, gearset, stem in runs:
         result = simulate(gearset, condition, options)
         signal_path, plot_path = paths[f"{stem}.{args.format}"], paths[f"{stem}.png"]
         with written_atomically(signal_path) as path:
@@ -103,18 +180,22 @@ def run(args: argparse.Namespace) -> int:
         with written_atomically(plot_path) as path:
             fig.savefig(path, dpi=120)
         plt.close(fig)
-        summary.append(
-            {
-                "crack_level": crack,
-                "signal_file": str(signal_path),
-                "plot": str(plot_path),
-                "rms_sun2_accel_m_per_s2": float(result.sensors["sun2_accel"].std()),
-                "frequencies_hz": result.frequencies_hz,
-                "stats": {k: v for k, v in result.stats.items() if isinstance(v, (int, float, str))},
-            }
-        )
+        entry = {
+            "machine": machine.name,
+            **what,
+            "speed_rpm": speed,
+            "load_nm": load,
+            "signal_file": str(signal_path),
+            "plot": str(plot_path),
+            "rms_m_per_s2": {name: float(x.std()) for name, x in result.sensors.items()},
+            "frequencies_hz": result.frequencies_hz,
+            "stats": {k: v for k, v in result.stats.items() if isinstance(v, (int, float, str))},
+        }
+        if "sun2_accel" in result.sensors:
+            entry["rms_sun2_accel_m_per_s2"] = float(result.sensors["sun2_accel"].std())
+        summary.append(entry)
         print(
-            f"crack {crack:.0%}: {signal_path} ({result.stats['steps']} steps of "
+            f"{label}: {signal_path} ({result.stats['steps']} steps of "
             f"{result.stats['dt_s'] * 1e6:.2f} µs, {result.stats['wall_time_s']:.2f} s solver wall time)"
         )
     with written_atomically(paths["summary.json"]) as path:

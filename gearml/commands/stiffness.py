@@ -1,9 +1,11 @@
 """``gearml stiffness``: mean sun2-planet mesh stiffness of the paper preset per crack level, beside
-the paper's values, and a Fig. 2-style plot (stiffness vs sun-2 angle for every crack level).
+the paper's values, and a Fig. 2-style plot (stiffness vs sun-2 angle for every crack level); with
+``--damage``, the stiffness of the meshes a damage changes on any machine file.
 
     gearml stiffness                 # table on stdout, figure in results/stiffness/
     gearml stiffness --json          # only the JSON list on stdout (crack_level, mean_stiffness, paper)
     gearml stiffness --out figs/     # choose the figure folder
+    gearml stiffness experiments/machines/phm09_spur.toml --damage output_80t:missing   # damaged meshes
 """
 
 from __future__ import annotations
@@ -19,9 +21,19 @@ from gearml.errors import InputError
 from gearml.paths import output_files, written_atomically
 
 FIGURE_NAME = "stiffness_vs_sun_angle.png"
+DAMAGE_FIGURE_NAME = "damaged_mesh_stiffness.png"
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "machine", nargs="?", type=Path, help="machine TOML file for --damage (default: the paper's set)"
+    )
+    parser.add_argument(
+        "--damage",
+        default=None,
+        metavar="SPEC",
+        help="GEAR:crack=LEVEL, GEAR:chip=LEVEL or GEAR:missing (several: ','): the meshes it changes",
+    )
     parser.add_argument("--json", action="store_true", help="print only the table as a JSON list on stdout")
     parser.add_argument(
         "--out",
@@ -84,9 +96,53 @@ def plot_figure(path: Path, points_per_cycle: int = 400) -> Path:
     return path
 
 
+def damage_report(args: argparse.Namespace) -> int:
+    """The meshes ``--damage`` changes on the machine: the mean over the damaged tooth's mesh duration
+    (healthy, damaged, change) and the curves' figure."""
+    from gearml.physics.damage import check_damage, damaged_mesh_stiffness, parse_damage
+    from gearml.physics.machine import load_machine
+    from gearml.physics.presets import paper_machine
+
+    machine = paper_machine() if args.machine is None else load_machine(args.machine)
+    damage = parse_damage(args.damage)
+    if not damage:
+        raise InputError(
+            "--damage healthy changes no mesh: give GEAR:crack=LEVEL, GEAR:chip=LEVEL or GEAR:missing"
+        )
+    for d in damage:
+        check_damage(machine, d)
+    figure = None if args.no_plot else output_files(args.out, [DAMAGE_FIGURE_NAME], overwrite=args.overwrite)
+    result = damaged_mesh_stiffness(machine, damage)
+    rows = result.summary().to_dict("records")
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(f"{machine.name}, {args.damage}: mean mesh stiffness over the damaged tooth's mesh duration")
+        print(f"{'mesh':>24}  {'healthy (N/m)':>13}  {'damaged (N/m)':>13}  {'change':>8}")
+        for r in rows:
+            print(f"{r['mesh']:>24}  {r['healthy_mean_n_per_m']:>13.4e}  {r['damaged_mean_n_per_m']:>13.4e}  "
+                  f"{r['change']:>+8.2%}")  # fmt: skip
+    if figure is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig = result.plot()
+        with written_atomically(figure[DAMAGE_FIGURE_NAME]) as temporary:
+            fig.savefig(temporary, dpi=130)
+        plt.close(fig)
+        print(f"figure written to {figure[DAMAGE_FIGURE_NAME]}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if args.points_per_cycle < 8:
         raise InputError(f"--points-per-cycle must be >= 8, got {args.points_per_cycle}")
+    if args.damage is not None:
+        return damage_report(args)
+    if args.machine is not None:
+        raise InputError("a machine file goes with --damage GEAR:...; the table without it is the paper's")
     figure = None if args.no_plot else output_files(args.out, [FIGURE_NAME], overwrite=args.overwrite)
     rows = stiffness_table()
     if args.json:

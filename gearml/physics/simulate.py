@@ -24,15 +24,15 @@ import math
 import time
 import warnings
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 import scipy.linalg
 import scipy.signal
 
 from gearml.errors import InputError
-from gearml.physics import integrators, kernels
+from gearml.physics import integrators
+from gearml.physics.decimation import DECIMATION_HALF_SAMPLES, decimate  # noqa: F401 (re-exported)
 from gearml.physics.gearset import GearSet
 from gearml.physics.model import (
     CompiledModel,
@@ -41,9 +41,9 @@ from gearml.physics.model import (
     initial_state,
     sensor_frames,
 )
+from gearml.physics.result import SimulationResult
 
 DEFAULT_SENSOR_DIRECTION_RAD = math.pi / 2  # fixed y
-DECIMATION_HALF_SAMPLES = 10  # the anti-alias filter's half length in output samples (resample_poly's)
 DECIMATION_TAIL_SAMPLES = 16  # extra output samples simulated so the anti-alias filter has no edge at the end
 MIN_STEPS_PER_MESH_CYCLE = 100
 """Smallest number of steps per cycle of the fastest mesh: 4 steps across each 0.04-cycle contact
@@ -54,42 +54,6 @@ MAX_STEPS = 20_000_000
 UNDAMPED_STABILITY_LIMIT = math.sqrt(2.0)
 """The multistep scheme's stability limit on ω·dt for an undamped mode (from ζ ≈ 0.2 damping lowers
 it): at ω·dt = √2 a root of the fourth-order Störmer formula's characteristic polynomial reaches −1."""
-
-
-@functools.lru_cache(maxsize=32)
-def _decimation_blocks(factor: int) -> np.ndarray:
-    """scipy ``resample_poly(x, 1, factor)``'s filter (Kaiser β = 5, ``DECIMATION_HALF_SAMPLES`` output
-    samples each side), reversed and cut into rows of ``factor`` taps, the last row zero-padded:
-    (n_blocks, factor)."""
-    half = DECIMATION_HALF_SAMPLES * factor
-    taps = scipy.signal.firwin(2 * half + 1, 1.0 / factor, window=("kaiser", 5.0))
-    n_blocks = -(-len(taps) // factor)
-    blocks = np.zeros(n_blocks * factor)
-    blocks[: len(taps)] = taps[::-1]
-    blocks = blocks.reshape(n_blocks, factor)
-    blocks.setflags(write=False)
-    return blocks
-
-
-def decimate(x: np.ndarray, factor: int, start: int, count: int) -> np.ndarray:
-    """Output samples ``start .. start + count`` of ``scipy.signal.resample_poly(x, 1, factor)`` (the
-    same filter, alignment and summation order: bit-identical; zeros outside ``x``), computed
-    for those samples only: y[m] = Σ_i h[2H − i] x[m·factor − H + i] with H =
-    ``DECIMATION_HALF_SAMPLES``·factor, by :func:`~gearml.physics.kernels.decimation_sums` (compiled,
-    no BLAS: the same bits on every machine). y has x's units."""
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 1 or factor < 1 or start < 0 or count < 0:
-        raise ValueError(
-            "decimate: need a 1-D signal, factor >= 1 and start, count >= 0; "
-            f"got shape {x.shape}, factor={factor}, start={start}, count={count}"
-        )
-    if factor == 1:
-        padded = np.zeros(count)
-        part = x[start : start + count]
-        padded[: len(part)] = part
-        return padded
-    first = (start - DECIMATION_HALF_SAMPLES) * factor  # x index of the filter's first tap for sample start
-    return kernels.decimation_sums(x, first, _decimation_blocks(factor), count)
 
 
 class SimulationDivergedError(RuntimeError):
@@ -185,114 +149,6 @@ class SimulationOptions:
             raise InputError(f"band_omega_dt must be in (0, 1], got {self.band_omega_dt!r}")
         if int(self.mesh_harmonics) != self.mesh_harmonics or self.mesh_harmonics < 1:
             raise InputError(f"mesh_harmonics must be a positive integer, got {self.mesh_harmonics!r}")
-
-
-@dataclass
-class SimulationResult:
-    """Simulated response after the transient.
-
-    ``time_s`` (n,), ``fs_hz``; ``sensors`` name -> (n,) m/s²; ``displacement`` / ``velocity`` /
-    ``acceleration`` (n, n_dof) in m, m/s, m/s² (carrier frame, ``u`` = r·θ) with columns
-    ``dof_labels`` ((0, n_dof) with ``SimulationOptions(store_dofs=False)``); ``stats`` work counters
-    (method, steps, rhs_evaluations, time_per_rhs_evaluation_s, wall_time_s, batch_size, ...);
-    ``frequencies_hz`` characteristic frequencies at this speed (f1, f2, fs2, ...);
-    ``contact_loss_fraction`` mesh -> fraction of steps out of contact on the loaded flank.
-    """
-
-    time_s: np.ndarray
-    fs_hz: float
-    sensors: dict[str, np.ndarray]
-    displacement: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    dof_labels: tuple[str, ...]
-    stats: dict
-    condition: OperatingCondition
-    options: SimulationOptions
-    gearset_name: str
-    frequencies_hz: dict[str, float] = field(default_factory=dict)
-    contact_loss_fraction: dict[str, float] = field(default_factory=dict)
-
-    def to_dataframe(self, dofs: bool = False) -> pd.DataFrame:
-        """Columns ``time_s``, the sensors and, with ``dofs=True``, ``<dof>_disp/_vel/_acc``."""
-        data = {"time_s": self.time_s, **self.sensors}
-        if dofs:
-            for i, label in enumerate(self.dof_labels):
-                data[f"{label}_disp_m"] = self.displacement[:, i]
-                data[f"{label}_vel_m_per_s"] = self.velocity[:, i]
-                data[f"{label}_acc_m_per_s2"] = self.acceleration[:, i]
-        return pd.DataFrame(data)
-
-    def dof(self, label: str, kind: str = "displacement") -> np.ndarray:
-        return getattr(self, kind)[:, self.dof_labels.index(label)]
-
-    def spectrum(self, sensor: str = "sun2_accel") -> tuple[np.ndarray, np.ndarray]:
-        """Single-sided amplitude spectrum (Hann window, amplitude-corrected): (freq_hz, amplitude)."""
-        from gearml.signals.spectrum import amplitude_spectrum
-
-        return amplitude_spectrum(self.sensors[sensor], self.fs_hz)
-
-    def save_npz(self, path) -> None:
-        np.savez_compressed(
-            path,
-            time_s=self.time_s,
-            fs_hz=self.fs_hz,
-            dof_labels=np.array(self.dof_labels),
-            displacement=self.displacement,
-            velocity=self.velocity,
-            acceleration=self.acceleration,
-            **{f"sensor_{k}": v for k, v in self.sensors.items()},
-            condition=str(asdict(self.condition)),
-            frequencies_hz=str(self.frequencies_hz),
-        )
-
-    def plot(
-        self,
-        sensor: str = "sun2_accel",
-        max_frequency_hz: float = 1000.0,
-        time_window_s: float = 0.2,
-        sidebands: int = 3,
-        fig=None,
-    ):
-        """The paper's Fig. 3-6 layout: (a) time response, (b) spectrum with f1, f2, harmonics and
-        sidebands k·f2 ± m·fs2 marked."""
-        import matplotlib.pyplot as plt
-
-        if fig is None:
-            fig = plt.figure(figsize=(9, 6))
-        ax_t, ax_f = fig.subplots(2, 1)
-        n = min(len(self.time_s), int(round(time_window_s * self.fs_hz)))
-        ax_t.plot(self.time_s[:n] - self.time_s[0], self.sensors[sensor][:n], lw=0.7)
-        ax_t.set_xlabel("time (s)")
-        ax_t.set_ylabel(f"{sensor} (m/s²)")
-        ax_t.set_title(
-            f"(a) {self.gearset_name}: {self.condition.speed_rpm:g} rpm, {self.condition.load_nm:g} N·m"
-        )
-        freq, amp = self.spectrum(sensor)
-        keep = freq <= max_frequency_hz
-        ax_f.plot(freq[keep], amp[keep], lw=0.7, color="k")
-        f1, f2, fs2 = (self.frequencies_hz.get(k) for k in ("f1", "f2", "fs2"))
-        top = amp[keep].max() if np.any(keep) else 1.0
-        for name, f, color in (("f1", f1, "tab:blue"), ("f2", f2, "tab:red")):
-            if not f:
-                continue
-            for k in range(1, int(max_frequency_hz // f) + 1):
-                ax_f.axvline(k * f, color=color, ls="--", lw=0.6, alpha=0.7)
-                ax_f.text(
-                    k * f, top * 1.02, f"{k}{name}" if k > 1 else name, color=color, fontsize=7, ha="center"
-                )
-        if f2 and fs2:
-            for k in range(1, int(max_frequency_hz // f2) + 1):
-                for m in range(1, sidebands + 1):
-                    for s in (-1, 1):
-                        fb = k * f2 + s * m * fs2
-                        if 0 < fb <= max_frequency_hz:
-                            ax_f.axvline(fb, color="tab:orange", ls=":", lw=0.5, alpha=0.6)
-        ax_f.set_xlabel("frequency (Hz)")
-        ax_f.set_ylabel("amplitude (m/s²)")
-        ax_f.set_title("(b) spectrum: f1, f2 and harmonics (dashed), sidebands k·f2 ± m·fs2 (dotted)")
-        fig.tight_layout()
-        return fig
 
 
 # ------------------------------------------------------------------------------------ set-up
@@ -610,6 +466,8 @@ def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np
         gearset_name=gearset.name,
         frequencies_hz=freqs,
         contact_loss_fraction=loss,
+        mesh_lines=tuple(gearset.mesh_markers),
+        sideband_lines=dict(gearset.sideband_markers),
     )
 
 
