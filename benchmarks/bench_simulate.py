@@ -555,30 +555,17 @@ def main(argv: list[str] | None = None) -> int:
         ("a4e74bf RK4 (polynomial k)", old_s, min(old_cpu), result["previous_time_per_rhs_evaluation_s"]),
         (f"{RK4_COMMIT} RK4, one record", rk4_single_s, min(rk4["cpu_single"]), rk4_single_s / rk4_evals),
         (f"{RK4_COMMIT} RK4, batch", rk4_batch_s, min(rk4["cpu_batch_per_record"]), rk4_batch_s / rk4_evals),
-        (
-            f"{MULTISTEP_COMMIT} multistep, one record",
-            before_single_s,
-            min(before["cpu_single"]),
-            before_single_s / before["rhs_evaluations"],
-        ),
-        (
-            f"{MULTISTEP_COMMIT} multistep, batch",
-            before_batch_s,
-            min(before["cpu_batch_per_record"]),
-            before_batch_s / before["rhs_evaluations"],
-        ),
-        (
-            f"{MAIN_COMMIT} (before), one record",
-            main_single_s,
-            min(main_kernel["cpu_single"]),
-            main_single_s / main_kernel["rhs_evaluations"],
-        ),
-        (
-            f"{MAIN_COMMIT} (before), batch",
-            main_batch_s,
-            min(main_kernel["cpu_batch_per_record"]),
-            main_batch_s / main_kernel["rhs_evaluations"],
-        ),
+        *(
+            (f"{label}, {kind}", min(r[key]), min(r[cpu]), min(r[key]) / r["rhs_evaluations"])
+            for label, r in (
+                (f"{MULTISTEP_COMMIT} multistep", before),
+                (f"{MAIN_COMMIT} (before)", main_kernel),
+            )
+            for kind, key, cpu in (
+                ("one record", "single", "cpu_single"),
+                ("batch", "batch_per_record", "cpu_batch_per_record"),
+            )
+        ),  # fmt: skip
         ("gearml, one record", single_s, min(single_cpu), single_s / st["rhs_evaluations"]),
         (f"gearml, batch of {args.batch}", batch_s, min(batch_cpu), batch_s / st["rhs_evaluations"]),
     ]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import math
+import tomllib
 import warnings
 
 import numpy as np
@@ -287,10 +288,8 @@ kind = "torsional"
 
 
 @pytest.fixture(scope="module")
-def mixed(tmp_path_factory):
-    path = tmp_path_factory.mktemp("machines") / "mixed.toml"
-    path.write_text(MIXED)
-    return load_machine(path)
+def mixed():
+    return machine_from_dict(tomllib.loads(MIXED), "mixed.toml")
 
 
 def test_mixed_planetary_and_parallel_train(mixed):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import math
+import tomllib
 import warnings
 
 import numpy as np
@@ -143,10 +144,8 @@ kind = "torsional"
 
 
 @pytest.fixture(scope="module")
-def four(tmp_path_factory):
-    path = tmp_path_factory.mktemp("machines") / "four.toml"
-    path.write_text(FOUR_PLANETS)
-    return load_machine(path)
+def four():
+    return machine_from_dict(tomllib.loads(FOUR_PLANETS), "four.toml")
 
 
 def test_hand_written_four_planet_set_with_uneven_spacing(four):
