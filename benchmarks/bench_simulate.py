@@ -206,10 +206,17 @@ def profile_new(setup, n_calls=100_000):
 def profile_old(old, gs, load_nm, n_calls=100_000):
     """CPU time per call of the previous kernel's parts: the whole RHS, its 15 stiffness evaluations,
     its linear (support) part and the sensors."""
+    from types import SimpleNamespace
+
     from gearml.physics.simulate import OperatingCondition, SimulationOptions, _sensors, kinematic_parameters
 
-    model = old.compile_model(gs, load_nm, _sensors(gs, SimulationOptions()))
-    kin = kinematic_parameters(gs, OperatingCondition(speed_rpm=700.0, load_nm=load_nm))
+    sensors = {name: spec[:2] for name, spec in _sensors(gs, SimulationOptions()).items()}  # body, direction
+    model = old.compile_model(gs, load_nm, sensors)
+    now = kinematic_parameters(gs, OperatingCondition(speed_rpm=700.0, load_nm=load_nm))
+    # its layout of the time-varying terms: carrier rate, then the fluctuation's amplitude, frequency, phase
+    kin = SimpleNamespace(
+        mesh_rate_hz=now.mesh_rate_hz, time_params=lambda: np.r_[now.frame_rate_hz[0], now.time_params()]
+    )
     args = model.kernel_args(kin)
     q0, v0 = old.initial_state(model, kin)
     rhs, stiff = old._rhs, old._stiffness

@@ -1,9 +1,12 @@
-"""A gearbox description for angle-domain analysis: shafts, gears, meshes, planetary stages, bearings.
+"""The kinematics of a machine: shafts, gears, meshes, planetary stages, bearings and their orders.
 
 Any gearbox: fixed-axis meshes (external or internal), planetary stages (simple or double-planet,
 any member held or none, compound trains sharing shafts), an input (reference) shaft with its
-allowed speed range, an optional tachometer and optional rolling bearings. Read from TOML with
-:func:`load_gearbox` (format in ``docs/physics.md`` section 7, examples in ``experiments/gearboxes/``).
+allowed speed range, an optional tachometer and optional rolling bearings. It is the kinematic part
+of a machine description (:mod:`gearml.physics.machine`, ``machine.gearbox``); :func:`load_gearbox`
+reads any machine file, the kinematic keys alone included (``docs/physics.md`` section 7, examples in
+``experiments/machines/`` and ``experiments/gearboxes/``). ``gear_spec_fields`` gives a gear's data
+for the classical (TSA) indicators.
 
 Every characteristic frequency is given as an **order** of the input shaft: frequency / input-shaft
 frequency, so it holds at every speed. Shaft speed ratios are signed (a fixed-axis external mesh
@@ -25,8 +28,8 @@ reverses the direction); the other orders are magnitudes.
   BPFI = n f_r/2 (1 + d/D cos φ), BSF = f_r D/(2d) (1 − (d/D cos φ)²) (one element turn; a spall
   striking both races repeats at 2 BSF).
 
-The paper's set: ``paper_gearbox()`` (built from ``gearml.physics.paper_design``) gives at 700 rpm
-f1 = 168 Hz, f2 = 182 Hz, fs2 = 18.2 Hz.
+The paper's set: ``paper_gearbox()`` (the kinematics of ``experiments/machines/paper.toml``) gives at
+700 rpm f1 = 168 Hz, f2 = 182 Hz, fs2 = 18.2 Hz.
 """
 
 from __future__ import annotations
