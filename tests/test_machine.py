@@ -239,3 +239,10 @@ def test_a_rigid_shaft_meshing_in_two_frames_is_refused():
     sun.pop("torsional_stiffness_nm_per_rad")
     with pytest.raises(InputError, match="different frames"):
         machine_from_dict(data, "mixed.toml").gearset()
+
+
+def test_each_loader_names_the_other_format():
+    with pytest.raises(ValueError, match="is a machine description.*load_machine"):
+        load_gearset(MACHINES / "paper.toml")
+    with pytest.raises(InputError, match="is a lumped gear-set file.*load_gearset"):
+        load_machine(REPO_ROOT / "experiments" / "gearsets" / "lin_parker_1999_3p.toml")

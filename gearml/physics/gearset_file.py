@@ -77,6 +77,11 @@ def _angle(entry: dict, base: str, where: str, required: bool) -> float:
 def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:
     """Build a :class:`GearSet` from the TOML layout documented in docs/physics.md section 7 (SI units;
     angles as ``*_rad`` or ``*_deg``; a mesh without ``backlash_m`` is linear)."""
+    if "bodies" not in data and any(k in data for k in ("shafts", "planetary", "gears")):
+        raise ValueError(
+            f"{source} is a machine description (shafts, gears, stages), not a lumped gear set: read it with "
+            "gearml.physics.machine.load_machine(path) and build the model with machine.gearset()"
+        )
     _check_keys(data, _TOP_KEYS, source)
     try:
         bodies = []

@@ -239,6 +239,11 @@ def parse_machine(data: dict, source: str = "machine") -> Machine:
     """See the module docstring; :func:`gearml.physics.machine.machine_from_dict` is the entry point."""
     if not isinstance(data, dict):
         raise InputError(f"{source}: a machine description must be a table")
+    if "bodies" in data and "shafts" not in data:
+        raise InputError(
+            f"{source} is a lumped gear-set file (bodies, supports, meshes), not a machine description: "
+            "read it with gearml.physics.gearset.load_gearset(path)"
+        )
     unknown = sorted(set(data) - _TOP)
     if unknown:
         raise InputError(f"{source}: unknown key {unknown[0]!r}; allowed keys: {sorted(_TOP)}")
