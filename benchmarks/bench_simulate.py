@@ -26,6 +26,7 @@
     python benchmarks/bench_simulate.py               # everything (about 30 min: the baseline takes 15-25)
     python benchmarks/bench_simulate.py --no-baseline # skip the plain-Python LSODA run
     python benchmarks/bench_simulate.py --quick       # this kernel, ddaa7b5's and the fixed-axis row only
+                                                      # (no LSODA; writes only with --out FILE)
 
 Prints tables and writes benchmarks/results/simulate.json.
 """
@@ -656,10 +657,10 @@ def quick(args) -> int:
     per_dof = print_per_dof({**here, "n_dof": paper_gearset(0.0).n_dof}, fixed)
     result = {"quick": True, "here": here, "main_kernel": {**before, "commit": MAIN_COMMIT},
               "fixed_axis": fixed, "per_dof": per_dof, "load_average": os.getloadavg()[0]}  # fmt: skip
-    out = args.out.with_name("simulate_quick.json") if args.out == RESULTS else args.out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2, default=float))
-    print(f"wrote {out}")
+    if args.out != RESULTS:  # a check: written only where asked (the results file is the full run's)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=2, default=float))
+        print(f"wrote {args.out}")
     return 0
 
 
