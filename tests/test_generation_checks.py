@@ -140,7 +140,7 @@ def generate(config, root, **kwargs):
         ),
         (
             {"gearset": {"bogus_mass": 1.0}},
-            r"config \[gearset\] \['bogus_mass'\]: paper_gearset: unknown parameters",
+            r"config \[gearset\] \['bogus_mass'\]: paper preset: unknown parameters",
         ),
     ],
 )

@@ -67,8 +67,8 @@ def check_config(config: GenerationConfig) -> int:
                 check_crack_level(level, **config.gearset)
             except ValueError as exc:
                 raise InputError(f"config grid.crack_levels: {exc}") from None
-    sensors = sorted(gearset.sensor_bodies)
-    unknown = [c for c in config.recording.channels if c not in gearset.sensor_bodies]
+    sensors = sorted(sensor.name for sensor in gearset.sensor_list)
+    unknown = [c for c in config.recording.channels if c not in sensors]
     if unknown:
         raise InputError(
             f"config recording.channels: {unknown} are not sensors of the simulation; sensors: {sensors}"
@@ -213,7 +213,7 @@ def estimate_generation(
     signal = array_bytes(n * per_unit, config.record_samples, channels)
     in_flight = 0
     if steps:  # the simulation batches in flight (steps 0: a first count of the records alone)
-        n_sensors = len(_nominal_gearset(0.0, json.dumps(config.gearset, sort_keys=True)).sensor_bodies)
+        n_sensors = len(_nominal_gearset(0.0, json.dumps(config.gearset, sort_keys=True)).sensor_list)
         batch = max(1, min(batch_size, math.ceil(todo / max(workers, 1)) if todo else 1))
         in_flight = min(workers, max(todo, 1)) * batch * steps * n_sensors * SENSOR_BYTES_PER_STEP
     memory = 2 * signal + in_flight + n * BYTES_PER_UNIT
