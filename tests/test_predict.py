@@ -407,8 +407,8 @@ def test_records_unlike_the_training_data_are_refused(
 
 
 def test_a_condition_far_beyond_the_training_range_is_refused(recordings):
-    """A model reading the load, trained on 0-100 %, refuses 1e9 % (an option in the wrong unit) and
-    takes 350 % (within a factor 4)."""
+    """A model reading the load, trained on 0-100 %, refuses 1e9 % (an option in the wrong unit) and 350 %
+    (beyond the condition factor 1.25: extrapolation), and takes 110 %."""
     from sklearn import config_context
     from sklearn.pipeline import Pipeline
 
@@ -436,11 +436,13 @@ def test_a_condition_far_beyond_the_training_range_is_refused(recordings):
     with pytest.raises(OutOfRangeError) as refused:
         assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 1e9})
     assert "level0.csv record 0;" in str(refused.value)
-    assert "load_percent = 1e+09 where the training data allow [0, 400]" in str(refused.value)
+    assert "load_percent = 1e+09 where the training data allow [0, 125]" in str(refused.value)
     assert "an operating condition far outside the training data's (a unit mix-up in the option" in str(
         refused.value
     )
-    assert len(assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 350.0}).table)
+    with pytest.raises(OutOfRangeError, match="load_percent = 350 where the training data allow"):
+        assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 350.0})
+    assert len(assess_recordings([recordings[0]], model, fs_hz=FS, conditions={"load_percent": 110.0}).table)
 
 
 def test_baseline_recordings_get_the_same_checks(condition_models, recordings, tmp_path, capsys):

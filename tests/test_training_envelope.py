@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from gearml.errors import InputError
-from gearml.features.training_envelope import ENVELOPE_FACTOR, TrainingEnvelope
+from gearml.features.training_envelope import CONDITION_FACTOR, ENVELOPE_FACTOR, TrainingEnvelope
 
 FS = 1024.0
 N = 1024
@@ -49,11 +49,11 @@ def test_records_and_conditions_outside_are_named():
     assert out["value"].iloc[1] == pytest.approx(8.1 / math.sqrt(2), rel=1e-9)
     # the 37 Hz line moved to 300 Hz: only the spectral centre (and the RMS frequency) leave the range
     assert env.outside(sines([1.0], cycles=300))["what"].tolist() == ["acc__mean_frequency"]
-    loads = pd.DataFrame({"load_nm": [350.0, 1e9, np.nan]})  # at most 4 x 100 N·m; unknown is not checked
+    # a stated condition: at most CONDITION_FACTOR x 100 N·m = 125 N·m; unknown is not checked
+    loads = pd.DataFrame({"load_nm": [120.0, 350.0, np.nan]})
     out = env.outside(sines([1.0, 1.0, 1.0]), loads)
-    assert (
-        out["record"].tolist() == [1] and out["what"].tolist() == ["load_nm"] and out["highest"][0] == 400.0
-    )
+    assert out["record"].tolist() == [1] and out["what"].tolist() == ["load_nm"]
+    assert out["highest"][0] == pytest.approx(CONDITION_FACTOR * 100.0)
     constant = np.ones((1, N))  # undefined indicators (a constant channel): outside
     assert env.outside(constant)["record"].tolist() == [0]
 

@@ -75,6 +75,25 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         help="assess records unlike the training data too (marked in_training_range false) instead of "
         "refusing them",
     )
+    parser.add_argument(
+        "--gearbox",
+        default=None,
+        metavar="MACHINE_FILE",
+        help="machine (or gearbox) file of the recordings' machine: its rated_torque_nm converts a load "
+        "given in another unit than the model's (--load-percent for a model trained in N·m, or back)",
+    )
+    parser.add_argument(
+        "--sample-scale",
+        default=None,
+        help="the physical value of one count of integer samples (WAV PCM, integer .npy/.npz/.mat) in the "
+        "model's units, e.g. 9.81/32768 when full scale is 1 g in m/s²",
+    )
+    parser.add_argument(
+        "--max-memory-gb",
+        type=float,
+        default=None,
+        help="memory the run may hold in samples and records, GiB (default $GEARML_MAX_MEMORY_GB or 4)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object per record on stdout")
 
 
@@ -90,6 +109,11 @@ def conditions_of(args: argparse.Namespace) -> dict:
 
 
 def model_uri(args: argparse.Namespace) -> str:
+    from gearml.errors import UsageError
+
+    for name, value in (("--model", args.model), ("--model-name", args.model_name)):
+        if value is not None and not value.strip():  # never silently the default champion
+            raise UsageError(f"{name} is empty: give a model folder or URI, or leave {name} out")
     return args.model or f"models:/{args.model_name}@champion"
 
 
@@ -98,25 +122,36 @@ def run(args: argparse.Namespace) -> int:
 
     import pandas as pd
 
+    from gearml.datasets.budget import memory_budget
+    from gearml.datasets.readers import check_sample_scale
     from gearml.errors import MissingConditionError, UnreadConditionError
     from gearml.learning.apply import assess_recordings, parse_channel_map
+    from gearml.learning.condition_checks import machine_rated_torque_nm, resolve_conditions
     from gearml.tracking.loading import load_model
 
     uri = model_uri(args)
     channel_map = parse_channel_map(args.channel_map)
+    budget, scale = memory_budget(args.max_memory_gb), check_sample_scale(args.sample_scale)  # before loading
+    rated = None if args.gearbox is None else machine_rated_torque_nm(args.gearbox)
     model = load_model(uri, tracking_uri=args.tracking_uri)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
+            conditions, converted = resolve_conditions(model, conditions_of(args), rated)
+            if converted:
+                print(f"{uri}: note: {converted}", file=sys.stderr)
             result = assess_recordings(
                 args.recordings,
                 model,
                 fs_hz=args.fs_hz,
                 overlap=args.overlap,
-                conditions=conditions_of(args),
+                conditions=conditions,
                 baseline=args.baseline,
                 channel_map=channel_map,
                 allow_out_of_range=args.allow_out_of_range,
+                sample_scale=scale,
+                budget=budget,
+                rated_torque_nm=rated,
             )
         except MissingConditionError as exc:
             raise MissingConditionError(f"{exc}{_condition_hint(exc.columns)}", exc.columns) from exc

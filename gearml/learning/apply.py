@@ -191,6 +191,8 @@ def _named(exc: RecordsError, files: Sequence[str], first: np.ndarray, role: str
     where = [f"{role}{files[r]} record {r - first[r]}" for r in exc.records[:3]]
     if isinstance(exc, UndefinedRecordsError):
         why = "check the sensor and the recording (a disconnected or saturated channel, a wrong column)"
+    elif "; check " in exc.reason:  # the stated conditions against the signal: the reason says what to check
+        why = "or assess anyway with --allow-out-of-range"
     elif exc.what in NUMERIC_CONDITIONS:
         why = "an operating condition far outside the training data's (a unit mix-up in the option, or a "
         why += "condition the model has not seen); check it, or assess anyway with --allow-out-of-range"
@@ -228,14 +230,21 @@ def check_conditions_read(model, conditions: Mapping[str, object] | None) -> Non
         )
 
 
-def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, conditions=None):
+def read_records(
+    path, model, *, fs_hz=None, overlap=0.0, channel_map=None, conditions=None, sample_scale=None, budget=None
+):
     """Records (n, n_channels * record_length), their start times (s), conditions and the channel note
-    of one recording for ``model`` (an :class:`~gearml.learning.assessment.AssessmentModel`)."""
+    of one recording for ``model`` (an :class:`~gearml.learning.assessment.AssessmentModel`);
+    ``sample_scale``: the physical value of one count of integer samples; ``budget``: the run's memory
+    budget (:mod:`gearml.datasets.budget`), charged with the samples and the records before they are cut."""
     from gearml.datasets import read_recording, segment_channels
+    from gearml.datasets.budget import array_bytes, budget_of
+    from gearml.datasets.segment import segment_starts
 
     model.check_fs(fs_hz)  # before reading: a wrong rate is an error, not a prediction
+    budget = budget_of(budget)
     try:
-        recording = read_recording(path, fs_hz=fs_hz)
+        recording = read_recording(path, fs_hz=fs_hz, sample_scale=sample_scale, budget=budget)
     except MissingSamplingRateError as exc:  # never assumed to be the model's: a wrong guess still predicts
         raise MissingSamplingRateError(
             f"{path}: the file states no sampling rate; give it with --fs-hz (fs_hz=...): the model takes "
@@ -253,7 +262,15 @@ def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, cond
                 model.fs_hz,
             ) from exc
     chosen, note = map_channels(recording.signals, model.channel_names, str(path), channel_map)
+    held = budget.charge(array_bytes(recording.n_samples, len(chosen)), f"{path}: its samples")
+    n_records = len(segment_starts(recording.n_samples, model.record_length, overlap, name=str(path)))
+    budget.charge(  # the records, and their share of every file's records concatenated for the model
+        2 * array_bytes(n_records, len(chosen), model.record_length),
+        f"{path}: {n_records} records of {model.record_length} samples × {len(chosen)} channel(s) "
+        f"(overlap {overlap:.10g}) and their copy for the assessment",
+    )
     cut, starts = segment_channels(chosen, model.record_length, overlap=overlap, name=str(path))
+    budget.release(held)
     records = np.concatenate([cut[c] for c in model.channel_names], axis=1)
     table = condition_table(len(records), recording.recording_id, conditions)
     return records, starts / recording.fs_hz, table, note
@@ -269,6 +286,9 @@ def assess_recordings(
     baseline: Sequence[str | os.PathLike] | None = None,
     channel_map: Mapping[str, str | int] | None = None,
     allow_out_of_range: bool = False,
+    sample_scale: float | str | None = None,
+    budget=None,
+    rated_torque_nm: float | None = None,
 ) -> Assessment:
     """Classify every record of every recording in ``paths`` (files, folders, globs) with ``model``.
 
@@ -276,11 +296,20 @@ def assess_recordings(
     :data:`gearml.conditions.OPERATING_CONDITIONS`), the same for all; ``baseline``: healthy recordings
     of the same machine (baseline-mode models need them), read with the same channels and conditions;
     ``allow_out_of_range``: assess records outside the model's training envelope too (marked
-    ``in_training_range`` False) instead of refusing them. See the module docstring.
+    ``in_training_range`` False) instead of refusing them; ``sample_scale``: the physical value of one
+    count of integer samples; ``budget``: the run's memory budget (default: 4 GiB or
+    ``$GEARML_MAX_MEMORY_GB``); ``rated_torque_nm``: the machine's rated torque, which converts a load in
+    another unit than the model's (:func:`gearml.learning.condition_checks.resolve_conditions`). See the
+    module docstring.
     """
+    from gearml.datasets.budget import budget_of
     from gearml.features.conditioned import ReferenceRecords
 
+    from .condition_checks import resolve_conditions
+
+    conditions, _ = resolve_conditions(model, conditions, rated_torque_nm)  # a load in the model's unit
     check_conditions_read(model, conditions)
+    io = {"sample_scale": sample_scale, "budget": budget_of(budget)}  # one budget for the whole run
     files = recording_files(paths)
     reference = None
     if model.baseline != "none":
@@ -292,7 +321,7 @@ def assess_recordings(
         healthy = recording_files(baseline)
         parts = [
             read_records(
-                p, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions
+                p, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions, **io
             )
             for p in healthy
         ]
@@ -309,7 +338,7 @@ def assess_recordings(
     blocks, starts, tables, notes = [], [], [], {}
     for path in files:
         records, start_s, table, note = read_records(
-            path, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions
+            path, model, fs_hz=fs_hz, overlap=overlap, channel_map=channel_map, conditions=conditions, **io
         )
         blocks.append(records)
         starts.append(start_s)

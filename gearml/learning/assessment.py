@@ -212,18 +212,20 @@ class AssessmentModel:
     def screen(self, x: np.ndarray, conditions=None, allow_out_of_range: bool = False) -> np.ndarray | None:
         """Check checked records ``x`` (and their ``conditions``) before they are assessed:
         :class:`~gearml.errors.UndefinedRecordsError` for a constant or all-zero vibration channel;
-        :class:`~gearml.errors.OutOfRangeError` for records outside the training ``envelope`` unless
+        :class:`~gearml.errors.OutOfRangeError` for records outside the training ``envelope``, or whose
+        stated conditions or channel names the signal contradicts (:mod:`.condition_checks`), unless
         ``allow_out_of_range``. Returns the indices of the records outside (None without an envelope)."""
         self._check_not_constant(x)
         if self.envelope is None:
             return None
-        outside = self.envelope.outside(x, conditions if isinstance(conditions, pd.DataFrame) else None)
+        from .condition_checks import outside as outside_envelope  # also the stated conditions vs signal
+
+        outside = outside_envelope(
+            self.envelope, x, conditions if isinstance(conditions, pd.DataFrame) else None
+        )
         if len(outside) and not allow_out_of_range:
             first = outside.iloc[0]
-            reason = (
-                f"{first['what']} = {first['value']:.4g} where the training data allow "
-                f"[{first['lowest']:.4g}, {first['highest']:.4g}]"
-            )
+            reason = str(first["reason"])
             records_out = outside["record"].astype(int).tolist()
             raise OutOfRangeError(
                 f"records {records_out[:10]}{' ...' if len(records_out) > 10 else ''} lie outside the "

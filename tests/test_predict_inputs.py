@@ -1,0 +1,131 @@
+"""``gearml predict``'s readers and options against careless or hostile input: integer samples need
+``--sample-scale``, one memory budget per run (``--max-memory-gb``; ``--overlap 0.9999999`` refused
+before a record is cut), a recording given directly that links out of its folder, empty options."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.io.wavfile
+
+from gearml import predict
+from gearml.datasets.examples import example_signals
+from gearml.learning.assessment import AssessmentModel
+from gearml.tracking.export import save_model
+
+FS = 1024.0
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    from sklearn.pipeline import Pipeline
+
+    from gearml.features import FeatureExtractor
+    from gearml.features.training_envelope import TrainingEnvelope
+    from gearml.learning import make_model
+
+    signals, meta = example_signals(fs_hz=FS, seed=1)
+    channels = tuple(signals)
+    X = np.concatenate([signals[c] for c in channels], axis=1)
+    fe = FeatureExtractor(fs_hz=FS, n_channels=2, channel_names=list(channels))
+    pipe = Pipeline([("features", fe), ("model", make_model("lda"))]).fit(X, meta["damage_level"].to_numpy())
+    envelope = TrainingEnvelope.fit(X, FS, channels)
+    model = AssessmentModel(
+        pipe, FS, channels, 1024, [0, 1, 2], ["healthy", "damage1", "damage2"], envelope=envelope
+    )
+    return save_model(model, tmp_path_factory.mktemp("model") / "model")
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """A 4 s two-channel recording of damage level 2 (CSV, no time column) and its samples."""
+    signals, meta = example_signals(fs_hz=FS, seed=7, records_per_recording=4)
+    rows = np.flatnonzero(((meta["damage_level"] == 2) & (meta["load_percent"] == 50.0)).to_numpy())[:4]
+    frame = pd.DataFrame({c: signals[c][rows].ravel() for c in signals})
+    path = tmp_path_factory.mktemp("recordings") / "level2.csv"
+    frame.to_csv(path, index=False)
+    return path, frame
+
+
+def _run(capsys, *argv):
+    rc = predict.main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return rc, captured.out, captured.err
+
+
+def _labels(out):
+    return [json.loads(line)["label"] for line in out.splitlines()]
+
+
+def test_integer_wav_needs_a_sample_scale_and_is_read_as_counts_times_it(
+    model_dir, recording, tmp_path, capsys
+):
+    path, frame = recording
+    scale = 2.0**-12  # the CSV's values, in counts of 1/4096
+    counts = np.round(frame.to_numpy() / scale).astype(np.int16)
+    wav = tmp_path / "level2.wav"
+    scipy.io.wavfile.write(wav, int(FS), counts)
+    mapping = ["--channel-map", "acc_x=0,acc_y=1", "--model", model_dir, "--json"]
+    rc, out, err = _run(capsys, wav, *mapping)
+    assert rc == 1 and out == "" and "holds integer samples (int16" in err and "--sample-scale" in err
+    rc, out, err = _run(capsys, wav, *mapping, "--sample-scale", "1/4096")
+    assert rc == 0, err
+    _, reference, _ = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--json")
+    assert _labels(out) == _labels(reference)  # counts x scale: the physical values, not full scale
+    rc, _, err = _run(capsys, wav, *mapping, "--sample-scale", "-1")
+    assert rc == 1 and "sample_scale must be a positive finite number" in err
+    rc, _, err = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--sample-scale", "2")
+    assert rc == 1 and "sample scale" in err.lower() or "sample_scale" in err  # float samples take none
+
+
+def test_one_memory_budget_per_run_refuses_an_overlap_before_cutting(model_dir, tmp_path, capsys):
+    """20 s at 1024 Hz with --overlap 0.9999999: 19457 records of 1024 samples x 2 channels (and their copy)
+    refused under a 0.25 GiB budget from the count, before a record is cut; three files each within the
+    budget are refused together."""
+    rng = np.random.default_rng(0)
+    long = tmp_path / "long.csv"
+    pd.DataFrame(rng.standard_normal((20 * 1024, 2)), columns=["acc_x", "acc_y"]).to_csv(long, index=False)
+    start = time.perf_counter()
+    rc, out, err = _run(
+        capsys, long, "--fs-hz", FS, "--model", model_dir, "--overlap", "0.9999999", "--max-memory-gb", "0.25"
+    )
+    assert rc == 1 and out == "" and time.perf_counter() - start < 20
+    assert "long.csv: 19457 records of 1024 samples × 2 channel(s) (overlap 0.9999999)" in err
+    assert "more than the run's memory budget of 256 MiB" in err and "--max-memory-gb" in err
+    rc, _, err = _run(capsys, long, "--fs-hz", FS, "--model", model_dir, "--max-memory-gb", "0")
+    assert rc == 1 and "--max-memory-gb must be a positive number of GiB, got 0.0" in err
+    copies = []
+    for i in range(3):  # each file's text takes 3.83 MiB while parsed, its records 0.63 MiB until assessed
+        copies.append(tmp_path / f"copy{i}.csv")
+        copies[-1].write_bytes(long.read_bytes())
+    rc, _, err = _run(
+        capsys, *copies, "--fs-hz", FS, "--model", model_dir, "--max-memory-gb", str(4.4 / 1024)
+    )
+    assert rc == 1 and "copy0.csv" not in err and "on top of the" in err and "this run holds" in err
+
+
+def test_a_recording_given_directly_that_links_out_of_its_folder_is_refused_unread(
+    model_dir, tmp_path, capsys
+):
+    secret = tmp_path / "private" / "secret.csv"
+    secret.parent.mkdir()
+    secret.write_text("daemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n")
+    recs = tmp_path / "recs"
+    recs.mkdir()
+    (recs / "h_1.csv").symlink_to(secret)
+    rc, out, err = _run(capsys, recs / "h_1.csv", "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and out == "" and f"resolves to {secret}, outside {recs}" in err
+    assert "daemon" not in err  # nothing of the target is read or echoed
+
+
+def test_empty_options_are_refused_not_replaced_by_a_default(recording, capsys):
+    path, _ = recording
+    for option in ("--model", "--model-name"):
+        rc, _, err = _run(capsys, path, "--fs-hz", FS, option, "")
+        assert rc == 2 and f"{option} is empty" in err
+    rc, _, err = _run(capsys, path, "--fs-hz", FS, "--tracking-uri", "")
+    assert rc == 1 and "--tracking-uri is empty" in err
