@@ -10,7 +10,8 @@ that turns failures into what a user sees, the same for every command:
   input and unusable stores, a missing or unreadable file): one line
   ``gearml <command>: error: <message>`` on stderr, no traceback (``GEARML_DEBUG=1`` re-raises); any
   other exception (a ``ValueError`` or ``KeyError`` of a bug among them) keeps its traceback;
-- exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``;
+- exit 130: interrupted (Ctrl-C): one line ``gearml <command>: interrupted``, also while the command's
+  modules are imported (the first seconds: :func:`_interrupted_hook`);
 - stdout closed by its reader (``| head``): exit 1 quietly (another broken pipe is an error line);
 - warnings: one line each, ``gearml <command>: warning: <message>`` (no source line).
 """
@@ -41,6 +42,32 @@ COMMANDS: dict[str, str] = {
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
+def _interrupted_hook(kind, value, traceback, _default=sys.excepthook) -> None:
+    """``sys.excepthook``: a Ctrl-C that no command caught (pressed while the modules of a command are
+    imported, before its own handling starts) ends in one line and exit 130, not a traceback; every other
+    exception goes to the default hook."""
+    if not issubclass(kind, KeyboardInterrupt):
+        _default(kind, value, traceback)
+        return
+    try:
+        print(f"{_program()}: interrupted", file=sys.stderr, flush=True)
+    finally:
+        os._exit(EXIT_INTERRUPTED)
+
+
+def _program() -> str:
+    """How the running command is spelt (``gearml predict``, ``python -m gearml.train``)."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    name = getattr(spec, "name", "") or ""
+    if name.startswith("gearml.") and name != "gearml.__main__":
+        return f"python -m {name}"
+    command = next((a for a in sys.argv[1:2] if a in COMMANDS), "")
+    return f"gearml {command}".strip()
+
+
+sys.excepthook = _interrupted_hook
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gearml", description="gearml: damage-status assessment of planetary gearboxes from vibration"
@@ -68,7 +95,14 @@ def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
     # are nothing a user can act on; its warnings and errors stay
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # a bar per model download
-    module = importlib.import_module(f"gearml.commands.{name}")
+    # a tracking server that stops answering mid-run: a few retries, not MLflow's minutes of them
+    os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "3")
+    os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", "20")
+    try:
+        module = importlib.import_module(f"gearml.commands.{name}")
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     description = COMMANDS[name]
     if prog.startswith("python -m"):  # the module form: "same as" names the other spelling
         description = description.replace(f"(same as {prog})", f"(same as gearml {name})")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import warnings
 from pathlib import Path
 
@@ -141,15 +142,21 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from gearml.errors import InputError
     from gearml.paths import output_files, written_atomically
     from gearml.physics.simulate import (
         OperatingCondition,
         SimulationOptions,
         check_sampling,
+        check_speed,
         choose_substeps,
         simulate,
     )
 
+    if not (math.isfinite(args.max_frequency_hz) and args.max_frequency_hz > 0):
+        raise InputError(
+            f"--max-frequency-hz must be a positive frequency in Hz, got {args.max_frequency_hz:g}"
+        )
     runs, machine, speed, load = _runs(args)
     condition = OperatingCondition(speed_rpm=speed, load_nm=load)
     options = SimulationOptions(
@@ -161,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     )
     for _, _, gearset, _ in runs:  # every input checked before anything is written (simulate warns itself)
         check_sampling(gearset, condition, options)
+        check_speed(gearset, condition, options)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             choose_substeps(gearset, condition, options)

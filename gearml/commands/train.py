@@ -4,7 +4,9 @@ With no arguments runs ``experiments/default.toml`` on the default simulated dat
 ``datasets/default/`` on first use, reused afterwards), one MLflow run per model in
 ``mlruns/mlflow.db`` (``--tracking-uri`` or ``MLFLOW_TRACKING_URI`` to change it); the best run's model
 is registered and given the alias ``champion``, unless the current champion was trained on the same
-data and is better on the primary scheme (a partial rerun with ``--models`` keeps it). Prints one line
+data and is better on the primary scheme (a partial rerun with ``--models`` keeps it), or was trained on
+other data or evaluation (another dataset, its content changed, other schemes: ``--replace-champion``
+moves it anyway). Prints one line
 per model and the champion, or with ``--json`` one JSON object per run (model, run id, mode, metrics
 by scheme, champion flag).
 """
@@ -41,6 +43,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="threads generating the dataset (default: all cores) and processes training models (default: 2)",
     )
+    parser.add_argument(
+        "--replace-champion",
+        action="store_true",
+        help="give the alias champion to this run's best model even when the current champion was trained "
+        "on other data or evaluated otherwise (by default it stays)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.add_argument("--json", action="store_true", help="print one JSON object per run on stdout")
 
@@ -66,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=not args.no_progress,
         on_run=on_run,
+        replace_champion=args.replace_champion,
     )
     if args.json:
         for model in result.models:
@@ -123,6 +132,14 @@ def print_summary(result, tracked, file=None) -> None:
             f"\nchampion: {best.label} (run {tracked.champion.run_id}), {result.primary} accuracy "
             f"{accuracy:.3f}; registered as models:/{tracked.registered_model}@champion "
             f"(version {tracked.registered_version})"
+        )
+    elif kept.get("why") == "other data":
+        verdict = (
+            f"\nbest of this run: {best.label} (run {tracked.best.run_id}), {result.primary} accuracy "
+            f"{accuracy:.3f}, registered as version {tracked.registered_version}; the champion stays "
+            f"version {kept['version']} ({kept['model']}, run {kept['run_id']}), trained on other data or "
+            f"evaluated otherwise ({kept['differs']}): models:/{tracked.registered_model}@champion; "
+            "--replace-champion moves it"
         )
     else:
         verdict = (

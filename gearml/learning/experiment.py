@@ -383,20 +383,23 @@ def _run_in_processes(job: _ModelJob, specs: list[ModelSpec], n_processes: int, 
 
     context = multiprocessing.get_context("forkserver")
     context.set_forkserver_preload(["gearml.learning.experiment", "gearml.features.transformer"])
+    _start_forkserver_deaf_to_ctrl_c()
     ordered = sorted(specs, key=lambda s: (s.tune is None, s.name not in ("mlp", "kfda")))  # long ones first
     with (
         ProcessPoolExecutor(
             max_workers=n_processes,
             mp_context=context,
             initializer=exit_with_parent,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), True),  # Ctrl-C is this process's to report, in one line
         ) as pool,
         tqdm(
             total=len(specs), desc=f"models ({n_processes} processes)", unit="model", disable=not progress
         ) as bar,
     ):
-        pending = {pool.submit(_run_job, job, spec): spec for spec in ordered}
+        pending = {}
         try:
+            with _ctrl_c_deferred():  # a worker half started when Ctrl-C comes would print a traceback
+                pending.update({pool.submit(_run_job, job, spec): spec for spec in ordered})
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
@@ -404,9 +407,50 @@ def _run_in_processes(job: _ModelJob, specs: list[ModelSpec], n_processes: int, 
                     bar.set_postfix_str(spec.label)
                     bar.update(1)
                     yield future.result()
+        except BaseException:  # Ctrl-C or a failure: end the workers now, not after their models
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
+            raise
         finally:
             for future in pending:
                 future.cancel()
+
+
+def _start_forkserver_deaf_to_ctrl_c() -> None:
+    """Start the forkserver with Ctrl-C ignored (the disposition it inherits): it imports the preloaded
+    modules before it ignores SIGINT itself, and a Ctrl-C meanwhile would print its traceback beside
+    this process's one line."""
+    import signal
+    import threading
+    from multiprocessing import forkserver
+
+    if threading.current_thread() is not threading.main_thread():
+        forkserver.ensure_running()
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def _ctrl_c_deferred():
+    """A Ctrl-C inside is raised when the block is done (main thread; elsewhere nothing changes)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed = []
+    previous = signal.signal(signal.SIGINT, lambda *_: pressed.append(True))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pressed:
+        raise KeyboardInterrupt
 
 
 def _n_features(model) -> int:

@@ -385,10 +385,29 @@ def select_models(config: ExperimentConfig, models: list[str] | None) -> list[Mo
     return [m for m in specs if m.label in models]
 
 
+def _reads_a_gearbox(fspec: FeatureSpec) -> bool:
+    """Whether features of ``fspec`` read what a gearbox file gives: a family reading the shaft speed, a
+    gear or the gearbox, or a tachometer channel (its pulses per revolution)."""
+    from gearml.features.families import family_class
+    from gearml.features.transformer import resolve_features
+
+    reads = set()
+    for name, _ in resolve_features(fspec.set):
+        cls = family_class(name)
+        reads |= set(cls.fit_reads) | set(cls.transform_reads)
+    return bool(reads & {"speed", "gear", "gearbox"}) or fspec.extractor.get("tachometer_channel") is not None
+
+
 def with_gearbox(config: ExperimentConfig, gearbox: str | os.PathLike) -> ExperimentConfig:
     """``config`` with another gearbox file for the features (``--gearbox FILE``)."""
     path = Path(gearbox)
     if not path.is_file():
         raise FileNotFoundError(f"--gearbox {path}: no such file")
+    if not any(_reads_a_gearbox(f) for spec in config.models for f in config.member_features(spec)):
+        raise InputError(
+            f"--gearbox {path}: no model of {config.source} reads a gearbox (its features "
+            f"{sorted({str(f.set) for spec in config.models for f in config.member_features(spec)})} need no "
+            "shaft speed, gear or gearbox), so the file would change nothing; leave --gearbox out"
+        )
     table = {**config.features.as_table(), "gearbox": str(path.resolve())}
     return replace(config, features=_feature_spec(table, "features", f"--gearbox {path}"))

@@ -325,6 +325,7 @@ class GearSet:
             for body_name in (c.body_a, c.body_b):
                 if body_name not in by_name:
                     raise ValueError(f"coupling: body {body_name!r} is not a body of {self.name!r}")
+        _check_planets_apart(self.name, [b for b in self.bodies if b.kind == "planet"], self.meshes)
         for sensor in self.sensor_list:
             if sensor.body not in by_name:
                 raise ValueError(
@@ -569,6 +570,38 @@ class GearSet:
             )
             gs = replace(gs, meshes=meshes)
         raise ValueError(f"gear set {self.name!r}: could not find loaded flanks consistent with the load")
+
+
+def _check_planets_apart(name: str, planets: list[Body], meshes) -> None:
+    """``ValueError`` when two planets of one carrier and stage (one plane: the stage of their meshes)
+    overlap: centres closer than their base radii (well inside their tip circles) add up, as 403 planets
+    on one orbit would."""
+    stage_of: dict[str, str] = {}
+    for m in meshes:
+        for body in (m.body_a, m.body_b):
+            stage_of.setdefault(body, m.stage)
+    by_carrier: dict[tuple, list[Body]] = {}
+    for p in planets:
+        by_carrier.setdefault((p.carrier, stage_of.get(p.name, "")), []).append(p)
+    for group in by_carrier.values():
+        if len(group) < 2:
+            continue
+        xy = np.array([p.position_m for p in group])
+        radius = np.array([p.radius_m for p in group])
+        gap = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) - (
+            radius[:, None] + radius[None]
+        )
+        np.fill_diagonal(gap, np.inf)
+        overlapping = np.argwhere(gap < -1e-9 * (radius[:, None] + radius[None]))
+        if len(overlapping):
+            i, j = overlapping[0]  # the first pair, in the bodies' order
+            distance = float(np.hypot(*(xy[i] - xy[j])))
+            raise ValueError(
+                f"gear set {name!r}: planets {group[i].name!r} and {group[j].name!r} overlap: their centres "
+                f"are {distance * 1e3:.4g} mm apart and their base circles alone need "
+                f"{(radius[i] + radius[j]) * 1e3:.4g} mm ({len(group)} planets on the carrier); fewer "
+                "planets, smaller ones or a larger orbit"
+            )
 
 
 def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 import scipy.linalg
 
+from gearml.errors import InputError
 from gearml.physics.gearset import GearSet
 
 
@@ -109,6 +110,11 @@ def modal_analysis(gearset: GearSet, rel_tol: float = 1e-5, energy_tol: float = 
     ``rel_tol`` times the highest one count as rigid-body zeros);
     ``energy_tol``: kinetic-energy fraction below which a part counts as not moving.
     """
+    if not gearset.meshes:
+        raise InputError(
+            f"gear set {gearset.name!r} has no meshes: its bodies are coupled by supports only, so its "
+            "frequencies would be those of separate bodies, not of a gear train; give the meshes"
+        )
     k = gearset.stiffness_matrix()
     m = gearset.mass_matrix()
     eigvals, shapes = scipy.linalg.eigh(k, m)

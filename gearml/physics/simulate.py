@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import numbers
 import time
 import warnings
 from collections.abc import Sequence
@@ -132,13 +133,16 @@ class SimulationOptions:
     store_dofs: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("fs_hz", "duration_s", "transient_s", "stability_margin", "band_omega_dt"):
+            if isinstance(getattr(self, name), bool) or not isinstance(getattr(self, name), numbers.Real):
+                raise InputError(f"{name} must be a number, got {getattr(self, name)!r}")
         for name in ("fs_hz", "duration_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a positive finite number, got {value!r}")
         if not (math.isfinite(self.transient_s) and self.transient_s >= 0):
             raise InputError(f"transient_s must be >= 0 s, got {self.transient_s!r}")
-        if self.substeps is not None and (int(self.substeps) != self.substeps or self.substeps < 1):
+        if self.substeps is not None and not _whole(self.substeps, 1):
             raise InputError(f"substeps must be a positive integer or None, got {self.substeps!r}")
         if not 0 < self.stability_margin <= 1.0:
             raise InputError(
@@ -147,8 +151,31 @@ class SimulationOptions:
             )
         if not 0 < self.band_omega_dt <= 1.0:
             raise InputError(f"band_omega_dt must be in (0, 1], got {self.band_omega_dt!r}")
-        if int(self.mesh_harmonics) != self.mesh_harmonics or self.mesh_harmonics < 1:
+        if not _whole(self.mesh_harmonics, 1):
             raise InputError(f"mesh_harmonics must be a positive integer, got {self.mesh_harmonics!r}")
+        if not math.isfinite(self.sensor_direction_rad):
+            raise InputError(
+                f"sensor_direction_rad must be a finite angle in rad, got {self.sensor_direction_rad!r}"
+            )
+        if not (math.isfinite(self.blowup_limit_m) and self.blowup_limit_m > 0):
+            raise InputError(
+                f"blowup_limit_m must be a positive finite length in m, got {self.blowup_limit_m!r}"
+            )
+        if self.seed is not None and not _whole(self.seed, 0):
+            raise InputError(f"seed must be an integer >= 0 or None, got {self.seed!r}")
+        for name in ("warn_contact_loss", "allow_aliasing", "store_dofs"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise InputError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.random_mesh_phase is not None and not isinstance(self.random_mesh_phase, bool | np.bool_):
+            raise InputError(f"random_mesh_phase must be true, false or None, got {self.random_mesh_phase!r}")
+
+
+def _whole(value, minimum: int) -> bool:
+    """Whether ``value`` is a whole number >= ``minimum`` (not a bool, not NaN)."""
+    try:
+        return not isinstance(value, bool) and math.isfinite(value) and int(value) == value >= minimum
+    except (TypeError, ValueError, OverflowError):
+        return False
 
 
 # ------------------------------------------------------------------------------------ set-up
@@ -187,6 +214,21 @@ def check_sampling(gearset: GearSet, condition: OperatingCondition, options: Sim
         f"{needed:.1f} Hz: the mesh content would alias; raise fs_hz or allow it explicitly "
         "(SimulationOptions(allow_aliasing=True), --allow-aliasing)"
     )
+
+
+def check_speed(gearset: GearSet, condition: OperatingCondition, options: SimulationOptions) -> None:
+    """``InputError`` when the fastest mesh completes less than one cycle in the recording
+    (``duration_s``): the gears barely turn (``speed_rpm = 1e-9``), and the signals would hold a static
+    deflection and round-off, not a gear's vibration."""
+    f_mesh = highest_mesh_frequency_hz(gearset, condition)
+    if gearset.meshes and f_mesh * options.duration_s < 1.0:
+        raise InputError(
+            f"speed_rpm={condition.speed_rpm:g}: the fastest mesh of gear set {gearset.name!r} runs at "
+            f"{f_mesh:.3g} Hz, {f_mesh * options.duration_s:.3g} cycles in the {options.duration_s:g} s "
+            "recording: the gears barely turn and the signals would hold no mesh vibration; give a speed "
+            f"of at least {condition.speed_rpm / (f_mesh * options.duration_s):.3g} rpm or a longer "
+            "duration_s"
+        )
 
 
 def modal_frequencies_and_damping(gearset: GearSet) -> tuple[np.ndarray, np.ndarray]:
@@ -366,7 +408,10 @@ def _prepare(gearset: GearSet, condition: OperatingCondition, options: Simulatio
         raise TypeError(f"condition must be an OperatingCondition, got {type(condition).__name__}")
     if gearset.load_body is None:
         raise InputError(f"gear set {gearset.name!r} has no load_body: cannot apply the load torque")
+    if not gearset.meshes:
+        raise InputError(f"gear set {gearset.name!r} has no meshes: nothing to simulate but its supports")
     check_sampling(gearset, condition, options)
+    check_speed(gearset, condition, options)
     if condition.load_nm > gearset.rated_torque_nm:
         warnings.warn(
             f"load_nm={condition.load_nm:g} exceeds the rated {gearset.rated_torque_nm:g} N·m of "

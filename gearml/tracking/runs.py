@@ -4,19 +4,32 @@
 :class:`~gearml.learning.experiment.ModelResult` as it finishes (``run_experiment(...,
 on_model_done=tracker.log_model)``, what :func:`gearml.train.train` does), and
 :meth:`ExperimentTracker.register_champion` registers the best run's exported model and gives it the
-alias ``champion``. It reads the results it is given and imports no model code.
+alias ``champion``. It reads the results it is given and imports no model code (but the ranking step's
+type, to log how many features it kept).
 
 Every run holds: parameters (dataset, layout, features, ranking, model, tuning), the dataset as an MLflow
 input, per-fold and mean metrics of every scheme (accuracy, MAE in levels, recall per level, the noise
 curves), the figures (confusion matrices, ranking, change percentage, noise), their tables, and the
-exported raw-record model with its signature and input example.
+exported raw-record model with its signature and input example. What produced it: ``dataset``,
+``dataset_fingerprint`` (:func:`dataset_fingerprint`: the content of its files), ``config_path`` and
+``config_sha256``. What is logged is what ran: ``cv_folds`` is the number of grouped-CV folds the
+evaluation ran (fewer than asked when the rarest level has fewer recordings; ``cv_folds_asked`` then
+says what the config asked) and ``ranking.k`` the number of features the ranking step kept
+(``ranking.k_asked`` likewise), each with a warning.
+
+The alias ``champion`` moves only between models of the same data and evaluation: the same dataset
+fingerprint, levels, channels, primary scheme, folds and seed. A better run of other data or schemes is
+registered as a new version and the alias stays, unless ``replace_champion`` (``--replace-champion``).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import time
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -52,7 +65,8 @@ class TrackedExperiment:
     best: TrackedRun | None = None
     """The best run of this invocation (registered as ``registered_version``)."""
     kept_champion: dict | None = None
-    """The earlier champion that kept the alias: same data, better on the primary scheme."""
+    """The earlier champion that kept the alias: same data and better on the primary scheme (``why``
+    "better"), or other data or evaluation (``why`` "other data", with ``differs``: what differs)."""
     registered_model: str = ""
     registered_version: str = ""
 
@@ -77,7 +91,7 @@ def flat_params(prefix: str, params: dict[str, Any]) -> dict[str, Any]:
 class ExperimentTracker:
     """Logs the models of one experiment run into an MLflow store (see the module docstring)."""
 
-    def __init__(self, experiment_name: str, tracking_uri: str | None = None):
+    def __init__(self, experiment_name: str, tracking_uri: str | None = None, provenance: dict | None = None):
         import mlflow
 
         from gearml.tracking.store import ensure_store, get_or_create_experiment
@@ -93,6 +107,9 @@ class ExperimentTracker:
         self.tracked = TrackedExperiment(self.store.uri, experiment_name, self.experiment_id)
         self._view_saved = False
         self._dataset_input = None
+        self._provenance = dict(provenance or {})
+        self._warned: set[str] = set()
+        self._started_ms = int(time.time() * 1000) - 1000  # runs this tracker starts begin after this
 
     # -- one run per model ---------------------------------------------------------------------------
     def log_model(self, result, model) -> TrackedRun:
@@ -196,6 +213,7 @@ class ExperimentTracker:
         config = result.config
         params = {
             "dataset": result.dataset_name,
+            "dataset_fingerprint": dataset_fingerprint(result.dataset_path),
             "dataset_path": str(result.dataset_path),
             "n_records": result.n_records,
             "n_recordings": result.n_recordings,
@@ -206,6 +224,7 @@ class ExperimentTracker:
             "levels": ",".join(result.class_names),
             "schemes": ",".join(config.model_schemes(model.spec)),
             "cv_folds": config.evaluation.cv_folds,
+            **self._provenance,
             "primary_scheme": config.primary,
             "seed": config.seed,
             "mode": model.mode,
@@ -217,7 +236,69 @@ class ExperimentTracker:
         if model.tuned:
             params["tune.grid"] = json.dumps(model.tuned["grid"], default=str)
             params["tune.inner"] = model.tuned["inner"]
+        params.update(self._what_ran(result, model, params))
         return params
+
+    def _what_ran(self, result, model, params: dict[str, Any]) -> dict[str, Any]:
+        """The parameters that ran where they differ from the config's (grouped-CV folds lowered to the
+        recordings of the rarest level, a ranking k above the features), the asked value beside them,
+        each with one warning per experiment run."""
+        from gearml.learning.splits import GROUPED_CV
+
+        out: dict[str, Any] = {}
+        asked = result.config.evaluation.cv_folds
+        if GROUPED_CV in model.evaluations:
+            ran = len(model.evaluations[GROUPED_CV].folds)
+            if ran != asked:
+                out.update({"cv_folds": ran, "cv_folds_asked": asked})
+                self._warn(
+                    "cv_folds",
+                    f"[evaluation] cv_folds = {asked}: grouped_cv ran {ran} folds (no more than the "
+                    f"recordings of the rarest damage level); the runs log cv_folds = {ran} "
+                    f"(cv_folds_asked = {asked})",
+                )
+        kept = _ranking_kept(model.exported)
+        k_asked = params.get("ranking.k")
+        if kept and "ranking.k" in params and [str(k_asked)] * len(kept) != [str(k) for k in kept]:
+            shown = kept[0] if len(set(kept)) == 1 else ",".join(map(str, kept))
+            out.update({"ranking.k": shown, "ranking.k_asked": k_asked})
+            if k_asked != "all":
+                self._warn(
+                    f"k:{model.label}",
+                    f"[[models]] {model.label}: ranking k = {k_asked} kept {shown} features (all there are); "
+                    f"its run logs ranking.k = {shown} (ranking.k_asked = {k_asked})",
+                )
+        return out
+
+    def _warn(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(message, UserWarning, stacklevel=3)
+
+    def end_unfinished(self, status: str = "FAILED") -> list[str]:
+        """Mark the runs this tracker started that did not finish (still ``RUNNING``, or ``FAILED`` by
+        MLflow's run context on the way out) as ``status`` (``KILLED`` for an interrupt); best effort:
+        a store that fails again leaves them. Returns the run ids marked."""
+        import mlflow
+
+        finished = {run.run_id for run in self.tracked.runs}
+        marked = []
+        try:
+            if mlflow.active_run() is not None:
+                mlflow.end_run(status)
+            found = self.client.search_runs(
+                [self.experiment_id],
+                filter_string=f"attributes.start_time >= {self._started_ms}",
+                max_results=1000,
+            )
+            for run in found:
+                if run.info.run_id not in finished and run.info.status in ("RUNNING", "FAILED", "SCHEDULED"):
+                    if run.info.status != status:
+                        self.client.set_terminated(run.info.run_id, status)
+                    marked.append(run.info.run_id)
+        except Exception:  # noqa: BLE001 (the store failed: the caller reports that failure)
+            pass
+        return marked
 
     def _dataset(self, result):
         if self._dataset_input is None:
@@ -245,18 +326,19 @@ class ExperimentTracker:
         return info.model_uri
 
     # -- champion --------------------------------------------------------------------------------
-    def register_champion(self, result) -> TrackedExperiment:
+    def register_champion(self, result, replace_champion: bool = False) -> TrackedExperiment:
         """Register the best model of this run under ``[experiment] registered_model`` and give it the
-        alias champion, unless the version holding the alias was trained on the same data and splits
-        (same dataset, records, classes, channels, primary scheme, folds, seed and dataset digest), its
-        run is not deleted, and it ranks better on the primary scheme (higher accuracy, then lower MAE;
-        a tie goes to the new run): then the alias stays (``kept_champion``)."""
+        alias champion, unless the version holding the alias (its run not deleted) was trained on the same
+        data and evaluation (:meth:`_comparable`, the dataset's fingerprint among them) and ranks better on
+        the primary scheme (higher accuracy, then lower MAE; a tie goes to the new run), or was trained on
+        other data or evaluation and ``replace_champion`` is not given: then the alias stays
+        (``kept_champion``, with ``why``)."""
         import mlflow
 
         best = result.champion
         run = self.tracked.run_of(best.label)
         name = result.config.registered_model
-        kept = self._better_champion(name, result, best)
+        kept = self._kept_champion(name, result, best, replace_champion)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             version = mlflow.register_model(run.model_uri, name)
@@ -271,23 +353,25 @@ class ExperimentTracker:
         return self.tracked
 
     def _comparable(self, result) -> dict[str, str]:
-        """What must match for two runs' primary metrics to be compared: the data and how it was split
-        (MLflow params are strings)."""
+        """What must match for two runs' primary metrics to be compared, and for the alias to move from one
+        to the other: the data (its fingerprint: the content of its files) and how it was split (MLflow
+        params are strings)."""
         config = result.config
         return {
             "dataset": str(result.dataset_name),
+            "dataset_fingerprint": dataset_fingerprint(result.dataset_path),
             "n_records": str(result.n_records),
             "levels": ",".join(result.class_names),
             "channels": ",".join(result.channels),
             "primary_scheme": str(result.primary),
-            "cv_folds": str(config.evaluation.cv_folds),
+            "cv_folds": str(_folds_ran(result)),
             "seed": str(config.seed),
         }
 
-    def _better_champion(self, name: str, result, best) -> dict | None:
-        """The current champion (version, run id, model, primary accuracy and MAE) when it was trained on
-        the same data as ``result`` and ranks above ``best``; None otherwise (no champion yet, other
-        data, or ``best`` is at least as good)."""
+    def _kept_champion(self, name: str, result, best, replace_champion: bool) -> dict | None:
+        """The current champion (version, run id, model, primary accuracy and MAE, ``why``) when the alias
+        stays on it (see :meth:`register_champion`); None when it moves (no champion yet, its run deleted,
+        ``best`` at least as good on the same data, or other data with ``replace_champion``)."""
         from mlflow.exceptions import MlflowException
 
         try:
@@ -297,25 +381,69 @@ class ExperimentTracker:
             return None
         if old.info.lifecycle_stage == "deleted":  # a deleted run gives way
             return None
-        if any(old.data.params.get(k) != v for k, v in self._comparable(result).items()):
-            return None
-        digests = {d.dataset.digest for d in old.inputs.dataset_inputs}
-        if digests and self._dataset(result).digest not in digests:
-            return None
         primary = result.primary
         old_acc = old.data.metrics.get(f"{primary}_accuracy")
         old_mae = old.data.metrics.get(f"{primary}_mae_levels", np.inf)
+        kept = {
+            "version": str(current.version),
+            "run_id": current.run_id,
+            "model": old.data.tags.get("mlflow.runName", ""),
+            "accuracy": float(np.nan if old_acc is None else old_acc),
+            "mae_levels": float(old_mae),
+        }
+        comparable = self._comparable(result)
+        if "dataset_fingerprint" not in old.data.params:  # logged before fingerprints: name and digest
+            comparable.pop("dataset_fingerprint")
+        differs = [k for k, v in comparable.items() if old.data.params.get(k) != v]
+        digests = {d.dataset.digest for d in old.inputs.dataset_inputs}
+        if (
+            digests
+            and self._dataset(result).digest not in digests
+            and "dataset_fingerprint" not in comparable
+        ):
+            differs.append("dataset digest")
+        if differs:
+            if replace_champion:
+                return None
+            shown = ", ".join(
+                f"{k} {old.data.params.get(k, '?')!s:.20} vs {comparable.get(k, '?')!s:.20}"
+                for k in differs[:3]
+            )
+            return {**kept, "why": "other data", "differs": shown}
         new = best.metrics()
         new_acc, new_mae = new.get(f"{primary}_accuracy", -np.inf), new.get(f"{primary}_mae_levels", np.inf)
         if old_acc is None or (old_acc, -old_mae) <= (new_acc, -new_mae):
             return None
-        return {
-            "version": str(current.version),
-            "run_id": current.run_id,
-            "model": old.data.tags.get("mlflow.runName", ""),
-            "accuracy": float(old_acc),
-            "mae_levels": float(old_mae),
-        }
+        return {**kept, "why": "better"}
+
+
+def _folds_ran(result) -> int:
+    """The grouped-CV folds the experiment ran (what its runs log as ``cv_folds``), else the config's."""
+    from gearml.learning.splits import GROUPED_CV
+
+    for model in result.models:
+        if GROUPED_CV in model.evaluations:
+            return len(model.evaluations[GROUPED_CV].folds)
+    return result.config.evaluation.cv_folds
+
+
+def dataset_fingerprint(path) -> str:
+    """The content identity of a dataset folder: the SHA-256 of its manifest's file checksums (the
+    signals and the metadata), the first 16 hex digits; "" when the folder has no readable manifest."""
+    try:
+        manifest = json.loads((Path(path) / "manifest.json").read_text())
+        checksums = manifest["checksums"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    return hashlib.sha256(json.dumps(checksums, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _ranking_kept(model) -> list[int]:
+    """The features each fitted ranking step of ``model`` kept (one per ensemble member)."""
+    from gearml.learning.ranking import RankingSelector
+    from gearml.learning.walk import find
+
+    return [int(step.k_) for step in find(model, RankingSelector) if hasattr(step, "k_")]
 
 
 def _self_sufficient_example(exported, example):

@@ -11,15 +11,21 @@ Default store: ``sqlite:///<cwd>/mlruns/mlflow.db`` with the artifacts in ``<cwd
 
 Both look at an SQLite store before MLflow does (read-only, with :mod:`sqlite3`) and raise a one-line
 :class:`~gearml.errors.StoreError` naming the file and what to do when it cannot be used: a file that is
-not an SQLite database, an SQLite database of something else, an unreadable file, or (training) a
-store or folder that is not writable. A legacy MLflow file store (``mlruns/`` holding ``meta.yaml``
-experiment folders and no database) is refused with :class:`LegacyFileStoreError`, whose message ends
-with the migration command.
+not an SQLite database, an SQLite database of something else, an unreadable file, a store another
+process holds locked for longer than :data:`LOCK_TIMEOUT_S`, or (training) a store or folder that is not
+writable, and an experiment whose artifacts lie outside the store's folder (a store copied with
+``cp -r`` keeps the original's absolute artifact paths: training into the copy would write into the
+original). A tracking server (``http://...``) is reached first with a plain connection and then asked
+once without retries, each within :data:`SERVER_TIMEOUT_S`, so an unreachable one is named in seconds.
+A legacy MLflow file store (``mlruns/`` holding ``meta.yaml`` experiment folders and no database) is
+refused with :class:`LegacyFileStoreError`, whose message ends with the migration command.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import socket
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +37,10 @@ DEFAULT_DB_NAME = "mlflow.db"
 DEFAULT_STORE_DIR = "mlruns"
 ARTIFACTS_DIR = "artifacts"
 _ELSEWHERE = "set --tracking-uri or MLFLOW_TRACKING_URI to another store"
+#: How long a store locked by another process (a training writing to it) is waited for, s.
+LOCK_TIMEOUT_S = 5.0
+#: How long a tracking server may take to accept a connection and to answer the first request, s.
+SERVER_TIMEOUT_S = 5.0
 
 
 class LegacyFileStoreError(StoreError):
@@ -71,7 +81,12 @@ def default_tracking_uri(cwd: str | os.PathLike | None = None) -> str:
 
 
 def resolve_tracking_uri(uri: str | None = None, cwd: str | os.PathLike | None = None) -> str:
-    """The explicit ``uri``, else ``$MLFLOW_TRACKING_URI``, else :func:`default_tracking_uri`."""
+    """The explicit ``uri``, else ``$MLFLOW_TRACKING_URI``, else :func:`default_tracking_uri`; an explicit
+    ``uri`` that is empty is an ``InputError`` (never silently the default store)."""
+    if uri is not None and not str(uri).strip():
+        raise InputError(
+            "--tracking-uri is empty: give a tracking URI, or leave it out for the default store"
+        )
     if uri:
         return str(uri)
     env = os.environ.get("MLFLOW_TRACKING_URI", "").strip()
@@ -141,13 +156,15 @@ def _sqlite_kind(db: Path) -> str:
     if db.stat().st_size == 0:
         return "empty"
     try:
-        connection = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True)
+        connection = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=LOCK_TIMEOUT_S)
         try:
             rows = connection.execute("SELECT name FROM sqlite_master WHERE type='table'").fetchall()
             tables = {row[0] for row in rows}
         finally:
             connection.close()
     except sqlite3.DatabaseError as exc:  # includes "file is not a database", "unable to open"
+        if _locked(exc):
+            raise _locked_error(db) from exc
         if not os.access(db, os.R_OK):
             raise StoreError(
                 f"tracking store {db} is not readable ({exc}); fix its permissions or {_ELSEWHERE}"
@@ -164,6 +181,96 @@ def _sqlite_kind(db: Path) -> str:
             f"{sorted(tables)[:5]}); {_ELSEWHERE}"
         )
     return "mlflow"
+
+
+def _locked(exc: BaseException) -> bool:
+    """Whether ``exc`` (SQLite's, or SQLAlchemy's or MLflow's wrapping it) says the database is locked."""
+    return "database is locked" in str(exc) or "database table is locked" in str(exc)
+
+
+def _locked_error(db) -> StoreError:
+    return StoreError(
+        f"tracking store {db} is locked by another process writing to it (a training, the MLflow UI or a "
+        f"copy tool) and stayed locked for {LOCK_TIMEOUT_S:g} s; run again when it is done, or {_ELSEWHERE}"
+    )
+
+
+def check_server(uri: str) -> None:
+    """:class:`StoreError` unless the tracking server of an ``http(s)://`` ``uri`` accepts a connection
+    within :data:`SERVER_TIMEOUT_S` (other URIs: nothing to do)."""
+    parsed = urlparse(uri)
+    if parsed.scheme not in ("http", "https"):
+        return
+    try:
+        port = parsed.port or (443 if parsed.scheme == "https" else 80)
+        host = parsed.hostname or ""
+    except ValueError as exc:
+        raise StoreError(f"tracking URI {uri!r} is not a valid address ({exc})") from exc
+    if not host:
+        raise StoreError(f"tracking URI {uri!r} names no host")
+    try:
+        with socket.create_connection((host, port), timeout=SERVER_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError | socket.timeout) else (exc.strerror or str(exc))
+        raise StoreError(
+            f"cannot reach the tracking server {uri} within {SERVER_TIMEOUT_S:g} s ({why}); check the "
+            f"address (http://host:port) and that the server runs (mlflow server ...), or {_ELSEWHERE}"
+        ) from exc
+
+
+@contextlib.contextmanager
+def _one_quick_request():
+    """MLflow's HTTP requests inside: no retries, :data:`SERVER_TIMEOUT_S` each (MLflow reads these at
+    every request; its defaults retry for minutes)."""
+    names = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0", "MLFLOW_HTTP_REQUEST_TIMEOUT": f"{SERVER_TIMEOUT_S:.0f}"}
+    saved = {name: os.environ.get(name) for name in names}
+    os.environ.update(names)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def check_artifacts_inside(db: Path, experiment_name: str) -> None:
+    """:class:`StoreError` when the experiment ``experiment_name`` of the SQLite store ``db`` keeps its
+    artifacts in a local folder outside the store's folder (read-only, without MLflow): a store copied
+    with ``cp -r`` still names the original's folder, and training into the copy would write there."""
+    try:
+        connection = sqlite3.connect(f"{db.resolve().as_uri()}?mode=ro", uri=True, timeout=LOCK_TIMEOUT_S)
+        try:
+            rows = connection.execute(
+                "SELECT artifact_location FROM experiments WHERE name = ?", (experiment_name,)
+            ).fetchall()
+        finally:
+            connection.close()
+    except sqlite3.DatabaseError as exc:
+        if _locked(exc):
+            raise _locked_error(db) from exc
+        return  # another schema: MLflow itself says what is wrong when it opens the store
+    if len(rows) != 1 or not isinstance(rows[0][0], str):
+        return
+    location = rows[0][0]
+    parsed = urlparse(location)
+    if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
+        folder = Path(unquote(parsed.path))
+    elif parsed.scheme == "" and Path(location).is_absolute():
+        folder = Path(location)
+    else:
+        return  # remote artifacts (s3:, a server's): not a copied folder
+    store_dir = db.resolve().parent
+    if not folder.resolve().is_relative_to(store_dir):
+        raise StoreError(
+            f"tracking store {db}: experiment {experiment_name!r} keeps its artifacts in {folder}, outside "
+            f"the store's folder {store_dir} (a store copied with cp -r still names the original's folders); "
+            f"training would write this run's artifacts there. Train into the original store, or start a "
+            f"new one (--tracking-uri sqlite:///<new folder>/{DEFAULT_DB_NAME}), or give the experiment "
+            "another name ([experiment] name)"
+        )
 
 
 def registered_model_folder(uri: str, name: str, *, alias: str | None = None, version: int | None = None):
@@ -237,26 +344,35 @@ def _open_with_mlflow(uri: str, where: str) -> None:
     from mlflow.tracking import MlflowClient
 
     try:
-        MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
+        with _one_quick_request() if sqlite_path(uri) is None else contextlib.nullcontext():
+            MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
     except (MlflowException, sqlalchemy.exc.SQLAlchemyError, sqlite3.Error, OSError) as exc:
+        if _locked(exc):
+            raise _locked_error(where) from exc
         text = getattr(exc, "message", None) or str(exc)
         first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
         raise StoreError(f"tracking store {where} cannot be opened: {first}; {_ELSEWHERE}") from exc
 
 
-def check_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> str:
+def check_store(
+    uri: str | None = None, cwd: str | os.PathLike | None = None, experiment_name: str | None = None
+) -> str:
     """The checks of :func:`ensure_store` that need no change on disk (legacy file store, a file that is
-    not an MLflow store, an existing store's schema, permissions); returns the resolved URI. Training
+    not an MLflow store, a lock, an existing store's schema, permissions, an unreachable server, and with
+    ``experiment_name`` its artifacts outside the store's folder); returns the resolved URI. Training
     calls it before the dataset is made and creates the store when its first model is done (the model
     processes are started by a forkserver, so they never inherit the store's connections)."""
     uri = resolve_tracking_uri(uri, cwd)
     check_not_legacy(uri)
     db = sqlite_path(uri)
     if db is None:
+        check_server(uri)
         _open_with_mlflow(uri, uri)  # a server or another database: reachable, right schema
         return uri
     if _sqlite_kind(db) == "mlflow":
         _open_with_mlflow(uri, str(db))  # an existing store: its schema (opening it changes nothing)
+        if experiment_name is not None:
+            check_artifacts_inside(db, experiment_name)
     _check_writable(db, db.parent / ARTIFACTS_DIR)
     return uri
 
@@ -299,6 +415,7 @@ def open_store(uri: str | None = None, cwd: str | os.PathLike | None = None) -> 
     check_not_legacy(uri)
     db = sqlite_path(uri)
     if db is None:
+        check_server(uri)
         return TrackingStore(uri=uri, artifact_root=None, created=False)
     if _sqlite_kind(db) != "mlflow":
         raise InputError(
@@ -315,6 +432,9 @@ def get_or_create_experiment(store: TrackingStore, name: str) -> str:
 
     client = MlflowClient(tracking_uri=store.uri)
     experiment = client.get_experiment_by_name(name)
+    db = sqlite_path(store.uri)
+    if experiment is not None and db is not None:
+        check_artifacts_inside(db, name)
     if experiment is not None:
         if experiment.lifecycle_stage == "deleted":
             client.restore_experiment(experiment.experiment_id)
