@@ -74,7 +74,8 @@ def test_modal_refuses_a_gear_set_without_meshes_or_with_overlapping_planets(cap
     with pytest.raises(InputError, match="has no meshes: its bodies are coupled by supports only"):
         modal_analysis(gearset_from_dict(lin_parker(3, meshes=False)))
     with pytest.raises(
-        ValueError, match=r"planets 'planet0' and 'planet1' overlap: their centres are 1.378 mm"
+        ValueError,
+        match=r"'planet0' and 'planet1' overlap: their centres are 1.378 mm apart, inside the 50.15 mm base",
     ):
         gearset_from_dict(lin_parker(403))
     import yaml

@@ -574,8 +574,9 @@ class GearSet:
 
 def _check_planets_apart(name: str, planets: list[Body], meshes) -> None:
     """``ValueError`` when two planets of one carrier and stage (one plane: the stage of their meshes)
-    overlap: centres closer than their base radii (well inside their tip circles) add up, as 403 planets
-    on one orbit would."""
+    sit inside each other: one's centre within the other's base circle, as 403 planets on one orbit
+    would. Lumped parameters may overlap less than that (Lin & Parker's planet-count study puts six
+    planets on the geometry of three), so a partial overlap of the base circles is let through."""
     stage_of: dict[str, str] = {}
     for m in meshes:
         for body in (m.body_a, m.body_b):
@@ -588,19 +589,17 @@ def _check_planets_apart(name: str, planets: list[Body], meshes) -> None:
             continue
         xy = np.array([p.position_m for p in group])
         radius = np.array([p.radius_m for p in group])
-        gap = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) - (
-            radius[:, None] + radius[None]
-        )
-        np.fill_diagonal(gap, np.inf)
-        overlapping = np.argwhere(gap < -1e-9 * (radius[:, None] + radius[None]))
+        distance = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(distance, np.inf)
+        overlapping = np.argwhere(distance < np.maximum(radius[:, None], radius[None]))
         if len(overlapping):
             i, j = overlapping[0]  # the first pair, in the bodies' order
-            distance = float(np.hypot(*(xy[i] - xy[j])))
+            inside = max(radius[i], radius[j]) * 1e3
             raise ValueError(
                 f"gear set {name!r}: planets {group[i].name!r} and {group[j].name!r} overlap: their centres "
-                f"are {distance * 1e3:.4g} mm apart and their base circles alone need "
-                f"{(radius[i] + radius[j]) * 1e3:.4g} mm ({len(group)} planets on the carrier); fewer "
-                "planets, smaller ones or a larger orbit"
+                f"are {distance[i, j] * 1e3:.4g} mm apart, inside the {inside:.4g} mm "
+                f"base radius ({len(group)} planets on the carrier); fewer planets, smaller ones or a larger "
+                "orbit"
             )
 
 
