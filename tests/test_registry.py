@@ -122,19 +122,22 @@ def test_every_run_records_its_dataset_and_config(root, capsys):
     assert params["config_sha256"] == hashlib.sha256(config.read_bytes()).hexdigest()
 
 
-def test_what_is_logged_is_what_ran(root, capsys):
-    """cv_folds = 500 on 6 recordings per level runs 6 folds, and k = 1000 of 22 indicators keeps 22:
-    both logged as they ran (the asked values beside them), each with one warning."""
-    with pytest.warns(UserWarning) as warned:  # on the command line: one line each on stderr
-        rc, runs, err = _train(capsys, root, _config(root, "big", "example", k=1000, folds=500))
+def test_what_cannot_run_as_asked_is_refused_before_work(root, capsys):
+    """cv_folds = 500 on 6 recordings per level could run 6 folds, and k = 1000 of 22 indicators could
+    keep 22: each refused in one line naming the key, before a model is fitted or a run logged."""
+    rc, runs, err = _train(capsys, root, _config(root, "big", "example", folds=500))
+    assert rc == 1 and runs == [] and len(err.strip().splitlines()) == 1, err
+    assert "[evaluation] cv_folds = 500: dataset 'example' allows at most 6 grouped-CV folds" in err
+    assert "set cv_folds <= 6" in err
+    rc, runs, err = _train(capsys, root, _config(root, "big", "example", k=1000))
+    assert rc == 1 and runs == [] and len(err.strip().splitlines()) == 1, err
+    assert "[ranking] k = 1000: the features of [[models]] lda give 22" in err and "set k <= 22" in err
+    if (root / "mlruns").exists():  # nothing logged by either
+        assert _client(root).get_experiment_by_name("gearml-big") is None
+    rc, runs, err = _train(capsys, root, _config(root, "big", "example", k=22, folds=6))  # the limits
     assert rc == 0, err
-    messages = [str(w.message) for w in warned]
     params = _client(root).get_run(runs[0]["run_id"]).data.params
-    folds = len(runs[0]["metrics"]["grouped_cv"]["folds"])
-    assert folds == 6 and params["cv_folds"] == "6" and params["cv_folds_asked"] == "500"
-    assert params["ranking.k"] == "22" and params["ranking.k_asked"] == "1000"
-    assert sum("cv_folds = 500: grouped_cv ran 6 folds" in m for m in messages) == 1
-    assert sum("ranking k = 1000 kept 22 features" in m for m in messages) == 1
+    assert params["cv_folds"] == "6" and params["ranking.k"] == "22" and "cv_folds_asked" not in params
 
 
 def test_options_that_would_change_nothing_are_refused(root, capsys):

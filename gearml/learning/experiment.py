@@ -207,7 +207,6 @@ def run_experiment(
     except InputError as exc:
         raise InputError(f"{config.source}: [dataset] {exc} (dataset {dataset.name!r})") from exc
     metadata = dataset.metadata.reset_index(drop=True)
-    X = dataset.records(list(channels))
     y = metadata["damage_level"].to_numpy(dtype=np.int64)
     levels = sorted(np.unique(y).tolist())
     if len(levels) < 2:
@@ -216,6 +215,9 @@ def run_experiment(
     class_names = [names[v] for v in levels]
     ev = config.evaluation
     splits = {s: scheme_splits(s, metadata, cv_folds=ev.cv_folds, seed=config.seed) for s in ev.schemes}
+    _check_folds(config, dataset.name, splits)
+    X = dataset.records(list(channels))
+    _check_ranking_k(config, specs, X, metadata, float(dataset.fs_hz), channels, tachometer)
     result = ExperimentResult(
         config=config,
         dataset_name=dataset.name,
@@ -260,6 +262,62 @@ def run_experiment(
         result.models.sort(key=lambda m: order[m.label])
     result.seconds = time.perf_counter() - start
     return result
+
+
+def _check_folds(config: ExperimentConfig, dataset_name: str, splits: dict) -> None:
+    """``InputError`` naming ``[evaluation] cv_folds`` when grouped CV can run fewer folds than asked (no
+    more than the recordings of the rarest damage level): what is logged is what ran, so it is refused."""
+    asked = config.evaluation.cv_folds
+    if GROUPED_CV in splits and len(splits[GROUPED_CV]) < asked:
+        ran = len(splits[GROUPED_CV])
+        raise InputError(
+            f"{config.source}: [evaluation] cv_folds = {asked}: dataset {dataset_name!r} allows at most "
+            f"{ran} grouped-CV folds (the recordings of its rarest damage level); set cv_folds <= {ran}"
+        )
+
+
+def _check_ranking_k(config: ExperimentConfig, specs, X, metadata, fs_hz, channels, tachometer) -> None:
+    """``InputError`` naming the ranking's ``k`` when it asks for more features than a model's features
+    step gives (counted on two records of each of :data:`_COUNT_RECORDINGS` recordings spread over the
+    dataset, in milliseconds); a count that cannot be made on so few records is left to the fit (its
+    runs log the ``k`` kept)."""
+    from .pipelines import features_step
+
+    metadata = metadata.reset_index(drop=True)
+    recordings = metadata["recording_id"].drop_duplicates().to_numpy()
+    chosen = np.union1d(recordings[:: max(1, len(recordings) // _COUNT_RECORDINGS)], recordings[-1:])
+    rows = metadata[metadata["recording_id"].isin(chosen)].groupby("recording_id").head(2).index.to_numpy()
+    part = metadata.iloc[rows].reset_index(drop=True)
+    y = part["damage_level"].to_numpy(dtype=np.int64)
+    for spec in specs:
+        ranking = config.ranking_of(spec)
+        k = (ranking or {}).get("k", "all")
+        if isinstance(k, str):  # "all", or no k given (the selector's default is not the user's)
+            continue
+        for fspec in config.member_features(spec):
+            step = features_step(config, fspec, fs_hz, channels, tachometer)
+            mask = (
+                reference_mask(part, config.evaluation.reference_fraction)
+                if fspec.baseline != "none"
+                else None
+            )
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    n = len(step.fit(X[rows], y, conditions=part, reference=mask).get_feature_names_out())
+            except Exception:  # noqa: BLE001 (too few records to fit on: the fit itself says what is wrong)
+                continue
+            if k > n:
+                key = f"[[models]] {spec.label} ranking k" if spec.ranking is not None else "[ranking] k"
+                raise InputError(
+                    f"{config.source}: {key} = {k}: the features of [[models]] {spec.label} give {n} "
+                    f"({fspec.set} over {len(channels) - (tachometer is not None)} channel(s)); set k <= {n} "
+                    'or k = "all"'
+                )
+
+
+#: Recordings the ranking-k check fits a features step on (two records of each).
+_COUNT_RECORDINGS = 32
 
 
 @contextlib.contextmanager

@@ -12,10 +12,10 @@ input, per-fold and mean metrics of every scheme (accuracy, MAE in levels, recal
 curves), the figures (confusion matrices, ranking, change percentage, noise), their tables, and the
 exported raw-record model with its signature and input example. What produced it: ``dataset``,
 ``dataset_fingerprint`` (:func:`dataset_fingerprint`: the content of its files), ``config_path`` and
-``config_sha256``. What is logged is what ran: ``cv_folds`` is the number of grouped-CV folds the
-evaluation ran (fewer than asked when the rarest level has fewer recordings; ``cv_folds_asked`` then
-says what the config asked) and ``ranking.k`` the number of features the ranking step kept
-(``ranking.k_asked`` likewise), each with a warning.
+``config_sha256``. What is logged is what ran: the experiment refuses ``cv_folds`` or a ranking ``k``
+its data cannot honour before any model is fitted; should a fold still run otherwise, ``cv_folds`` is the
+number of grouped-CV folds the evaluation ran and ``ranking.k`` the number of features the ranking step
+kept (``cv_folds_asked``, ``ranking.k_asked`` beside them), each with a warning.
 
 The alias ``champion`` moves only between models of the same data and evaluation: the same dataset
 fingerprint, levels, channels, primary scheme, folds and seed. A better run of other data or schemes is
