@@ -234,6 +234,12 @@ def test_a_load_in_another_unit_is_converted_with_a_rated_torque_or_refused(trai
         resolve_conditions(model, {"speed_rpm": 700.0})
     rc, _, err = _predict(capsys, rec, "--model", folder, "--speed-rpm", 700)
     assert rc == 1 and "(on the command line: --load-nm)" in err and "--load-percent" not in err
+    rc, out, err = _predict(
+        capsys, rec, "--model", folder, "--speed-rpm", 700, "--load-nm", 600, "--gearbox", PAPER_MACHINE
+    )  # the load already in N·m: the file would change nothing
+    assert rc == 1 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "the load is given in the model's unit (--load-nm), so it would change nothing" in err
+    assert "leave --gearbox out" in err
 
 
 def test_truthful_records_pass_and_the_library_names_the_records(trained):

@@ -125,7 +125,22 @@ def test_a_recording_given_directly_that_links_out_of_its_folder_is_refused_unre
 def test_empty_options_are_refused_not_replaced_by_a_default(recording, capsys):
     path, _ = recording
     for option in ("--model", "--model-name"):
-        rc, _, err = _run(capsys, path, "--fs-hz", FS, option, "")
-        assert rc == 2 and f"{option} is empty" in err
+        for value in ("", " "):
+            rc, out, err = _run(capsys, path, "--fs-hz", FS, option, value)
+            assert rc == 1 and out == "" and len(err.strip().splitlines()) == 1, err
+            assert f"{option} is empty" in err
     rc, _, err = _run(capsys, path, "--fs-hz", FS, "--tracking-uri", "")
     assert rc == 1 and "--tracking-uri is empty" in err
+
+
+def test_a_gearbox_for_a_model_that_reads_no_load_is_refused(model_dir, recording, capsys):
+    """The paper indicators read no condition: a machine file, which only converts a load's unit, would
+    change nothing and is refused rather than ignored."""
+    path, _ = recording
+    rc, out, err = _run(
+        capsys, path, "--fs-hz", FS, "--model", model_dir, "--gearbox", "experiments/machines/paper.toml"
+    )
+    assert rc == 1 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "the model reads no load, so it would change nothing; leave --gearbox out" in err
+    rc, _, err = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--gearbox", "/no/such.toml")
+    assert rc == 1 and "/no/such.toml" in err and "Traceback" not in err

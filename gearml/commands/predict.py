@@ -109,11 +109,11 @@ def conditions_of(args: argparse.Namespace) -> dict:
 
 
 def model_uri(args: argparse.Namespace) -> str:
-    from gearml.errors import UsageError
+    from gearml.errors import InputError
 
     for name, value in (("--model", args.model), ("--model-name", args.model_name)):
         if value is not None and not value.strip():  # never silently the default champion
-            raise UsageError(f"{name} is empty: give a model folder or URI, or leave {name} out")
+            raise InputError(f"{name} is empty: give a model folder or URI, or leave {name} out")
     return args.model or f"models:/{args.model_name}@champion"
 
 
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
 
     from gearml.datasets.budget import memory_budget
     from gearml.datasets.readers import check_sample_scale
-    from gearml.errors import MissingConditionError, UnreadConditionError
+    from gearml.errors import InputError, MissingConditionError, UnreadConditionError
     from gearml.learning.apply import assess_recordings, parse_channel_map
     from gearml.learning.condition_checks import machine_rated_torque_nm, resolve_conditions
     from gearml.tracking.loading import load_model
@@ -138,6 +138,8 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("ignore")
         try:
             conditions, converted = resolve_conditions(model, conditions_of(args), rated)
+            if rated is not None and not converted:
+                raise InputError(_unused_gearbox(args.gearbox, model, conditions))
             if converted:
                 print(f"{uri}: note: {converted}", file=sys.stderr)
             result = assess_recordings(
@@ -178,6 +180,23 @@ def run(args: argparse.Namespace) -> int:
         print("\nsummary:")
         print(result.summary().to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
+
+
+def _unused_gearbox(path: str, model, conditions: dict) -> str:
+    """Why ``--gearbox`` would change nothing: it only converts a load given in another unit."""
+    from gearml.conditions import NUMERIC_LOADS
+
+    if not any(c in model.conditions_read() for c in NUMERIC_LOADS):
+        why = "the model reads no load"
+    else:
+        given = [c for c in NUMERIC_LOADS if c in conditions]
+        why = (
+            f"the load is given in the model's unit ({option(given[0])})" if given else "no load is given"
+        )
+    return (
+        f"--gearbox {path}: the machine file only converts a load given in another unit than the "
+        f"model's, and {why}, so it would change nothing; leave --gearbox out"
+    )
 
 
 def _given_option(column: str, args: argparse.Namespace) -> str:
