@@ -269,6 +269,23 @@ def test_which_models_the_change_percentage_analysis_describes():
             {"dataset": {"name": "x"}, "models": [{"name": "lda", "tune": {"clf": [{"n_estimators": 5}]}}]},
             "needs a registry 'name'",
         ),
+        (
+            {"experiment": {"seed": -1}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]},
+            r"\[experiment\] seed must be an integer in \[0, 2\*\*32 - 1\], got -1",
+        ),
+        (
+            {"experiment": {"seed": 2**32}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]},
+            r"seed must be an integer in \[0, 2\*\*32 - 1\], got 4294967296",
+        ),
+        # an empty name is refused, never replaced by the default
+        (
+            {"experiment": {"registered_model": " "}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]},
+            r"\[experiment\] registered_model is empty; give one or leave the key out",
+        ),
+        (
+            {"experiment": {"name": ""}, "dataset": {"name": "x"}, "models": [{"name": "lda"}]},
+            r"\[experiment\] name is empty",
+        ),
     ],
 )
 def test_bad_config_names_the_key(raw, match):
@@ -299,6 +316,11 @@ DATA_CHECKED = [
         r"kfda \(models\[0\]\) tune: .*\['clf__gammma'\]",
     ),
     ({"features": {"tachometer_channel": "x"}}, "tachometer_channel 'x' is not one of the channels"),
+    # a value scikit-learn would refuse at fit (a traceback after the dataset is made)
+    (
+        {"models": [{"name": "lda", "params": {"solver": "nope"}}]},
+        r"\(models\[0\]\) params: model 'lda': The 'solver' parameter of LinearDiscriminantAnalysis must",
+    ),
 ]
 
 

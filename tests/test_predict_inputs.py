@@ -144,3 +144,21 @@ def test_a_gearbox_for_a_model_that_reads_no_load_is_refused(model_dir, recordin
     assert "the model reads no load, so it would change nothing; leave --gearbox out" in err
     rc, _, err = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--gearbox", "/no/such.toml")
     assert rc == 1 and "/no/such.toml" in err and "Traceback" not in err
+
+
+def test_a_rate_that_is_no_rate_a_device_or_a_binary_file_is_refused_for_what_it_is(
+    model_dir, recording, tmp_path, capsys
+):
+    """--fs-hz 0, -1024, nan or inf is not "another rate to resample to"; /dev/null exists but is no
+    file; a binary file named .csv is not a table with a nameless column."""
+    path, _ = recording
+    for rate in ("0", "-1024", "nan", "inf"):
+        rc, out, err = _run(capsys, path, "--fs-hz", rate, "--model", model_dir)
+        assert rc == 1 and out == "" and "fs_hz must be a positive finite sampling rate in Hz" in err, err
+        assert "resample" not in err
+    rc, _, err = _run(capsys, "/dev/null", "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and "/dev/null: not a regular file (a folder, a pipe or a device)" in err
+    binary = tmp_path / "garbage.csv"
+    binary.write_bytes(bytes(range(256)) * 20)
+    rc, _, err = _run(capsys, binary, "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and "garbage.csv: not UTF-8 text (a NUL byte at byte 0: binary or UTF-16)" in err

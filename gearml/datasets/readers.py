@@ -147,7 +147,8 @@ def read_recording(
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file")
+        what = "not a regular file (a folder, a pipe or a device); a recording is a file"
+        raise InputError(f"{path}: {what}") if path.exists() else FileNotFoundError(f"{path}: no such file")
     given_fs = check_fs_hz(fs_hz)
     given_scale = check_sample_scale(sample_scale)
     budget = budget_of(budget)
@@ -494,6 +495,10 @@ def _parse_text(
     first_bytes = next((line for line in io.BytesIO(data) if line.strip()), None)
     if first_bytes is None:
         raise InputError(f"{where}: empty file")
+    if (nul := data.find(b"\x00", 0, 1 << 16)) >= 0:
+        raise InputError(
+            f"{where}: not UTF-8 text (a NUL byte at byte {nul}: binary or UTF-16); a text table?"
+        )
     first = _decode(first_bytes, where)
     if delimiter is None:
         delimiter = next((d for d in (",", ";", "\t") if d in first), r"\s+")

@@ -169,6 +169,8 @@ class AssessmentModel:
         if fs_hz is None:
             return
         fs_hz = float(fs_hz)
+        if not (np.isfinite(fs_hz) and fs_hz > 0):
+            raise InputError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz:g}")
         if not np.isclose(fs_hz, self.fs_hz, rtol=FS_REL_TOL, atol=0.0):
             raise InputError(
                 f"fs_hz: the recording is sampled at {fs_hz:g} Hz but the model was trained at "

@@ -155,7 +155,21 @@ def make_model(name: str, *, features=None, selector=None, random_state=None, **
             f"valid pipeline parameters are {sorted(k for k in valid if '__' in k)}"
         )
     pipeline.set_params(**routed)
+    _check_values(pipeline, name)
     return pipeline
+
+
+def _check_values(pipeline: Pipeline, name: str) -> None:
+    """``InputError`` for a parameter value a step's own constraints refuse (scikit-learn's, checked at
+    fit otherwise: a traceback after the dataset is made)."""
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    for _, step in pipeline.steps:
+        if getattr(step, "_parameter_constraints", None) and hasattr(step, "_validate_params"):
+            try:
+                step._validate_params()
+            except InvalidParameterError as exc:
+                raise InputError(f"model {name!r}: {exc}") from exc
 
 
 # ----------------------------------------------------------------------------------------------------------

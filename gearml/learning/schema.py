@@ -197,6 +197,8 @@ class ExperimentConfig:
         if not self.registered_model:
             object.__setattr__(self, "registered_model", self.name)
         check_name(self.registered_model, "[experiment] registered_model")
+        if not 0 <= self.seed < 2**32:
+            raise InputError(f"[experiment] seed must be an integer in [0, 2**32 - 1], got {self.seed}")
         schemes = self.evaluation.schemes
         if not self.primary:
             object.__setattr__(
@@ -313,6 +315,9 @@ def config_from_dict(
             features.updated({**spec.features, **member}, f"{where}.members[{j}]", source)
         models.append(spec)
     name = exp.get("name", f"gearml-{dataset.name}")
+    for key in ("name", "registered_model", "primary"):
+        if isinstance(exp.get(key), str) and not exp[key].strip():  # never silently the default
+            raise InputError(f"{source}: [experiment] {key} is empty; give one or leave the key out")
     try:
         return ExperimentConfig(
             name=convert(name, str, "experiment.name", source),
@@ -330,7 +335,7 @@ def config_from_dict(
             source=source,
         )
     except ValueError as exc:
-        raise InputError(f"{source}: {exc}") from exc
+        raise InputError(exc if str(exc).startswith(f"{source}:") else f"{source}: {exc}") from exc
 
 
 def _check_ranking(ranking: dict, where: str, source: str) -> None:
