@@ -88,6 +88,21 @@ def test_modal_refuses_a_gear_set_without_meshes_or_with_overlapping_planets(cap
     assert len(err.strip().splitlines()) == 1 and "overlap" in err and "403 planets on the carrier" in err
 
 
+@pytest.mark.parametrize("rel_tol", [math.nan, -1.0, 0.0, 2.0])
+def test_modal_refuses_a_tolerance_that_merges_no_repeated_root_or_all(capsys, rel_tol):
+    """Lin & Parker's three planets have doubly repeated roots: a NaN or negative tolerance would call
+    them distinct, 2 would merge different frequencies; each is refused, naming the option."""
+    gearset = gearset_from_dict(lin_parker(3))
+    assert {g.multiplicity for g in modal_analysis(gearset).groups} == {1, 2}
+    with pytest.raises(InputError, match="rel_tol must be a fraction in \\(0, 1\\)"):
+        modal_analysis(gearset, rel_tol=rel_tol)
+    from gearml.cli import main
+
+    assert main(["modal", "--preset", "lin-parker-1999", "--rel-tol", str(rel_tol)]) == 1
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--rel-tol must be a fraction in (0, 1)" in err
+
+
 @pytest.mark.parametrize(
     "options, message",
     [

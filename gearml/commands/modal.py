@@ -84,8 +84,11 @@ def build_gearset(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    from gearml.errors import InputError
     from gearml.physics.modal import modal_analysis
 
+    if not 0 < args.rel_tol < 1:  # NaN or -1 would merge no repeated root, 2 would merge them all
+        raise InputError(f"--rel-tol must be a fraction in (0, 1), got {args.rel_tol:g}")
     gearset = build_gearset(args)
     result = modal_analysis(gearset, rel_tol=args.rel_tol)
     if args.json:

@@ -110,6 +110,9 @@ def modal_analysis(gearset: GearSet, rel_tol: float = 1e-5, energy_tol: float = 
     ``rel_tol`` times the highest one count as rigid-body zeros);
     ``energy_tol``: kinetic-energy fraction below which a part counts as not moving.
     """
+    for key, value in (("rel_tol", rel_tol), ("energy_tol", energy_tol)):
+        if not (isinstance(value, int | float) and 0 < value < 1):  # NaN and -1 would merge nothing
+            raise InputError(f"{key} must be a fraction in (0, 1), got {value!r}")
     if not gearset.meshes:
         raise InputError(
             f"gear set {gearset.name!r} has no meshes: its bodies are coupled by supports only, so its "
