@@ -749,3 +749,13 @@ def test_messages_cut_the_tokens_they_echo(tmp_path):
     assert str(caught.value) == (
         f"{path}: line 2, column 'password_of_the_d...': 'hunter2-correct-h...' is not a number"
     )
+
+
+def test_a_channel_chosen_twice_is_refused(tmp_path, channels):
+    """``--channels acc_x,acc_x`` (or a name and its index) would keep one channel where two were asked."""
+    path = write_csv(tmp_path / "r.csv", channels)
+    first = list(channels)[0]
+    for chosen in ([first, first], [first, 0]):
+        with pytest.raises(InputError, match="r.csv: channel .* is chosen twice; give each channel once"):
+            read_recording(path, fs_hz=FS, channels=chosen)
+    assert list(read_recording(path, fs_hz=FS, channels=[1, 0]).signals) == list(channels)[::-1]

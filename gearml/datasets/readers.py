@@ -360,6 +360,8 @@ def select_channels(path, signals: dict[str, np.ndarray], channels: Sequence[str
             channel = names[channel]
         if channel not in signals:
             raise InputError(f"{path}: channel {channel!r} not found; channels: {quoted(names)}")
+        if str(channel) in chosen:  # a name and its index count as one channel
+            raise InputError(f"{path}: channel {channel!r} is chosen twice; give each channel once")
         chosen[str(channel)] = signals[channel]
     return chosen
 
