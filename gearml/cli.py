@@ -94,6 +94,10 @@ def run_command(name: str, argv: list[str], prog: str | None = None) -> int:
     # MLflow's INFO notices ("Creating initial MLflow database tables", "Validating input example ...")
     # are nothing a user can act on; its warnings and errors stay
     os.environ.setdefault("MLFLOW_LOGGING_LEVEL", "WARNING")
+    if "mlflow" in sys.modules:  # imported before (a program calling main()): the variable came too late
+        import logging
+
+        logging.getLogger("mlflow").setLevel(os.environ["MLFLOW_LOGGING_LEVEL"].upper())
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # a bar per model download
     # a tracking server that stops answering mid-run: a few retries, not MLflow's minutes of them
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "3")

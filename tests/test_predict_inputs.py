@@ -162,3 +162,22 @@ def test_a_rate_that_is_no_rate_a_device_or_a_binary_file_is_refused_for_what_it
     binary.write_bytes(bytes(range(256)) * 20)
     rc, _, err = _run(capsys, binary, "--fs-hz", FS, "--model", model_dir)
     assert rc == 1 and "garbage.csv: not UTF-8 text (a NUL byte at byte 0: binary or UTF-16)" in err
+
+
+def test_recording_paths_are_taken_as_named(model_dir, recording, tmp_path, capsys, monkeypatch):
+    """'' is not the current folder (it read every recording there); a file named with [ ] is that file,
+    not a glob matching nothing; a folder holding only subfolders says they are not searched."""
+    path, _ = recording
+    monkeypatch.chdir(path.parent)
+    rc, out, err = _run(capsys, "", "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and out == "" and "a recording path is empty ('')" in err
+    bracket = tmp_path / "run[a]"
+    bracket.mkdir()
+    (bracket / "r[1].csv").write_bytes(path.read_bytes())
+    rc, out, err = _run(capsys, bracket / "r[1].csv", "--fs-hz", FS, "--model", model_dir, "--json")
+    assert rc == 0 and len(out.splitlines()) == 4, err
+    nest = tmp_path / "nest"
+    (nest / "a").mkdir(parents=True)
+    (nest / "a" / "r.csv").write_bytes(path.read_bytes())
+    rc, _, err = _run(capsys, nest, "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and "nest: no recordings found" in err and "its subfolders are not searched" in err

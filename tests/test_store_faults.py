@@ -213,3 +213,24 @@ def test_a_store_error_while_logging_is_one_line(project, tmp_path, capsys, monk
     monkeypatch.setattr(mlflow, "log_metrics", failing)
     rc, _, err = _train(capsys, project, tmp_path / "mlruns" / "mlflow.db")
     assert rc == 1 and "the database stayed locked by another process while logging" in err, err
+
+
+def test_a_database_uri_without_its_driver_is_one_line_without_the_password(monkeypatch):
+    """postgresql:// with psycopg missing was MLflow's ModuleNotFoundError traceback; the URI's password
+    is not echoed."""
+    import importlib.util
+
+    from gearml.tracking.store import resolve_tracking_uri
+
+    if importlib.util.find_spec("psycopg2") or importlib.util.find_spec("psycopg"):
+        pytest.skip("a PostgreSQL driver is installed here")
+    uri = "postgresql://user:hunter2@127.0.0.1:9/db"
+    with pytest.raises(
+        StoreError, match=r"postgresql://\.\.\.: its database driver \(psycopg2?\) is not"
+    ) as e:
+        resolve_tracking_uri(uri)
+    assert "hunter2" not in str(e.value)
+    from gearml.commands.predict import main
+
+    assert main(["rec.csv", "--fs-hz", "1024", "--tracking-uri", uri]) == 1
+    assert resolve_tracking_uri("sqlite:///x/mlflow.db") == "sqlite:///x/mlflow.db"  # others untouched

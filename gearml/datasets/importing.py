@@ -84,13 +84,18 @@ def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> 
 
     A folder's or glob's files must lie inside its folder, and a file given alone inside its own folder
     (:func:`_check_inside`): a symbolic link to a file elsewhere is refused."""
+    more = ""
     if isinstance(source, (str, os.PathLike)):
+        if not str(source).strip():  # Path("") is the current folder: never read what was not named
+            raise InputError("a recording path is empty (''): give a file, folder or glob")
         path = Path(source)
         if path.is_dir():
             files = sorted(p for p in path.iterdir() if p.is_file() and p.name.lower().endswith(SUFFIXES))
             for file in files:
                 check_inside(file, path)
-        elif _is_glob(str(source)):
+            if not files and any(p.is_dir() for p in path.iterdir()):
+                more = "; its subfolders are not searched: give them"
+        elif _is_glob(str(source)) and not path.exists():  # a file named 'a[1].csv' is taken as named
             files = sorted(Path(p) for p in glob.glob(str(source)) if Path(p).is_file())
             for file in files:
                 check_inside(file, _glob_root(str(source)))
@@ -100,7 +105,7 @@ def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> 
     else:
         files = [Path(p) for p in source]
     if not files:
-        raise FileNotFoundError(f"{source}: no recordings found (supported: {', '.join(SUFFIXES)})")
+        raise FileNotFoundError(f"{source}: no recordings found (supported: {', '.join(SUFFIXES)}){more}")
     return files
 
 

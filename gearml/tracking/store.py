@@ -87,10 +87,28 @@ def resolve_tracking_uri(uri: str | None = None, cwd: str | os.PathLike | None =
         raise InputError(
             "--tracking-uri is empty: give a tracking URI, or leave it out for the default store"
         )
-    if uri:
-        return str(uri)
-    env = os.environ.get("MLFLOW_TRACKING_URI", "").strip()
-    return env or default_tracking_uri(cwd)
+    uri = str(uri) if uri else os.environ.get("MLFLOW_TRACKING_URI", "").strip() or default_tracking_uri(cwd)
+    _check_driver(uri)
+    return uri
+
+
+def _check_driver(uri: str) -> None:
+    """:class:`StoreError` when a database URI's driver (``postgresql://``: psycopg2, ...) is not
+    installed (MLflow's ``ModuleNotFoundError`` would be a traceback)."""
+    if uri.split(":", 1)[0].split("+")[0] not in ("postgresql", "mysql", "mssql"):
+        return
+    import sqlalchemy.engine
+
+    try:
+        dialect = sqlalchemy.engine.make_url(uri).get_dialect()
+        dialect.import_dbapi()
+    except ImportError as exc:
+        raise StoreError(
+            f"tracking store {uri.split(':', 1)[0]}://...: its database driver "
+            f"({getattr(exc, 'name', None) or exc}) is not installed; install it, or {_ELSEWHERE}"
+        ) from exc
+    except Exception as exc:  # noqa: BLE001 -- sqlalchemy's ArgumentError for a malformed URL
+        raise StoreError(f"tracking URI {uri.split(':', 1)[0]}://...: not a database URL ({exc})") from exc
 
 
 def sqlite_path(uri: str) -> Path | None:
