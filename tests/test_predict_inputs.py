@@ -181,3 +181,35 @@ def test_recording_paths_are_taken_as_named(model_dir, recording, tmp_path, caps
     (nest / "a" / "r.csv").write_bytes(path.read_bytes())
     rc, _, err = _run(capsys, nest, "--fs-hz", FS, "--model", model_dir)
     assert rc == 1 and "nest: no recordings found" in err and "its subfolders are not searched" in err
+
+
+def test_a_clipped_channel_or_one_signal_on_two_channels_is_refused_unless_allowed_then_marked(
+    model_dir, recording, tmp_path, capsys
+):
+    """A damage-2 recording clipped at ±0.2 was called healthy with p = 1.000, and acc_y a copy of acc_x
+    damage1 with p = 1.000: both refused naming what was seen; --allow-out-of-range assesses and marks.
+    The real recordings here (PHM 2009, SpectraQuest) hold their extreme value on at most 0.02 % of a
+    record's samples, against the 1 % that counts as clipped."""
+    from gearml.learning.condition_checks import CLIP_FRACTION, faulty_channels
+
+    path, frame = recording
+    clipped, copied = tmp_path / "clipped.csv", tmp_path / "copied.csv"
+    frame.clip(-0.2, 0.2).to_csv(clipped, index=False)
+    frame.assign(acc_y=2.0 * frame["acc_x"]).to_csv(copied, index=False)  # a copy at another gain
+    rc, out, err = _run(capsys, clipped, "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and out == "" and "clipped.csv record 0" in err and "channel 'acc_x' is clipped: " in err
+    assert "of its samples sit at its extreme value" in err and "--allow-out-of-range" in err
+    rc, out, err = _run(capsys, copied, "--fs-hz", FS, "--model", model_dir)
+    assert rc == 1 and "channels 'acc_x' and 'acc_y' carry the same signal (|r| = 1.000000)" in err
+    rc, out, _ = _run(capsys, clipped, "--fs-hz", FS, "--model", model_dir, "--json", "--allow-out-of-range")
+    assert rc == 0 and [json.loads(line)["in_training_range"] for line in out.splitlines()] == [False] * 4
+    rc, out, err = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--json")
+    assert rc == 0 and _labels(out) == ["damage2"] * 4, err  # the unclipped recording
+    n = 1024  # the threshold: more than 1 % of the samples (and more than 3) at one extreme
+    x = np.sin(np.linspace(0.0, 40.0, n))[None, None, :].repeat(2, axis=1) * [[[1.0], [0.5]]]
+    x[0, 1] += np.random.default_rng(0).standard_normal(n)  # not one signal
+    held = int(CLIP_FRACTION * n)
+    x[0, 0, :held] = 1.5  # above the sine's peak: held exactly `held` times
+    assert faulty_channels(x, ["a", "b"], ["a", "b"]).empty
+    x[0, 0, : held + 1] = 1.5
+    assert faulty_channels(x, ["a", "b"], ["a", "b"])["what"].tolist() == ["a"]

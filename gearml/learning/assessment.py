@@ -214,17 +214,24 @@ class AssessmentModel:
     def screen(self, x: np.ndarray, conditions=None, allow_out_of_range: bool = False) -> np.ndarray | None:
         """Check checked records ``x`` (and their ``conditions``) before they are assessed:
         :class:`~gearml.errors.UndefinedRecordsError` for a constant or all-zero vibration channel;
-        :class:`~gearml.errors.OutOfRangeError` for records outside the training ``envelope``, or whose
+        :class:`~gearml.errors.OutOfRangeError` for records with a clipped channel or two channels of one
+        signal (:func:`~.condition_checks.faulty_channels`), outside the training ``envelope``, or whose
         stated conditions or channel names the signal contradicts (:mod:`.condition_checks`), unless
-        ``allow_out_of_range``. Returns the indices of the records outside (None without an envelope)."""
+        ``allow_out_of_range``. Returns the indices of the records outside (None without an envelope and
+        nothing faulty)."""
         self._check_not_constant(x)
-        if self.envelope is None:
-            return None
+        from .condition_checks import faulty_channels
         from .condition_checks import outside as outside_envelope  # also the stated conditions vs signal
 
-        outside = outside_envelope(
-            self.envelope, x, conditions if isinstance(conditions, pd.DataFrame) else None
-        )
+        records = x.reshape(len(x), self.n_channels, self.record_length)
+        vibration = [c for c in self.channel_names if c != self.tachometer_channel]
+        faulty = faulty_channels(records, self.channel_names, vibration)
+        if self.envelope is None and not len(faulty):
+            return None
+        if self.envelope is not None:
+            table = conditions if isinstance(conditions, pd.DataFrame) else None
+            faulty = pd.concat([faulty, outside_envelope(self.envelope, x, table)], ignore_index=True)
+        outside = faulty.drop_duplicates("record").sort_values("record", kind="stable")  # first reason each
         if len(outside) and not allow_out_of_range:
             first = outside.iloc[0]
             reason = str(first["reason"])

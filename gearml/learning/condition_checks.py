@@ -148,6 +148,50 @@ def machine_rated_torque_nm(path) -> float:
     return float(rated)
 
 
+# -- channels no sensor records as such ----------------------------------------------------------------
+#: A channel sitting at its extreme value on more than this share of a record's samples is clipped.
+CLIP_FRACTION = 0.01
+#: Two channels whose samples correlate this closely (|Pearson r|) carry one signal.
+SAME_SIGNAL_R = 1.0 - 1e-6
+
+
+def faulty_channels(records: np.ndarray, names, vibration) -> pd.DataFrame:
+    """Rows (:func:`outside`'s columns) for records of ``records`` (n, channels, samples) whose vibration
+    channel is clipped (a saturated sensor or amplifier, or coarse quantization: the extreme value held
+    on more than :data:`CLIP_FRACTION` of the samples), or whose two vibration channels carry one signal
+    (one sensor wired to two inputs, a column copied: abs(r) above :data:`SAME_SIGNAL_R`). A model
+    assesses either confidently and wrongly: a clipped 50 % crack reads as healthy."""
+    rows = []
+    index = [list(names).index(c) for c in vibration]
+    n = records.shape[2]
+    for i, name in zip(index, vibration, strict=True):
+        x = records[:, i, :]
+        top, bottom = x.max(axis=1, keepdims=True), x.min(axis=1, keepdims=True)
+        held = np.maximum((x == top).sum(axis=1), (x == bottom).sum(axis=1))
+        for r in np.flatnonzero(held > max(3, CLIP_FRACTION * n)):
+            value = top[r, 0] if (x[r] == top[r, 0]).sum() == held[r] else bottom[r, 0]
+            reason = (
+                f"channel {name!r} is clipped: {100 * held[r] / n:.3g} % of its samples sit at its extreme "
+                f"value {value:.4g} (a saturated sensor or amplifier, or coarse quantization); check the "
+                "sensor, its range and the recorder's resolution"
+            )
+            rows.append((int(r), name, float(held[r] / n), np.nan, np.nan, reason))
+    if len(index) > 1:
+        z = records[:, index, :] - records[:, index, :].mean(axis=2, keepdims=True)
+        z /= np.maximum(np.linalg.norm(z, axis=2, keepdims=True), np.finfo(float).tiny)
+        for a in range(len(index)):
+            for b in range(a + 1, len(index)):
+                r_ab = np.abs(np.einsum("ij,ij->i", z[:, a], z[:, b]))
+                for r in np.flatnonzero(r_ab > SAME_SIGNAL_R):
+                    reason = (
+                        f"channels {vibration[a]!r} and {vibration[b]!r} carry the same signal (|r| = "
+                        f"{r_ab[r]:.6f}): one sensor recorded twice, or a column copied; check the wiring "
+                        "and the file's columns"
+                    )
+                    rows.append((int(r), vibration[a], float(r_ab[r]), np.nan, np.nan, reason))
+    return pd.DataFrame(rows, columns=_COLUMNS).sort_values("record", kind="stable", ignore_index=True)
+
+
 # -- the records against the signal ----------------------------------------------------------------------
 def outside(envelope, records: np.ndarray, conditions: pd.DataFrame | None = None) -> pd.DataFrame:
     """One row per record the model must not assess as it was told: ``record``, ``what`` (the feature,
