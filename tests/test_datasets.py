@@ -105,8 +105,11 @@ def test_corruption_and_bad_input_are_reported(tmp_path):
         h5["sun2_accel"][0, 0] = 99.0
     with pytest.raises(ValueError, match="signals.h5: checksum"):
         load(tmp_path / "demo").verify()
-    with pytest.raises(FileNotFoundError, match="'nope' not found"):
+    with pytest.raises(FileNotFoundError, match="'nope' not found: neither nope nor .* holds a manifest"):
         load("nope", datasets_dir=tmp_path)
+    absent = tmp_path / "absent"  # an absolute path is one place, named once
+    with pytest.raises(FileNotFoundError, match=f"not found: {absent} holds no manifest.json; datasets in"):
+        load(absent, datasets_dir=tmp_path)
 
 
 def test_summary_and_plot(tmp_path):

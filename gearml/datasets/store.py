@@ -134,9 +134,12 @@ def resolve_dataset_path(
     known = known[:10] + [f"and {len(known) - 10} more"] if len(known) > 10 else known
     aside = root.glob(f".{glob.escape(Path(name_or_path).name)}.old-*")
     kept = sorted(str(p) for p in aside if is_dataset_dir(p))
+    where = f"neither {candidate} nor {under_root} holds a"
+    if under_root == candidate:  # an absolute path: one place
+        where = f"{candidate} holds no"
     raise FileNotFoundError(
-        f"dataset {str(name_or_path)!r} not found: neither {candidate} nor {under_root} holds a "
-        f"{MANIFEST_FILE}; datasets in {root}: {known or 'none'}"
+        f"dataset {str(name_or_path)!r} not found: {where} {MANIFEST_FILE}; datasets in {root}: "
+        f"{known or 'none'}"
         + (f"; an interrupted replacement kept the previous dataset at {kept[0]}" if kept else "")
     )
 
