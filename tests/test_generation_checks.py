@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -222,6 +224,19 @@ def test_time_and_disk_limits_are_refused_unless_confirmed(tmp_path, monkeypatch
     ):
         generate(tiny(), tmp_path, budget=memory_budget(1 / 1024), allow_large=True)
     assert generate(tiny(), tmp_path, allow_large=True).dataset.n_records == 8  # confirmed: done
+
+
+def test_a_datasets_folder_that_cannot_be_made_is_called_so_not_a_full_disk(tmp_path, monkeypatch):
+    """--datasets-dir /proc/gd: the pseudo file system reports 0 B free, but what is wrong is that no
+    folder can be made there; nothing is left behind in a writable parent."""
+    monkeypatch.setattr(plan, "_free_disk_bytes", lambda folder: 0)
+    with pytest.raises(InputError, match=r"1e\+03 B|0 B are free on the disk of"):
+        generate(tiny(), tmp_path)  # writable: the disk is the problem
+    assert not list(tmp_path.iterdir())
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc file system here")
+    with pytest.raises(InputError, match=r"--datasets-dir /proc/gearml_d: no folder can be made in /proc \("):
+        generate(tiny(), Path("/proc/gearml_d"))
 
 
 def test_the_command_prints_the_estimate_before_it_starts(tmp_path, capsys):

@@ -253,7 +253,25 @@ def check_limits(
         )
     free = _free_disk_bytes(root)
     if estimate.disk_bytes > free:
+        _check_writable(root)  # /proc/x: "0 B free" is not what is wrong
         raise InputError(
             f"{what}: {format_bytes(free)} are free on the disk of {root}; free space, choose another "
             "--datasets-dir, or confirm with --allow-large (allow_large=True) if the samples compress well"
         )
+
+
+def _check_writable(root: Path) -> None:
+    """:class:`InputError` when no folder can be made where ``root`` would be (a folder made and removed
+    at once in its nearest existing parent)."""
+    import tempfile
+
+    parent = root.absolute()
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    try:
+        tempfile.TemporaryDirectory(dir=parent).cleanup()
+    except OSError as exc:
+        raise InputError(
+            f"--datasets-dir {root}: no folder can be made in {parent} ({exc.strerror or exc}); choose "
+            "another --datasets-dir"
+        ) from exc
