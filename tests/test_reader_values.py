@@ -300,3 +300,16 @@ def test_a_compressed_npz_is_sized_from_its_headers_for_the_run(tmp_path, capsys
     )
     assert "--max-memory-gb" in err[0] and not (tmp_path / "d").exists()
     assert main(args + ["1"]) == 0
+
+
+def test_a_mat_rate_or_scale_stored_as_text_is_refused_not_taken_as_no_rate(tmp_path):
+    """``fs_hz = 'fast'`` in a .mat was skipped with the text variables, and the file called rate-less."""
+    x = np.sin(np.arange(2000) / 10.0)
+    scipy.io.savemat(tmp_path / "m.mat", {"fs_hz": "fast", "a": x})
+    with pytest.raises(InputError, match=r"m.mat: variable 'fs_hz' is a MATLAB char, not a real scalar"):
+        read_recording(tmp_path / "m.mat")
+    scipy.io.savemat(tmp_path / "s.mat", {"fs_hz": FS, "sample_scale": "1/4096", "a": x})
+    with pytest.raises(InputError, match=r"s.mat: variable 'sample_scale' is a MATLAB char"):
+        read_recording(tmp_path / "s.mat")
+    scipy.io.savemat(tmp_path / "ok.mat", {"fs_hz": FS, "note": "run 3", "a": x})  # other text: ignored
+    assert read_recording(tmp_path / "ok.mat").fs_hz == FS

@@ -214,7 +214,11 @@ def read_mat(path: Path, budget: MemoryBudget) -> RawSignals:
     check_mat5_elements(path)
     try:
         # the sizes first (whosmat reads headers only): compressed variables could inflate without end
-        numeric = [(name, shape, cls) for name, shape, cls in scipy.io.whosmat(path) if cls in _MAT_NUMERIC]
+        variables = scipy.io.whosmat(path)
+        numeric = [(name, shape, cls) for name, shape, cls in variables if cls in _MAT_NUMERIC]
+        for name, _, cls in variables:  # a rate or scale as text would be skipped as "no rate"
+            if (name in FS_KEYS or name == SCALE_KEY) and cls not in _MAT_NUMERIC:
+                raise InputError(f"{path}: variable {name!r} is a MATLAB {cls}, not a real scalar")
         held = sum(held_bytes(shape, _MAT_NUMERIC[cls]) for _, shape, cls in numeric)
         with _charged(budget, path, held, "its variables") as charged:
             mapping = scipy.io.loadmat(path, variable_names=[name for name, _, _ in numeric])
