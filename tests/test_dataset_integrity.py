@@ -298,3 +298,20 @@ def test_the_datasets_folder_must_be_a_folder(tmp_path, capsys):
             "be a folder (--datasets-dir)"
         ]
     shutil.rmtree(folder)
+
+
+def test_a_vibration_channel_named_as_the_tachometer_is_refused(tmp_path):
+    """``--tachometer-channel x`` on noise was imported as asked, and every order feature would have read
+    a shaft speed from it; a pulse train (two levels, one pulse every 20 ms) is taken."""
+    folder = recordings(tmp_path / "recs")
+    with pytest.raises(InputError, match=r"b_1.npz: tachometer_channel 'x': tachometer pulses are irregular"):
+        import_recordings(folder, "t", **PATTERN, record_samples=1000, tachometer_channel="x",
+                          datasets_dir=tmp_path / "d")  # fmt: skip
+    assert not (tmp_path / "d" / "t").exists()
+    pulses = 5.0 * ((np.arange(6000) % 20) < 5)  # 50 pulses per second at 1000 Hz
+    noise = np.random.default_rng(1).standard_normal(6000)
+    for cls in "hb":
+        np.savez(folder / f"{cls}_1.npz", fs_hz=FS, x=noise, y=pulses)
+    ds = import_recordings(folder, "t", **PATTERN, record_samples=1000, tachometer_channel="y",
+                           datasets_dir=tmp_path / "d")  # fmt: skip
+    assert ds.tachometer_channel == "y" and ds.n_records == 12

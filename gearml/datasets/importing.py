@@ -109,6 +109,20 @@ def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> 
     return files
 
 
+def _check_pulses(file, name: str, tach: np.ndarray, fs_hz: float) -> None:
+    """:class:`InputError` unless the tachometer channel ``name`` of ``file`` is a regular pulse train
+    (:func:`gearml.signals.tachometer.pulse_times`): a vibration channel named as the tachometer would
+    give every order feature a wrong shaft speed."""
+    from gearml.signals.tachometer import pulse_times
+
+    try:
+        pulse_times(tach, fs_hz)
+    except InputError as exc:
+        raise InputError(
+            f"{file}: tachometer_channel {name!r}: {exc}; is it the tachometer (--tachometer-channel)?"
+        ) from exc
+
+
 def _check_exist(files: Sequence[str | os.PathLike], what: str) -> None:
     special = [str(f) for f in files if Path(f).exists() and not Path(f).is_file()]
     if special:
@@ -289,6 +303,8 @@ def import_recordings(
                 budget=budget,
             )
             held = budget.charge(array_bytes(rec.n_samples, len(rec.channels)), f"{file}: its samples")
+            if tachometer_channel is not None:
+                _check_pulses(file, rec.tachometer_channel, rec.signals[rec.tachometer_channel], rec.fs_hz)
             if fs_seen is None:
                 fs_seen = (rec.fs_hz, file)
             elif not np.isclose(rec.fs_hz, fs_seen[0], rtol=1e-9):
