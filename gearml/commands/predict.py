@@ -190,9 +190,7 @@ def _unused_gearbox(path: str, model, conditions: dict) -> str:
         why = "the model reads no load"
     else:
         given = [c for c in NUMERIC_LOADS if c in conditions]
-        why = (
-            f"the load is given in the model's unit ({option(given[0])})" if given else "no load is given"
-        )
+        why = f"the load is given in the model's unit ({option(given[0])})" if given else "no load is given"
     return (
         f"--gearbox {path}: the machine file only converts a load given in another unit than the "
         f"model's, and {why}, so it would change nothing; leave --gearbox out"
