@@ -177,7 +177,8 @@ def faulty_channels(records: np.ndarray, names, vibration) -> pd.DataFrame:
             )
             rows.append((int(r), name, float(held[r] / n), np.nan, np.nan, reason))
     if len(index) > 1:
-        z = records[:, index, :] - records[:, index, :].mean(axis=2, keepdims=True)
+        z = records[:, index, :]  # a copy (fancy indexing), centred in place
+        z -= z.mean(axis=2, keepdims=True)
         z /= np.maximum(np.linalg.norm(z, axis=2, keepdims=True), np.finfo(float).tiny)
         for a in range(len(index)):
             for b in range(a + 1, len(index)):
