@@ -80,12 +80,11 @@ def file_stem(crack_level: float, load_nm: float, speed_rpm: float) -> str:
 
 
 def damage_stem(damage, load_nm: float, speed_rpm: float) -> str:
-    """``sim_<gear>-<kind><percent>[__...]_<load>nm_<speed>rpm`` (``sim_healthy_...`` without damage)."""
-    parts = []
-    for d in damage:
-        gear = d.gear if d.planet is None else f"{d.gear}_{d.planet}"
-        parts.append(f"{gear}-{d.kind}" + ("" if d.kind == "missing" else _number(100.0 * d.level)))
-    return f"sim_{'__'.join(parts) or 'healthy'}_{_number(load_nm)}nm_{_number(speed_rpm)}rpm"
+    """``sim_<gear>-<kind><percent>[__...]_<load>nm_<speed>rpm`` (``sim_healthy_...`` without damage;
+    :func:`gearml.physics.damage.damage_name`)."""
+    from gearml.physics.damage import damage_name
+
+    return f"sim_{damage_name(damage)}_{_number(load_nm)}nm_{_number(speed_rpm)}rpm"
 
 
 def _runs(args):
@@ -170,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
     summary = []
     for label, what, gearset, stem in runs:
         result = simulate(gearset, condition, options)
+        tachometer = result.tachometer_channel
         signal_path, plot_path = paths[f"{stem}.{args.format}"], paths[f"{stem}.png"]
         with written_atomically(signal_path) as path:
             if args.format == "npz":
@@ -187,7 +187,10 @@ def run(args: argparse.Namespace) -> int:
             "load_nm": load,
             "signal_file": str(signal_path),
             "plot": str(plot_path),
-            "rms_m_per_s2": {name: float(x.std()) for name, x in result.sensors.items()},
+            "rms_m_per_s2": {
+                name: float(x.std()) for name, x in result.sensors.items() if name != tachometer
+            },
+            "tachometer_channel": tachometer,
             "frequencies_hz": result.frequencies_hz,
             "stats": {k: v for k, v in result.stats.items() if isinstance(v, (int, float, str))},
         }

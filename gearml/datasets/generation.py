@@ -40,7 +40,16 @@ from gearml.errors import DiskFullError, GearmlError, InputError
 from gearml.signals.noise import add_noise
 
 from .budget import MemoryBudget, budget_of
-from .config import GenerationConfig, load_config, n_units, records_per_unit
+from .config import (
+    DamageState,
+    GenerationConfig,
+    crack_label,  # noqa: F401 (re-exported)
+    damage_states,
+    load_config,
+    n_units,
+    records_per_unit,
+    tachometer_channel,
+)
 from .folders import NO_ROOM
 from .metadata import RecordingInfo, metadata_table, record_metadata
 from .plan import check_config, check_limits, estimate_generation
@@ -58,6 +67,7 @@ from .store import (
 
 UNIT_SUFFIX = ".npz"
 SIGNAL_UNIT = "m/s^2"
+TACHOMETER_UNIT = "V"
 DEFAULT_BATCH_SIZE = 8
 """Units simulated together in one compiled loop (one task of a worker); does not change the data."""
 
@@ -67,67 +77,69 @@ class WorkUnit:
     """One simulated recording of the sweep (nominal values; scatter is drawn from the unit's seed)."""
 
     index: int
-    crack_level: float
+    state: DamageState
     load_nm: float
     speed_rpm: float
     snr_db: float
     noise_color: str
     run: int
-    damage_level: int
 
     @property
     def label(self) -> str:
-        return crack_label(self.crack_level)
+        return self.state.label
+
+    @property
+    def damage_level(self) -> int:
+        return self.state.level
+
+    @property
+    def crack_level(self) -> float:
+        return self.state.crack_level
 
     @property
     def recording_id(self) -> str:
-        return (
-            f"sim{self.index:05d}_c{round(100 * self.crack_level):02d}_l{self.load_nm:g}"
-            f"_s{self.speed_rpm:g}_r{self.run}"
-        )
+        what = f"c{round(100 * self.crack_level):02d}" if self.state.damage is None else self.label
+        return f"sim{self.index:05d}_{what}_l{self.load_nm:g}_s{self.speed_rpm:g}_r{self.run}"
 
     @property
     def file_name(self) -> str:
         return f"{self.index:06d}{UNIT_SUFFIX}"
 
 
-def crack_label(crack_level: float) -> str:
-    """Class label of a crack level (fraction): 0.3 -> ``"crack_30"``."""
-    return f"crack_{round(100 * crack_level):02d}"
-
-
 def work_units(config: GenerationConfig) -> list[WorkUnit]:
     """The sweep's units in a fixed order (index = position), full grid or seeded random design."""
     g = config.grid
-    levels = {c: i for i, c in enumerate(sorted(g.crack_levels))}
-    points: list[tuple[float, float, float, float, str]] = []
+    states = damage_states(config)
+    points: list[tuple[DamageState, float, float, float, str]] = []
     if config.design == "grid":
-        for crack in sorted(g.crack_levels):
+        for state in states:
             for load_nm in g.loads_nm:
                 for speed in g.speeds_rpm:
                     for snr in g.snr_db:
                         for color in g.noise_colors:
-                            points.append((crack, load_nm, speed, snr, color))
-    else:  # random: cracks, loads, colours drawn from the lists, speed and SNR uniform over their ranges
+                            points.append((state, load_nm, speed, snr, color))
+    else:  # random: states, loads, colours drawn from the lists, speed and SNR uniform over their ranges
         rng = np.random.default_rng(np.random.SeedSequence(config.seed, spawn_key=(2**32 - 1,)))
         for _ in range(config.n_points):
-            crack = float(rng.choice(sorted(g.crack_levels)))
+            state = states[int(rng.choice(len(states)))]
             load_nm = float(rng.choice(g.loads_nm))
             speed = float(rng.uniform(min(g.speeds_rpm), max(g.speeds_rpm)))
             finite = [s for s in g.snr_db if math.isfinite(s)]
             snr = float(rng.uniform(min(finite), max(finite))) if finite else math.inf
             color = str(rng.choice(g.noise_colors))
-            points.append((crack, load_nm, speed, snr, color))
+            points.append((state, load_nm, speed, snr, color))
     units = []
-    for crack, load_nm, speed, snr, color in points:
+    for state, load_nm, speed, snr, color in points:
         for run in range(g.repeats):
-            units.append(WorkUnit(len(units), crack, load_nm, speed, snr, color, run, levels[crack]))
+            units.append(WorkUnit(len(units), state, load_nm, speed, snr, color, run))
     return units
 
 
 def _perturb_gearset(gearset, rng: np.random.Generator, tolerance: float):
-    """Small multiplicative tolerances (std ``tolerance``, clipped at ±3σ) on masses, inertias, supports,
-    mesh damping: the scatter between nominally identical builds."""
+    """Small multiplicative tolerances (std ``tolerance``, clipped at ±3σ) on every body's mass and
+    inertia, every support's and coupling's stiffness and damping (bearings, held shafts, the housing's
+    mounts, the motor; shaft torsion, bearings in a housing) and every mesh's damping: the scatter between
+    nominally identical builds. Drawn in that order (a set without couplings draws what it always did)."""
     if tolerance == 0:
         return gearset
 
@@ -144,7 +156,8 @@ def _perturb_gearset(gearset, rng: np.random.Generator, tolerance: float):
     )
     supports = tuple(scaled(s, ("stiffness_n_per_m", "damping_ns_per_m")) for s in gearset.supports)
     meshes = tuple(scaled(m, ("damping_coefficient_s",)) for m in gearset.meshes)
-    return dataclasses.replace(gearset, bodies=bodies, supports=supports, meshes=meshes)
+    couplings = tuple(scaled(c, ("stiffness", "damping")) for c in gearset.couplings)
+    return dataclasses.replace(gearset, bodies=bodies, supports=supports, meshes=meshes, couplings=couplings)
 
 
 @functools.lru_cache(maxsize=64)
@@ -154,6 +167,24 @@ def _nominal_gearset(crack_level: float, overrides_json: str):
     from gearml.physics.presets import paper_gearset
 
     return paper_gearset(crack_level=crack_level, **json.loads(overrides_json))
+
+
+@functools.lru_cache(maxsize=64)
+def _machine_gearset(path: str, modified_ns: int, damage: str):
+    """The gear set of a machine file with a damage spec (``healthy`` or ``gear:kind=level[,...]``):
+    built once per process, file version and spec; gear sets are immutable."""
+    from gearml.physics.damage import parse_damage
+    from gearml.physics.machine import load_machine
+
+    return load_machine(path).gearset(parse_damage(damage))
+
+
+def state_gearset(config: GenerationConfig, state: DamageState):
+    """The nominal gear set of a damage state: the paper preset with the config's ``[gearset]`` at its
+    crack level, or the config's machine with its damage (cached per process)."""
+    if state.damage is None:
+        return _nominal_gearset(state.crack_level, json.dumps(config.gearset, sort_keys=True))
+    return _machine_gearset(config.machine, Path(config.machine).stat().st_mtime_ns, state.damage)
 
 
 def _unit_run(config: GenerationConfig, unit: WorkUnit):
@@ -167,8 +198,7 @@ def _unit_run(config: GenerationConfig, unit: WorkUnit):
     # random phase: the simulator shifts each stage's mesh phases (where the cracked tooth starts)
     phase_seed = int(rng.integers(2**63)) if sc.random_phase else None
     fluctuation_phase = float(rng.uniform(0.0, 2 * math.pi))
-    nominal = _nominal_gearset(unit.crack_level, json.dumps(config.gearset, sort_keys=True))
-    gearset = _perturb_gearset(nominal, rng, sc.tolerance_fraction)
+    gearset = _perturb_gearset(state_gearset(config, unit.state), rng, sc.tolerance_fraction)
     condition = OperatingCondition(
         speed_rpm=speed,
         load_nm=unit.load_nm,
@@ -197,9 +227,10 @@ def _options_kwargs(config: GenerationConfig, phase_seed: int | None) -> dict[st
 
 
 def _unit_records(config: GenerationConfig, unit: WorkUnit, result, rng, speed: float) -> dict[str, Any]:
-    """Cut a unit's simulated recording into records and add noise per record and channel at the unit's
-    SNR (:func:`add_noise`: ``SNR_dB = 10·log10(mean(x²) of the record / noise variance)``, so every
-    record carries its labelled ``snr_db``; overlapping records get independent noise draws)."""
+    """Cut a unit's simulated recording into records and add noise per record and vibration channel at the
+    unit's SNR (:func:`add_noise`: ``SNR_dB = 10·log10(mean(x²) of the record / noise variance)``, so
+    every record carries its labelled ``snr_db``; overlapping records get independent noise draws); the
+    tachometer channel gets none."""
     rec = config.recording
     n_total = int(round(rec.duration_s * rec.fs_hz))
     signals = {}
@@ -217,8 +248,10 @@ def _unit_records(config: GenerationConfig, unit: WorkUnit, result, rng, speed: 
             )
         signals[channel] = raw
     records, starts = segment_channels(signals, config.record_samples, rec.overlap, name=unit.recording_id)
+    tach = tachometer_channel(config)
     for channel in rec.channels:  # noise per record and channel at the record's own power (add_noise)
-        records[channel] = add_noise(records[channel], unit.snr_db, unit.noise_color, rng)
+        if channel != tach:  # the tachometer's pulses stay clean
+            records[channel] = add_noise(records[channel], unit.snr_db, unit.noise_color, rng)
     stats = result.stats
     return {
         "index": unit.index,
@@ -470,10 +503,26 @@ class GenerationReport:
         }
 
 
+def _damage_columns(state: DamageState) -> dict[str, Any]:
+    """A machine state's metadata: ``damage`` (the spec), ``damage_gear``, ``damage_kind`` and
+    ``damage_severity`` (fraction: crack of the full crack length, chip of the addendum, 1 missing; 0
+    healthy), several damages joined by ``,``."""
+    from gearml.physics.damage import parse_damage
+
+    damage = parse_damage(state.damage)
+    return {
+        "damage": state.damage,
+        "damage_gear": ",".join(d.gear if d.planet is None else f"{d.gear}_{d.planet}" for d in damage),
+        "damage_kind": ",".join(d.kind for d in damage),
+        "damage_severity": max((d.level for d in damage), default=0.0),
+    }
+
+
 def _metadata(units: list[WorkUnit], results: dict[int, dict]) -> pd.DataFrame:
     frames = []
     for unit in units:
         res = results[unit.index]
+        machine = {} if unit.state.damage is None else _damage_columns(unit.state)
         info = RecordingInfo(
             recording_id=unit.recording_id,
             label=unit.label,
@@ -489,6 +538,7 @@ def _metadata(units: list[WorkUnit], results: dict[int, dict]) -> pd.DataFrame:
                 "speed_actual_rpm": res["speed_actual_rpm"],
                 "unit_index": unit.index,
                 "contact_loss_fraction": res["contact_loss_fraction"],
+                **machine,
             },
         )
         frames.append(record_metadata(info, res["start_s"]))
@@ -701,6 +751,7 @@ def _generate(
 
 def _write(config, units, results, target, config_hash, signals, budget) -> Dataset:
     channels = config.recording.channels
+    tach = tachometer_channel(config)
     sim_wall = sum(results[u.index]["sim_wall_s"] for u in units)
     sim_cpu = sum(results[u.index].get("sim_cpu_s", math.nan) for u in units)
     return write_dataset(
@@ -708,7 +759,8 @@ def _write(config, units, results, target, config_hash, signals, budget) -> Data
         signals,
         _metadata(units, results),
         config.recording.fs_hz,
-        units={c: SIGNAL_UNIT for c in channels},
+        units={c: TACHOMETER_UNIT if c == tach else SIGNAL_UNIT for c in channels},
+        tachometer_channel=tach,
         config=config.to_dict(),
         seed=config.seed,
         extra={

@@ -5,13 +5,12 @@ before it makes a work folder, so a refused config leaves nothing behind.
 
 The checks use the simulator's public API (``SimulationOptions``, ``OperatingCondition``,
 ``check_sampling``, ``choose_substeps``, ``stable_substeps``, ``MAX_STEPS``, ``check_crack_level``) on the
-gear sets and options the work units themselves use (``generation._nominal_gearset``,
+gear sets and options the work units themselves use (``generation.state_gearset``,
 ``generation._options_kwargs``): a change of how units build them changes what is checked.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 from dataclasses import dataclass
@@ -20,61 +19,109 @@ from pathlib import Path
 from gearml.errors import InputError
 
 from .budget import MemoryBudget, array_bytes, format_bytes
-from .config import GenerationConfig, n_units, records_per_unit
+from .config import GenerationConfig, damage_states, load_machine_of, n_units, records_per_unit
 
 
 def _unit_parts():
     """How work units build their gear set and options (imported lazily: generation imports this)."""
     from . import generation
 
-    return generation._nominal_gearset, generation._options_kwargs
+    return generation.state_gearset, generation._options_kwargs
+
+
+def _check_states(config: GenerationConfig, state_gearset) -> list:
+    """The gear sets of the sweep's damage states that bound its cost (``InputError`` naming the key for
+    what the physics refuses): the paper preset's healthy and deepest crack, every crack level checked;
+    every state of a machine, each damage checked and built."""
+    from gearml.physics.damage import check_damage, parse_damage
+    from gearml.physics.presets import check_crack_level
+
+    states = damage_states(config)
+    if config.machine is None:
+        overrides = f"[gearset] {sorted(config.gearset)}"
+        try:
+            healthy = state_gearset(config, states[0])
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"config {overrides}: {exc}") from None
+        levels = [s.crack_level for s in states]
+        try:  # a deeper crack leaves less material: if the deepest builds, every level does
+            check_crack_level(levels[-1], **config.gearset)
+        except ValueError:
+            for level in levels:  # the first one refused, with the physics' message
+                try:
+                    check_crack_level(level, **config.gearset)
+                except ValueError as exc:
+                    raise InputError(f"config grid.crack_levels: {exc}") from None
+        chosen = [states[0]] if len(states) == 1 else [states[0], states[-1]]
+        return [healthy] + [state_gearset(config, s) for s in chosen[1:]]
+    machine = load_machine_of(config.machine)
+    where = f"config machine {machine.name!r}"
+    if machine.motor is None or machine.load_shaft is None:
+        missing = "[motor]" if machine.motor is None else "load_shaft"
+        raise InputError(
+            f"{where} ({config.machine}) has no {missing}: it can be analysed (gearml modal) but not "
+            "simulated; add its drive ([motor] stiffness_nm_per_rad) and load_shaft"
+        )
+    try:
+        machine.gearbox.check_speed(_speed_span(config))
+    except InputError as exc:
+        raise InputError(f"config grid.speeds_rpm (with the speed scatter of 3 std): {exc}") from None
+    out = []
+    for i, state in enumerate(states):
+        try:
+            for damage in parse_damage(state.damage):
+                check_damage(machine, damage)
+            out.append(state_gearset(config, state))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"config grid.damage[{i}] {state.damage!r} on {where}: {exc}") from None
+    return out
+
+
+def _speed_span(config: GenerationConfig) -> list[float]:
+    """The slowest and the fastest input speed of the sweep's units (nominal ± 3σ scatter, ripple)."""
+    sc = config.scatter
+    spread = 3.0 * sc.speed_std_fraction
+    ripple = sc.speed_fluctuation_fraction
+    low = min(config.grid.speeds_rpm) * (1.0 - spread) * (1.0 - ripple)
+    return [low, max(config.grid.speeds_rpm) * (1.0 + spread) * (1.0 + ripple)]
 
 
 def check_config(config: GenerationConfig) -> int:
     """Everything the simulator would refuse in a work unit, checked once before any work, with the
     simulator's public checks (``ValueError``/``InputError`` naming the config key): the ``[gearset]``
     overrides (the gear set built once) and ``[simulation]`` overrides (the units' own options), every
-    crack level (:func:`gearml.physics.presets.check_crack_level`), ``recording.channels`` against the
-    gear set's sensors, and at the sweep's fastest condition (the largest speed with its 3σ scatter and
-    ripple) the sampling rate against the mesh frequencies (``check_sampling``) and the steps a recording
-    takes (``choose_substeps``: at most ``MAX_STEPS``); a ``[simulation] substeps`` below the multistep
-    scheme's margin-free stability bound of the healthy or the deepest crack's gear set is refused (its
-    recordings diverge or are several % off: the physics only warns, a dataset would store them as the
-    simulator's answer). Returns the steps of one recording at the fastest condition (for
-    :func:`estimate_generation`)."""
+    crack level (:func:`gearml.physics.presets.check_crack_level`) or, for a machine, every damage state
+    (:func:`gearml.physics.damage.check_damage`, its model built: a gear without tooth geometry, damage on
+    a constant-stiffness mesh), its drive and load, the speeds against its range,
+    ``recording.channels`` against the gear set's sensors and tachometer, and at the sweep's fastest
+    condition (the largest speed with its 3σ scatter and ripple) the sampling rate against the mesh
+    frequencies (``check_sampling``) and the tachometer's pulses, and the steps a recording takes
+    (``choose_substeps``: at most ``MAX_STEPS``); a ``[simulation] substeps`` below the multistep
+    scheme's margin-free stability bound of any of those gear sets is refused (its recordings diverge or
+    are several % off: the physics only warns, a dataset would store them as the simulator's answer).
+    Returns the steps of one recording at the fastest condition (for :func:`estimate_generation`)."""
     import warnings
 
     from gearml.physics import simulate as sim
-    from gearml.physics.presets import check_crack_level
+    from gearml.physics.tachometer import check_rate
 
-    _nominal_gearset, _options_kwargs = _unit_parts()
-    overrides = json.dumps(config.gearset, sort_keys=True)
-    try:
-        gearset = _nominal_gearset(0.0, overrides)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"config [gearset] {sorted(config.gearset)}: {exc}") from None
+    state_gearset, _options_kwargs = _unit_parts()
+    gearsets = _check_states(config, state_gearset)
+    gearset = gearsets[0]
     where = f"[simulation] {sorted(config.simulation)}" if config.simulation else "[recording]"
     try:
         options = sim.SimulationOptions(**_options_kwargs(config, phase_seed=0))
     except (TypeError, ValueError) as exc:
         raise InputError(f"config {where}: {exc}") from None
-    levels = sorted(config.grid.crack_levels)
-    try:  # a deeper crack leaves less material: if the deepest builds, every level does
-        check_crack_level(levels[-1], **config.gearset)
-    except ValueError:
-        for level in levels:  # the first one refused, with the physics' message
-            try:
-                check_crack_level(level, **config.gearset)
-            except ValueError as exc:
-                raise InputError(f"config grid.crack_levels: {exc}") from None
-    sensors = sorted(sensor.name for sensor in gearset.sensor_list)
+    tach = gearset.tachometer
+    sensors = sorted([sensor.name for sensor in gearset.sensor_list] + ([tach.channel] if tach else []))
     unknown = [c for c in config.recording.channels if c not in sensors]
     if unknown:
         raise InputError(
             f"config recording.channels: {unknown} are not sensors of the simulation; sensors: {sensors}"
         )
     sc = config.scatter
-    fastest = max(config.grid.speeds_rpm) * (1.0 + 3.0 * sc.speed_std_fraction)  # the units clip at 3σ
+    fastest = _speed_span(config)[1] / (1.0 + sc.speed_fluctuation_fraction)  # the units clip at 3σ
     condition = sim.OperatingCondition(
         speed_rpm=fastest,
         load_nm=max(config.grid.loads_nm),
@@ -87,20 +134,24 @@ def check_config(config: GenerationConfig) -> int:
         raise InputError(
             f"config recording.fs_hz: {exc} (in a dataset config: [simulation] allow_aliasing = true)"
         ) from None
+    if tach is not None and tach.channel in config.recording.channels:
+        try:
+            check_rate(tach, condition.speed_hz, condition.speed_fluctuation, options.fs_hz)
+        except InputError as exc:
+            raise InputError(f"config recording.fs_hz: {exc}") from None
     n_out = (
         int(round(options.transient_s * options.fs_hz))
         + int(round(options.duration_s * options.fs_hz))
         + sim.DECIMATION_TAIL_SAMPLES
     )
     steps = 0
-    for level in sorted({levels[0], levels[-1]}):  # the stiffest and the softest gear set
-        cracked = _nominal_gearset(level, overrides)
+    for model in gearsets:  # the stiffest and the softest gear set (every state of a machine)
         if options.substeps is not None:
-            stable = sim.stable_substeps(cracked, options.fs_hz, 1.0)
+            stable = sim.stable_substeps(model, options.fs_hz, 1.0)
             if options.substeps < stable:
                 raise InputError(
                     f"config [simulation] substeps={options.substeps} is below {stable}, the fewest at which "
-                    f"the multistep scheme is stable on the modes of gear set {cracked.name!r} at "
+                    f"the multistep scheme is stable on the modes of gear set {model.name!r} at "
                     f"fs_hz={options.fs_hz:g}: its recordings would diverge or be several % off; leave "
                     f"substeps out (the simulator chooses) or give at least {stable}"
                 )
@@ -109,7 +160,7 @@ def check_config(config: GenerationConfig) -> int:
             try:
                 with warnings.catch_warnings():  # the units warn themselves (a shortened step)
                     warnings.simplefilter("ignore", RuntimeWarning)
-                    substeps = sim.choose_substeps(cracked, condition, options)
+                    substeps = sim.choose_substeps(model, condition, options)
             except InputError as exc:
                 raise InputError(
                     f"config (recording.fs_hz={options.fs_hz:g}, duration_s, grid.speeds_rpm up to "
@@ -204,7 +255,7 @@ def estimate_generation(
     from .generation import DEFAULT_BATCH_SIZE
 
     batch_size = DEFAULT_BATCH_SIZE if batch_size is None else batch_size
-    _nominal_gearset, _ = _unit_parts()
+    state_gearset, _ = _unit_parts()
     steps = check_config(config) if steps_per_recording is None else int(steps_per_recording)
     n = n_units(config)
     todo = max(n - n_done, 0)
@@ -213,7 +264,7 @@ def estimate_generation(
     signal = array_bytes(n * per_unit, config.record_samples, channels)
     in_flight = 0
     if steps:  # the simulation batches in flight (steps 0: a first count of the records alone)
-        n_sensors = len(_nominal_gearset(0.0, json.dumps(config.gearset, sort_keys=True)).sensor_list)
+        n_sensors = len(state_gearset(config, damage_states(config)[0]).sensor_list)
         batch = max(1, min(batch_size, math.ceil(todo / max(workers, 1)) if todo else 1))
         in_flight = min(workers, max(todo, 1)) * batch * steps * n_sensors * SENSOR_BYTES_PER_STEP
     memory = 2 * signal + in_flight + n * BYTES_PER_UNIT

@@ -21,6 +21,8 @@ from typing import Any
 
 from gearml.errors import InputError, StoreError
 
+from .config import tachometer_channel
+
 __all__ = ["DatasetFacts", "DatasetSpec", "IMPORT_KINDS", "dataset_facts", "provide_dataset"]
 
 #: ``[dataset.import] kind`` -> the importer of :mod:`gearml.datasets` it calls.
@@ -141,6 +143,7 @@ def dataset_facts(
             source=str(spec.generate),
             fs_hz=float(config.recording.fs_hz),
             channels=tuple(config.recording.channels),
+            tachometer_channel=tachometer_channel(config),
             record_samples=int(config.record_samples),
         )
     if spec.import_ is None:

@@ -256,8 +256,12 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
     def conditions_read(self) -> tuple[str, ...]:
         """The ``conditions`` columns ``transform`` reads: ``speed_rpm`` when a family reads the shaft speed
         at transform (order bands, angle features) and there is no tachometer channel, else none."""
-        plan = resolve_features(self.features)
-        reads = any(SPEED in family_class(name).transform_reads for name, _ in plan)
+        families = (
+            next(iter(self.families_.values()))
+            if hasattr(self, "families_")
+            else self._templates(self._gearbox_table())
+        )  # the families' own reads (the classical indicators of a gearbox's gears read the speed)
+        reads = any(SPEED in family.transform_reads for family in families)
         return ("speed_rpm",) if reads and self.tachometer_channel is None else ()
 
     # -- shaft speed --------------------------------------------------------------------------------

@@ -35,6 +35,7 @@ from gearml.physics.kinematics import geometric_mesh_phase_offsets_cycles
 from gearml.physics.layout import MachineLayout
 from gearml.physics.machine import HOUSING, Machine
 from gearml.physics.stiffness import StiffnessOptions, mesh_stiffness_table
+from gearml.physics.tachometer import TachometerSensor
 
 HOUSING_RADIUS_M = 1.0
 """Reference radius of the housing's rotation coordinate (u = 1 m × θ)."""
@@ -420,6 +421,7 @@ class _Builder:
             assumptions=dict(self.m.assumptions), couplings=tuple(couplings), sensors=self._sensors(),
             mesh_markers=tuple(f"mesh_{m}" for m in self.gb.mesh_orders),
             sideband_markers={f"sideband_{d.gear}": f"mesh_{self._mesh_of(d.gear)}" for d in self.damage},
+            tachometer=self._tachometer(),
         )  # fmt: skip
         if flanks is not None or load is None or self.m.motor is None:
             return gs  # without a load path (a free benchmark set): Lin & Parker's flanks
@@ -448,6 +450,12 @@ class _Builder:
             lines = self.gb.gear_lines[d.gear]
             out[f"sideband_{d.gear}"] = lines.sync_order if lines.kind == "fixed_axis" else lines.fault_order
         return out
+
+    def _tachometer(self) -> TachometerSensor | None:
+        t = self.gb.tachometer
+        if t is None:
+            return None
+        return TachometerSensor(t.channel, abs(self.orders[t.shaft]), t.pulses_per_rev)
 
     def _sensors(self) -> tuple[Sensor, ...]:
         out = []

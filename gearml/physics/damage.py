@@ -33,6 +33,7 @@ __all__ = [
     "Damage",
     "ToothDamage",
     "parse_damage",
+    "damage_name",
     "resolve_gear",
     "tooth_damage",
     "full_crack_length_m",
@@ -117,6 +118,17 @@ def parse_damage(text: str) -> tuple[Damage, ...]:
     if len(set(gears)) != len(gears):
         raise InputError(f"damage {text!r}: at most one damage per gear")
     return tuple(out)
+
+
+def damage_name(damage) -> str:
+    """A damage state as a name (labels, file names): ``healthy``, ``input_32t-chip50``,
+    ``output_80t-missing``, several joined by ``__`` (levels in percent, to 10 significant digits)."""
+    parts = []
+    for d in damage:
+        gear = d.gear if d.planet is None else f"{d.gear}_{d.planet}"
+        level = f"{100.0 * d.level:.10g}".replace("+", "")
+        parts.append(f"{gear}-{d.kind}" + ("" if d.kind == "missing" else level))
+    return "__".join(parts) or "healthy"
 
 
 def resolve_gear(machine, damage: Damage) -> Damage:

@@ -164,10 +164,12 @@ class PlanetarySet:
 
 @dataclass(frozen=True)
 class Tachometer:
-    """Tachometer on ``shaft`` giving ``pulses_per_rev`` pulses per revolution."""
+    """Tachometer on ``shaft`` giving ``pulses_per_rev`` pulses per revolution; ``channel``: the name of
+    its pulse train in simulated recordings (``gearml.physics.tachometer``)."""
 
     shaft: str
     pulses_per_rev: int
+    channel: str = "tach"
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from gearml.physics.tachometer import TachometerSensor
+
 BODY_KINDS = ("sun", "ring", "carrier", "planet", "gear", "housing")
 TOOTHED_KINDS = ("sun", "ring", "planet", "gear")
 MESH_KINDS = ("external", "internal")
@@ -252,6 +254,7 @@ class GearSet:
     ``mesh_markers`` the names among them drawn with their harmonics, ``sideband_markers`` sideband
     spacing name -> the mesh marker the sidebands sit around.
     ``assumptions``: name -> note for every assumed value (documentation, printed by the CLI).
+    ``tachometer``: a :class:`TachometerSensor` whose pulse train every simulation adds to its sensors.
     """
 
     name: str
@@ -271,6 +274,7 @@ class GearSet:
     sensors: tuple[Sensor, ...] = ()
     mesh_markers: tuple[str, ...] = ()
     sideband_markers: dict[str, str] = field(default_factory=dict)
+    tachometer: TachometerSensor | None = None
 
     def __post_init__(self) -> None:
         names = [b.name for b in self.bodies]
@@ -332,6 +336,8 @@ class GearSet:
                 )
             if sensor.position_m is not None and by_name[sensor.body].kind != "housing":
                 raise ValueError(f"sensor {sensor.name!r}: a position is for sensors on a housing body")
+        if self.tachometer is not None and self.tachometer.channel in {s.name for s in self.sensor_list}:
+            raise ValueError(f"tachometer channel {self.tachometer.channel!r} is also a sensor's name")
 
     @property
     def sensor_list(self) -> tuple[Sensor, ...]:

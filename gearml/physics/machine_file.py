@@ -64,7 +64,7 @@ _TABLES = {
         "mesh_stiffness_n_per_m", "phasing", "sun", "ring", "planet", "planet1", "planet2",
         "mesh_damping_s", "backlash_m", lengths=("carrier_radius",), angles=("planet_angles",),
     ) | _GEOMETRY,
-    "tachometer": {"shaft", "pulses_per_rev"},
+    "tachometer": {"shaft", "pulses_per_rev", "channel"},
     "bearings": {"name", "shaft", "gear", "n_elements", "contact_angle_deg", "radial_stiffness_n_per_m",
                  "damping_s"}
     | {f"{d}_diameter_{u}" for d in ("element", "pitch") for u in ("m", "mm", "in")},
@@ -345,7 +345,7 @@ def parse_machine(data: dict, source: str = "machine") -> Machine:
     tach = None
     if "tachometer" in data:
         t = _single(data, "tachometer", source)
-        tach = Tachometer(t.text("shaft"), t.integer("pulses_per_rev"))
+        tach = Tachometer(t.text("shaft"), t.integer("pulses_per_rev"), t.text("channel", "tach"))
     bearings, supports = [], []
     for t in _entries(data, "bearings", source):
         diameters = {}
@@ -381,6 +381,12 @@ def parse_machine(data: dict, source: str = "machine") -> Machine:
         )  # fmt: skip
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
+    sensors = tuple(_sensors(data, source))
+    if tach is not None and (not tach.channel or tach.channel in {s.name for s in sensors}):
+        raise InputError(
+            f"{source}: [tachometer] channel {tach.channel!r} must be a name of its own (the sensors are "
+            f"{[s.name for s in sensors]})"
+        )
     return Machine(
         gearbox,
         tuple(geometry),
@@ -388,7 +394,7 @@ def parse_machine(data: dict, source: str = "machine") -> Machine:
         tuple(supports),
         tuple(mesh_dyn),
         tuple(stage_dyn),
-        tuple(_sensors(data, source)),
+        sensors,
         _motor(data, source),
         _housing(data, source),
         top.text("load_shaft"),

@@ -27,7 +27,8 @@ class SimulationResult:
     ``frequencies_hz`` characteristic frequencies at this speed (f1, f2, fs2, ...);
     ``contact_loss_fraction`` mesh -> fraction of steps out of contact on the loaded flank;
     ``mesh_lines`` the names of ``frequencies_hz`` that are mesh lines, ``sideband_lines`` sideband
-    spacing name -> the mesh line it modulates (what :meth:`plot` marks).
+    spacing name -> the mesh line it modulates (what :meth:`plot` marks); ``tachometer_channel``: the
+    sensor that is a tachometer's pulse train (V, :mod:`gearml.physics.tachometer`), if any.
     """
 
     time_s: np.ndarray
@@ -45,6 +46,7 @@ class SimulationResult:
     contact_loss_fraction: dict[str, float] = field(default_factory=dict)
     mesh_lines: tuple[str, ...] = ()
     sideband_lines: dict[str, str] = field(default_factory=dict)
+    tachometer_channel: str | None = None
 
     def to_dataframe(self, dofs: bool = False) -> pd.DataFrame:
         """Columns ``time_s``, the sensors and, with ``dofs=True``, ``<dof>_disp/_vel/_acc``."""
@@ -68,7 +70,7 @@ class SimulationResult:
 
     def _sensor(self, sensor: str | None) -> str:
         if sensor is None:
-            return next(iter(self.sensors))
+            return next(s for s in self.sensors if s != self.tachometer_channel)
         if sensor not in self.sensors:
             raise InputError(f"no sensor {sensor!r}; the sensors are {list(self.sensors)}")
         return sensor

@@ -42,6 +42,7 @@ from gearml.physics.model import (
     sensor_frames,
 )
 from gearml.physics.result import SimulationResult
+from gearml.physics.tachometer import check_rate, pulse_train
 
 DEFAULT_SENSOR_DIRECTION_RAD = math.pi / 2  # fixed y
 DECIMATION_TAIL_SAMPLES = 16  # extra output samples simulated so the anti-alias filter has no edge at the end
@@ -367,6 +368,8 @@ def _prepare(gearset: GearSet, condition: OperatingCondition, options: Simulatio
     if gearset.load_body is None:
         raise InputError(f"gear set {gearset.name!r} has no load_body: cannot apply the load torque")
     check_sampling(gearset, condition, options)
+    if gearset.tachometer is not None:
+        check_rate(gearset.tachometer, condition.speed_hz, condition.speed_fluctuation, options.fs_hz)
     if condition.load_nm > gearset.rated_torque_nm:
         warnings.warn(
             f"load_nm={condition.load_nm:g} exceeds the rated {gearset.rated_torque_nm:g} N·m of "
@@ -424,6 +427,11 @@ def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np
         sensor.name: decimate(solution.sensor_signals[s], setup.substeps, setup.n_transient, setup.n_record)
         for s, sensor in enumerate(gearset.sensor_list)
     }
+    tach = gearset.tachometer
+    if tach is not None:  # the pulse train of the input's nominal motion (gearml.physics.tachometer)
+        sensors[tach.channel] = pulse_train(
+            tach, setup.kin, condition.speed_hz, options.fs_hz, setup.n_transient, setup.n_record
+        )
     dofs = [solution.displacement, solution.velocity, solution.acceleration]
     dofs = [np.ascontiguousarray(x[sl]) if len(x) else np.zeros((0, gearset.n_dof)) for x in dofs]
     if not all(np.all(np.isfinite(x)) for x in [*dofs, *sensors.values()]):
@@ -468,6 +476,7 @@ def _finish(setup: _Setup, solution: integrators.Solution, out_index: slice | np
         contact_loss_fraction=loss,
         mesh_lines=tuple(gearset.mesh_markers),
         sideband_lines=dict(gearset.sideband_markers),
+        tachometer_channel=None if tach is None else tach.channel,
     )
 
 
