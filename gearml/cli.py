@@ -165,7 +165,14 @@ def exit_process(code: int) -> NoReturn:
 
 
 def console() -> NoReturn:
-    """The ``gearml`` console script."""
+    """The ``gearml`` console script. Its main module is named ``gearml.__main__`` for the worker
+    processes (forkserver), so they never run the script file again: a console script without an
+    ``if __name__ == "__main__"`` guard would otherwise start the command once more in every worker."""
+    import importlib.machinery
+
+    script = sys.modules.get("__main__")
+    if script is not None and getattr(script, "__spec__", None) is None:
+        script.__spec__ = importlib.machinery.ModuleSpec("gearml.__main__", None)
     exit_process(main())
 
 

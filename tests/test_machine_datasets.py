@@ -22,7 +22,7 @@ from gearml.datasets.config import (
     load_config,
     n_units,
 )
-from gearml.datasets.generation import _perturb_gearset, run_generation, work_units
+from gearml.datasets.generation import perturb_gearset, run_generation, work_units
 from gearml.errors import InputError
 from gearml.features import FeatureExtractor
 from gearml.physics.machine import load_machine, machine_from_dict
@@ -245,7 +245,7 @@ def test_the_scatter_scales_every_coupling_and_a_set_without_couplings_draws_as_
     gs = load_machine(PHM).gearset()
     assert gs.couplings  # the bearings in the housing
     rng = np.random.default_rng(0)
-    scattered = _perturb_gearset(gs, rng, 0.05)
+    scattered = perturb_gearset(gs, rng, 0.05)
     ratios = [a.stiffness / b.stiffness for a, b in zip(scattered.couplings, gs.couplings, strict=True)]
     ratios += [
         a.damping / b.damping for a, b in zip(scattered.couplings, gs.couplings, strict=True) if b.damping
@@ -255,7 +255,7 @@ def test_the_scatter_scales_every_coupling_and_a_set_without_couplings_draws_as_
     assert not paper.couplings
     draws = sum(2 for _ in paper.bodies) + 2 * len(paper.supports) + len(paper.meshes)
     a, b = np.random.default_rng(1), np.random.default_rng(1)
-    _perturb_gearset(paper, a, 0.01)
+    perturb_gearset(paper, a, 0.01)
     b.standard_normal(draws)
     assert a.standard_normal() == b.standard_normal()  # the noise drawn after it is what it was
 

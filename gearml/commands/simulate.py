@@ -4,12 +4,15 @@
     gearml simulate experiments/machines/phm09_spur.toml --damage healthy input_32t:chip=0.5 \
         output_80t:missing
     gearml simulate MACHINE --damage "stage2_sun:crack=0.3,stage1_ring:chip=0.2"   # two damages in one run
+    gearml simulate MACHINE --damage healthy GEAR:crack=0.4 --tolerance 0.01 --snr-db 20 --seed 7   # like a
+        # dataset's recordings: a build scatter and noise (the tachometer channel stays clean)
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import warnings
 from pathlib import Path
 
@@ -52,7 +55,22 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--transient-s", type=float, default=0.2, help="discarded start-up transient, s (default 0.2)"
     )
-    parser.add_argument("--seed", type=int, default=None, help="random mesh phase (default: none)")
+    parser.add_argument(
+        "--seed", type=int, default=None, help="random mesh phase, build scatter and noise (default: none)"
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.0,
+        help="build scatter as in a dataset's [scatter] tolerance_fraction: relative std of masses, "
+        "supports, couplings and mesh damping (default 0: the nominal machine)",
+    )
+    parser.add_argument(
+        "--snr-db",
+        type=float,
+        default=math.inf,
+        help="white noise added to every vibration channel at this SNR, dB (default inf: none)",
+    )
     parser.add_argument(
         "--format", choices=("npz", "csv"), default="npz", help="signal file format (default npz)"
     )
@@ -134,6 +152,27 @@ def _runs(args):
     return runs, machine, speed, load
 
 
+def _scattered(runs, args):
+    """The runs with the build scatter of ``--tolerance`` (:func:`gearml.datasets.generation.perturb_gearset`)
+    and each run's generator (scatter, then noise), drawn from ``--seed``."""
+    import numpy as np
+
+    from gearml.datasets.config import MIN_SNR_DB
+    from gearml.datasets.generation import perturb_gearset
+    from gearml.errors import InputError
+
+    if not 0.0 <= args.tolerance < 0.2:
+        raise InputError(f"--tolerance must be a fraction in [0, 0.2), got {args.tolerance!r}")
+    if math.isnan(args.snr_db) or args.snr_db < MIN_SNR_DB or args.snr_db == -math.inf:
+        raise InputError(f"--snr-db must be a number of dB >= {MIN_SNR_DB:g} or inf, got {args.snr_db!r}")
+    rngs = [
+        np.random.default_rng(np.random.SeedSequence(args.seed, spawn_key=(i,))) for i in range(len(runs))
+    ]
+    runs = [(label, what, perturb_gearset(gs, rng, args.tolerance), stem)
+            for (label, what, gs, stem), rng in zip(runs, rngs, strict=True)]  # fmt: skip
+    return runs, rngs
+
+
 def run(args: argparse.Namespace) -> int:
     import matplotlib
 
@@ -148,8 +187,10 @@ def run(args: argparse.Namespace) -> int:
         choose_substeps,
         simulate,
     )
+    from gearml.signals.noise import add_noise
 
     runs, machine, speed, load = _runs(args)
+    runs, rngs = _scattered(runs, args)
     condition = OperatingCondition(speed_rpm=speed, load_nm=load)
     options = SimulationOptions(
         fs_hz=args.fs_hz,
@@ -167,9 +208,13 @@ def run(args: argparse.Namespace) -> int:
     names = [f"{stem}{suffix}" for stem in stems for suffix in (f".{args.format}", ".png")]
     paths = output_files(args.out, [*names, "summary.json"], overwrite=args.overwrite)
     summary = []
-    for label, what, gearset, stem in runs:
+    for (label, what, gearset, stem), rng in zip(runs, rngs, strict=True):
         result = simulate(gearset, condition, options)
         tachometer = result.tachometer_channel
+        if math.isfinite(args.snr_db):
+            for name, x in result.sensors.items():
+                if name != tachometer:  # the tachometer's pulses stay clean, as in a dataset
+                    result.sensors[name] = add_noise(x, args.snr_db, "white", rng)
         signal_path, plot_path = paths[f"{stem}.{args.format}"], paths[f"{stem}.png"]
         with written_atomically(signal_path) as path:
             if args.format == "npz":

@@ -135,7 +135,7 @@ def work_units(config: GenerationConfig) -> list[WorkUnit]:
     return units
 
 
-def _perturb_gearset(gearset, rng: np.random.Generator, tolerance: float):
+def perturb_gearset(gearset, rng: np.random.Generator, tolerance: float):
     """Small multiplicative tolerances (std ``tolerance``, clipped at ±3σ) on every body's mass and
     inertia, every support's and coupling's stiffness and damping (bearings, held shafts, the housing's
     mounts, the motor; shaft torsion, bearings in a housing) and every mesh's damping: the scatter between
@@ -198,7 +198,7 @@ def _unit_run(config: GenerationConfig, unit: WorkUnit):
     # random phase: the simulator shifts each stage's mesh phases (where the cracked tooth starts)
     phase_seed = int(rng.integers(2**63)) if sc.random_phase else None
     fluctuation_phase = float(rng.uniform(0.0, 2 * math.pi))
-    gearset = _perturb_gearset(state_gearset(config, unit.state), rng, sc.tolerance_fraction)
+    gearset = perturb_gearset(state_gearset(config, unit.state), rng, sc.tolerance_fraction)
     condition = OperatingCondition(
         speed_rpm=speed,
         load_nm=unit.load_nm,
