@@ -238,14 +238,11 @@ def run_transfer(
     )  # fmt: skip
 
 
-def _changes(config: ExperimentConfig, fspec: FeatureSpec, dataset, channels, levels, class_names, scale):
-    """Every feature of ``fspec`` in baseline mode (against the dataset's own healthy reference records
-    at each record's condition) for the scored records: (table, their levels)."""
-    from sklearn import config_context
-
+def _scored(config: ExperimentConfig, dataset, channels, levels, class_names, scale):
+    """A dataset's records (``scale``: channel -> factor), levels (A's, by name), scored rows and
+    healthy reference records (the first ``reference_fraction`` of every healthy recording)."""
     from gearml.features.conditioned import ReferenceRecords
 
-    from .pipelines import features_step
     from .splits import reference_mask
 
     meta = dataset.metadata.reset_index(drop=True)
@@ -255,15 +252,8 @@ def _changes(config: ExperimentConfig, fspec: FeatureSpec, dataset, channels, le
         X[:, i * dataset.n_samples : (i + 1) * dataset.n_samples] *= float(factor)
     y = _levels_of(meta, class_names, levels, f"signatures of {dataset.name!r}")
     mask = reference_mask(meta.assign(damage_level=y), config.evaluation.reference_fraction)
-    step = features_step(config, replace(fspec, baseline="change"), float(dataset.fs_hz), channels,
-                         dataset.tachometer_channel)  # fmt: skip
     scored = np.flatnonzero(~mask)
-    reference = ReferenceRecords(X[mask], meta.iloc[np.flatnonzero(mask)])
-    with warnings.catch_warnings(), config_context(enable_metadata_routing=True):
-        warnings.simplefilter("ignore")
-        step.fit(X[scored], y[scored], conditions=meta.iloc[scored], reference=reference)
-        values = step.transform(X[scored], conditions=meta.iloc[scored], reference=reference)
-    return pd.DataFrame(values, columns=step.get_feature_names_out()), y[scored]
+    return X, y, meta, scored, ReferenceRecords(X[mask], meta.iloc[np.flatnonzero(mask)])
 
 
 def signatures(
@@ -279,18 +269,36 @@ def signatures(
     healthy references, and every damaged state, the effect in A and in B, (mean of the state − mean of
     the healthy scored records) / their standard deviation; ``carries`` when both effects are at least
     :data:`SHOWN_EFFECT` and of the same sign, ``opposite`` when both are shown with opposite signs,
-    ``train_only`` / ``test_only`` when only one shows it. Columns: feature, state, effect_train,
-    effect_test, verdict."""
+    ``train_only`` / ``test_only`` when only one shows it (``neither`` below). The features are fitted on
+    A's scored records (as the models are) and computed for B's against B's own references. Columns:
+    feature, state, effect_train, effect_test, verdict."""
+    from sklearn import config_context
+
     from gearml.features.transformer import record_channels
+
+    from .pipelines import features_step
 
     fspec = config.features if fspec is None else fspec
     channels = record_channels(train.channels, train.tachometer_channel, config.dataset.channels)
     names = train.metadata.drop_duplicates("damage_level").set_index("damage_level")["label"].astype(str)
     levels = sorted(names.index.tolist())
     class_names = [names[v] for v in levels]
+    parts = {
+        key: _scored(config, dataset, channels, levels, class_names, scale)
+        for key, dataset, scale in (("train", train, None), ("test", test, test_scale))
+    }
+    step = features_step(config, replace(fspec, baseline="change"), float(train.fs_hz), channels,
+                         train.tachometer_channel)  # fmt: skip
     effects = {}
-    for key, dataset, scale in (("train", train, None), ("test", test, test_scale)):
-        table, y = _changes(config, fspec, dataset, channels, levels, class_names, scale)
+    with warnings.catch_warnings(), config_context(enable_metadata_routing=True):
+        warnings.simplefilter("ignore")
+        X, y, meta, scored, reference = parts["train"]  # fitted on A only, as the models are
+        step.fit(X[scored], y[scored], conditions=meta.iloc[scored], reference=reference)
+        tables = {}
+        for key, (X, y, meta, scored, reference) in parts.items():
+            values = step.transform(X[scored], conditions=meta.iloc[scored], reference=reference)
+            tables[key] = (pd.DataFrame(values, columns=step.get_feature_names_out()), y[scored])
+    for key, (table, y) in tables.items():
         healthy = table[y == levels[0]]
         spread = healthy.std(ddof=1).replace(0.0, np.nan)
         effects[key] = {
