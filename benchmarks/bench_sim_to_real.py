@@ -13,7 +13,7 @@ prints one row per model (3-state accuracy, healthy-vs-damaged accuracy, recall 
 recordings; the model's accuracy on the simulation beside) and which signatures carry from the simulation
 to the real gearbox (same sign of the damage effect against healthy, both at least one healthy standard
 deviation), and writes benchmarks/results/sim_to_real.json. The simulated dataset is generated on the
-first run (about two minutes on 2 cores) and reused from ``datasets/`` (or ``--datasets-dir``) after that,
+first run (90 s on 2 cores) and reused from ``datasets/`` (or ``--datasets-dir``) after that,
 as long as its config is unchanged; the real recordings are imported once the same way.
 """
 
