@@ -178,3 +178,30 @@ def test_transfer_refuses_labels_a_does_not_know(datasets, tmp_path):
     with pytest.raises(InputError, match=r"labels \['cracked'\] are not among the training labels"):
         _levels_of(frame, ["healthy", "damaged"], [0, 1], "transfer")
     assert _levels_of(frame.iloc[:1], ["healthy", "damaged"], [0, 1], "t").tolist() == [0]
+
+
+def test_transfer_refuses_a_test_dataset_without_the_models_channels_or_tachometer():
+    from types import SimpleNamespace
+
+    from gearml.learning.transfer import _check_layout
+
+    def ds(name, channels, tach="tach", fs_hz=FS_HZ, n=N_SAMPLES):
+        return SimpleNamespace(
+            name=name, fs_hz=fs_hz, n_samples=n, channels=channels, tachometer_channel=tach
+        )
+
+    a = ds("sim", ["acc", "tach"])
+    _check_layout(a, ds("real", ["acc", "tach", "extra"]), ("acc", "tach"))  # more channels are fine
+    cases = [
+        (
+            ds("real", ["acc2", "tach"]),
+            r"channels \['acc'\] of the model are not in 'real' \(\['acc2', 'tach'\]\)",
+        ),
+        (ds("real", ["acc", "speed"], tach="speed"), r"tachometer channels 'tach' and 'speed' differ"),
+        (ds("real", ["acc", "tach"], n=N_SAMPLES // 2), r"records of 4096 and 2048 samples"),
+        (ds("real", ["acc", "tach"], fs_hz=2 * FS_HZ), r"sampling rates differ \(4096 Hz, 8192 Hz\)"),
+    ]
+    for b, message in cases:
+        with pytest.raises(InputError, match=message) as info:
+            _check_layout(a, b, ("acc", "tach") if b.tachometer_channel == "tach" else ("acc",))
+        assert "\n" not in str(info.value) and "transfer from 'sim' to 'real'" in str(info.value)
