@@ -278,6 +278,9 @@ def test_a_manifest_that_is_a_folder_or_lists_one_is_refused(tmp_path):
     with pytest.raises(InputError, match=r"big.csv: larger than 16 MiB"):
         import_recordings(None, "m", manifest=big, record_samples=500, datasets_dir=tmp_path / "d")
     assert not (tmp_path / "d").exists()
+    os.mkfifo(folder / "pipe.csv")  # the manifest itself a pipe: refused as such, not "not found"
+    with pytest.raises(InputError, match=r"pipe.csv: not a regular file \(a folder, a pipe or a device\)"):
+        import_recordings(None, "m", manifest=folder / "pipe.csv", record_samples=500)
 
 
 def importing_max_manifest():

@@ -5,6 +5,7 @@ before a record is cut), a recording given directly that links out of its folder
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -133,7 +134,7 @@ def test_empty_options_are_refused_not_replaced_by_a_default(recording, capsys):
     assert rc == 1 and "--tracking-uri is empty" in err
 
 
-def test_a_gearbox_for_a_model_that_reads_no_load_is_refused(model_dir, recording, capsys):
+def test_a_gearbox_for_a_model_that_reads_no_load_is_refused(model_dir, recording, tmp_path, capsys):
     """The paper indicators read no condition: a machine file, which only converts a load's unit, would
     change nothing and is refused rather than ignored."""
     path, _ = recording
@@ -144,6 +145,10 @@ def test_a_gearbox_for_a_model_that_reads_no_load_is_refused(model_dir, recordin
     assert "the model reads no load, so it would change nothing; leave --gearbox out" in err
     rc, _, err = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--gearbox", "/no/such.toml")
     assert rc == 1 and "/no/such.toml" in err and "Traceback" not in err
+    pipe = tmp_path / "machine.toml"
+    os.mkfifo(pipe)  # reading it would wait for a writer
+    rc, _, err = _run(capsys, path, "--fs-hz", FS, "--model", model_dir, "--gearbox", pipe)
+    assert rc == 1 and "machine.toml: not a file (a machine file is a TOML file)" in err
 
 
 def test_a_rate_that_is_no_rate_a_device_or_a_binary_file_is_refused_for_what_it_is(

@@ -79,6 +79,10 @@ def labels_from_manifest(manifest: str | os.PathLike) -> pd.DataFrame:
     ``file`` paths are relative to the CSV's folder."""
     manifest = Path(manifest)
     if not manifest.is_file():
+        if manifest.exists():  # a folder, a pipe
+            raise InputError(
+                f"{manifest}: not a regular file (a folder, a pipe or a device); a manifest is a CSV file"
+            )
         raise FileNotFoundError(f"{manifest}: manifest CSV not found")
     if manifest.stat().st_size > MAX_MANIFEST_BYTES:
         raise InputError(

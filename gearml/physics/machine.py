@@ -413,6 +413,8 @@ def load_machine(path) -> Machine:
 
     path = Path(path)
     if not path.is_file():
+        if path.exists():  # a folder, a pipe (reading it would wait for a writer)
+            raise InputError(f"{path}: not a file (a machine file is a TOML file)")
         raise FileNotFoundError(f"{path}: no such machine file")
     return _load_cached(str(path.resolve()), path.stat().st_mtime_ns, str(path))
 
