@@ -378,6 +378,7 @@ def main(argv: list[str] | None = None) -> int:
         "--quick", action="store_true", help="only this kernel, ddaa7b5's and the fixed-axis train (no LSODA)"
     )
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--rounds", type=int, default=3, help="--quick: alternating rounds of both kernels")
     args = parser.parse_args(argv)
 
     from reference_rhs import python_rhs
@@ -642,13 +643,25 @@ def print_per_dof(paper: dict, fixed: dict) -> dict:
     return out
 
 
+def _merged(results: list[dict]) -> dict:
+    """One kernel's rounds as one result: the time lists joined, the counters of the first."""
+    out = dict(results[0])
+    for key in ("single", "batch_per_record", "cpu_single", "cpu_batch_per_record"):
+        out[key] = [t for r in results for t in r[key]]
+    return out
+
+
 def quick(args) -> int:
-    """This checkout's kernel and ddaa7b5's on the paper preset, interleaved, and the fixed-axis train."""
+    """This checkout's kernel and ddaa7b5's on the paper preset in alternating rounds (best of all), and
+    the fixed-axis train."""
     from gearml.physics.presets import paper_gearset
 
     same = (args.duration_s, args.transient_s, args.load_nm, args.batch, args.repeats)
-    here = kernel_at(None, *same)
-    before = kernel_at(MAIN_COMMIT, *same)
+    runs = {None: [], MAIN_COMMIT: []}
+    for r in range(args.rounds):  # alternating, the order swapped every round: both see the same load
+        for commit in (None, MAIN_COMMIT) if r % 2 == 0 else (MAIN_COMMIT, None):
+            runs[commit].append(kernel_at(commit, *same))
+    here, before = (_merged(runs[c]) for c in (None, MAIN_COMMIT))
     fixed = fixed_axis_costs(args.duration_s, args.transient_s, args.batch, args.repeats)
     print(f"{'':30s}{'one record s':>14s}{'CPU s':>8s}{'batch s/record':>16s}{'CPU s':>8s}")
     for name, r in ((f"{MAIN_COMMIT} (before)", before), ("gearml (this checkout)", here)):
