@@ -110,6 +110,10 @@ def _pipelines(channels) -> dict[str, tuple[Pipeline, tuple[str, ...], str]]:
         (),
         "none",
     )
+    # the damage index's features: component signatures against the healthy baseline (z direction)
+    index = _extractor(channels, features=["component_signatures", "order_bands"], gearbox=PAIR_GEARBOX)
+    features = ConditionAwareFeatures(index, baseline="change", representation="z_direction")
+    out["slda_index"] = (Pipeline([("features", features), ("model", make_model("slda"))]), (), "change")
     return out
 
 
@@ -143,7 +147,8 @@ def _pipeline_file(folder):
 
 
 @pytest.mark.parametrize(
-    "name", [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change", "ensemble", "lda_families"]
+    "name",
+    [*MODEL_NAMES, "kfda_tuned", "lda_conditions", "lda_change", "ensemble", "lda_families", "slda_index"],
 )
 def test_every_model_round_trips_with_identical_predictions(saved, data, name):
     model, folder, before, routed = saved[name]

@@ -19,7 +19,11 @@ from gearml.features.memo import MEMO, state_key
 
 FS = 2048.0
 #: What each family needs from the union (the others get nothing but the records and their speed).
-NEEDS = {"classical": {"gear": GearSpec(10.0, 12)}, "angle": {"gearbox": PAIR_GEARBOX}}
+NEEDS = {
+    "classical": {"gear": GearSpec(10.0, 12)},
+    "angle": {"gearbox": PAIR_GEARBOX},
+    "component_signatures": {"gearbox": PAIR_GEARBOX},
+}
 
 
 def _records(speeds_rpm, level, seed):

@@ -23,11 +23,16 @@ record, ``load_nm`` or ``load_percent``):
 | ``"linear"`` | F | (F − F_h) / F_h: the paper's change percentage (Eq. 7, a fraction) |
 | ``"log"`` | log F | log(F / F_h): the log change (Eq. 7 on a log scale; F > 0) |
 | ``"per_torque2"`` | log(F / T²), and log T as an input | slog((F − F_h) / T²): excess per load² |
+| ``"z"`` | (baseline mode only) | z = (log F − mean log F_h) / s: in units of the healthy spread |
+| ``"z_direction"`` | (baseline mode only) | [z / ‖z‖, log(‖z‖ / √p)]: direction and size of the move |
 
 ``slog(x) = sign(x)·log(1 + |x|/s)`` with ``s`` per feature the median |x| of the healthy training
-records (fitted). ``per_torque2`` suits powers (e.g. order-band powers): a crack adds power that grows
-with the mesh force squared, while the healthy part holds a load-independent floor that the reference
-removes.
+records (fitted). For ``"z"`` and ``"z_direction"`` (:mod:`gearml.features.healthy_distance`) F_h are
+the references at the record's *same* condition (within ``reference_tolerance``), never interpolated
+unless ``baseline_match = "interpolate"``, and s is the references' pooled robust spread; the
+damage index (:mod:`gearml.learning.damage_index`) is built on the same z. ``per_torque2`` suits
+powers (e.g. order-band powers): a crack adds power that grows with the mesh force squared, while the
+healthy part holds a load-independent floor that the reference removes.
 
 Enable routing to pass them: ``with sklearn.config_context(enable_metadata_routing=True):
 pipeline.fit(X, y, conditions=..., reference=...)``; gearml's evaluation and exported model do.
@@ -47,10 +52,14 @@ from gearml.conditions import BASELINE_MODES, NUMERIC_LOADS, OPERATING_CONDITION
 from gearml.datasets.metadata import known
 from gearml.errors import InputError, MissingConditionError, MissingReferenceError
 
+from .healthy_distance import HealthyBaseline, leave_one_out_z, log_features, z_direction
 from .sensitivity import change_percentage
 from .transformer import FeatureExtractor
 
-REPRESENTATIONS = ("linear", "log", "per_torque2")
+#: Representations against the healthy baseline at the same condition, in units of its spread.
+Z_REPRESENTATIONS = ("z", "z_direction")
+REPRESENTATIONS = ("linear", "log", "per_torque2", *Z_REPRESENTATIONS)
+BASELINE_MATCHES = ("same", "interpolate")
 #: Relative tolerance under which two numeric condition values are the same condition.
 SAME_CONDITION_RTOL = 1e-6
 
@@ -85,7 +94,11 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
     match_on : condition columns a reference must match (numeric ones may be interpolated; only those
         known in either table are used).
     reference_tolerance : how far (relative) the nearest reference may lie along one numeric condition
-        when none brackets the record's condition.
+        when none brackets the record's condition; for ``"z"``/``"z_direction"``: within how far a
+        reference is at the same condition.
+    baseline_match : ``"same"`` (the z representations: references at the record's own condition only,
+        else refused) or ``"interpolate"`` (else interpolated as for the other representations; the damage
+        index marks such records).
 
     Attributes
     ----------
@@ -105,6 +118,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         condition_inputs=(),
         match_on=OPERATING_CONDITIONS,
         reference_tolerance: float = 0.05,
+        baseline_match: str = "same",
     ):
         self.extractor = extractor
         self.baseline = baseline
@@ -112,6 +126,7 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         self.condition_inputs = condition_inputs
         self.match_on = match_on
         self.reference_tolerance = reference_tolerance
+        self.baseline_match = baseline_match
 
     def conditions_read(self) -> tuple[str, ...]:
         """The ``conditions`` columns ``transform`` reads: the extractor's (the speed for order bands and
@@ -158,6 +173,13 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
             raise InputError(f"representation must be one of {REPRESENTATIONS}, got {self.representation!r}")
         if not (np.isfinite(self.reference_tolerance) and self.reference_tolerance >= 0):
             raise InputError(f"reference_tolerance must be >= 0, got {self.reference_tolerance!r}")
+        if self.representation in Z_REPRESENTATIONS and self.baseline != "change":
+            raise InputError(
+                f"representation {self.representation!r} is a distance from the healthy baseline: it needs "
+                'baseline = "change"'
+            )
+        if self._baseline_match() not in BASELINE_MATCHES:
+            raise InputError(f"baseline_match must be one of {BASELINE_MATCHES}, got {self.baseline_match!r}")
         (self.extractor if self.extractor is not None else FeatureExtractor()).check_params()
 
     # -- internals ----------------------------------------------------------------------------------
@@ -167,6 +189,8 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
         self.extractor_ = clone(self.extractor if self.extractor is not None else FeatureExtractor())
         self.extractor_.fit(X, y, conditions=conditions)
         names = [str(n) for n in self.extractor_.get_feature_names_out()]
+        if self.representation == "z_direction":
+            names = [f"direction__{n}" for n in names] + ["distance__log_rms_z"]
         inputs = tuple(self.condition_inputs)
         self._inputs(conditions, len(X))  # the inputs must exist at fit already
         if self.representation == "per_torque2" and self.baseline == "none":
@@ -194,6 +218,9 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                 features = np.hstack(
                     [_log(features) - 2.0 * np.log(torque)[:, None], np.log(torque)[:, None]]
                 )
+        elif self.representation in Z_REPRESENTATIONS:
+            z, _ = self._z(features, conditions, reference, X)
+            features = z if self.representation == "z" else z_direction(z)
         elif self.representation == "per_torque2":
             x = self._excess(features, conditions, reference, X) / self.slog_scale_
             features = np.sign(x) * np.log1p(np.abs(x))
@@ -274,6 +301,75 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
                     cols.append(c)
         return cols
 
+    # -- the healthy distance (z) -----------------------------------------------------------------
+    def _baseline_match(self) -> str:
+        return getattr(self, "baseline_match", "same")  # models saved before the parameter existed
+
+    def healthy_baseline(self, reference) -> HealthyBaseline:
+        """The :class:`~gearml.features.healthy_distance.HealthyBaseline` of ``reference`` (the extractor's
+        features of the reference records, their condition groups and pooled spread)."""
+        check_is_fitted(self, "extractor_")
+        ref = self._check_reference(reference)
+        ref_features = self.extractor_.transform(ref.records, conditions=ref.conditions)
+        ref_conditions = self._with_measured_speed(ref.conditions, ref.records).reset_index(drop=True)
+        columns = [c for c in self.match_on if c in ref_conditions and known(ref_conditions[c]).any()]
+        return HealthyBaseline.fit(
+            log_features(ref_features), ref_conditions, columns, float(self.reference_tolerance)
+        )
+
+    def _z(self, features, conditions, reference, X) -> tuple[np.ndarray, np.ndarray]:
+        """z of every record against the references at its condition (:mod:`.healthy_distance`) and how
+        its baseline was found: ``"same"`` condition or ``"interpolated"``."""
+        if conditions is None:
+            raise InputError("baseline mode needs the records' conditions to match their references")
+        if len(conditions) != len(features):
+            raise InputError(f"conditions have {len(conditions)} rows for {len(features)} records")
+        baseline = self.healthy_baseline(reference)
+        record_conditions = self._with_measured_speed(conditions, X).reset_index(drop=True)
+        for c in baseline.columns:
+            if c not in record_conditions:
+                raise InputError(f"the records' conditions lack {c!r}, which their references are matched on")
+        groups = baseline.match(record_conditions)
+        recordings = (
+            record_conditions["recording_id"].astype(str).to_numpy()
+            if "recording_id" in record_conditions
+            else None
+        )
+        logs = log_features(features)
+        means = np.empty_like(logs)
+        same = groups >= 0
+        how = np.where(same, "same", "interpolated").astype(object)
+        if same.any():
+            means[same] = baseline.means(groups[same], None if recordings is None else recordings[same])
+        if (~same).any():
+            if self._baseline_match() != "interpolate":
+                raise baseline.refuse(record_conditions, ~same)
+            ref = self._check_reference(reference)
+            ref_conditions = self._with_measured_speed(ref.conditions, ref.records).reset_index(drop=True)
+            means[~same] = _reference_means(
+                baseline.log_ref,
+                ref_conditions,
+                record_conditions.iloc[np.flatnonzero(~same)].reset_index(drop=True),
+                self._match_columns(record_conditions, ref_conditions),
+                tolerance=float(self.reference_tolerance),
+            )
+        return (logs - means) / baseline.spread, how
+
+    def healthy_z(self, X, conditions=None, reference=None) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """(z (n, p) of every record's features against its healthy baseline at the same condition, how
+        the baseline was found per record (``"same"`` / ``"interpolated"``), the features' names): what
+        the damage index is built on, whatever this step's representation."""
+        check_is_fitted(self, "extractor_")
+        X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
+        features = self.extractor_.transform(X, conditions=conditions)
+        z, how = self._z(features, conditions, reference, X)
+        return z, how, _baseline_names(self)
+
+    def reference_null_z(self, reference) -> np.ndarray:
+        """z of every reference record against the other references at its condition, scaled to a new
+        record's variance (:func:`~gearml.features.healthy_distance.leave_one_out_z`): the healthy null."""
+        return leave_one_out_z(self.healthy_baseline(reference))
+
     def _healthy(self, features, conditions, reference, X) -> np.ndarray:
         """The healthy reference of every record, in the representation's space (log for ``"log"``)."""
         ref = self._check_reference(reference)
@@ -293,6 +389,10 @@ class ConditionAwareFeatures(TransformerMixin, BaseEstimator):
             space=_log if self.representation == "log" else (lambda v: v),
             tolerance=float(self.reference_tolerance),
         )
+
+
+def _baseline_names(step) -> list[str]:
+    return [str(n) for n in step.extractor_.get_feature_names_out()]
 
 
 def _log(values: np.ndarray) -> np.ndarray:

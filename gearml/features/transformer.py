@@ -13,7 +13,7 @@ from gearml.datasets.metadata import known
 from gearml.errors import InputError, MissingConditionError, UndefinedRecordsError
 
 from .families import FAMILIES, family_class, feature_sets
-from .families.base import SPEED
+from .families.base import ANGLE, SPEED, RecordAngles
 from .memo import fingerprints, keys, memoised_rows, projections
 
 __all__ = ["FeatureExtractor", "feature_frame", "record_channels", "resolve_features"]
@@ -325,6 +325,44 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         rows = [(owner, fp, None) for fp in (fingerprints(pulses) if pulse_keys is None else pulse_keys)]
         return memoised_rows(rows, 1, measured)[:, 0]
 
+    def _tachometer_angles(self, pulses: np.ndarray, gearbox, pulse_keys=None) -> RecordAngles | None:
+        """The input shaft's angle (revolutions) at every sample of every record from the tachometer
+        channel, computed for the records a family asks for (None without a tachometer)."""
+        if self.tachometer_channel is None:
+            return None
+        from gearml.signals.tachometer import shaft_angle_from_tachometer
+
+        wheel = gearbox.tachometer.pulses_per_rev
+        order = abs(gearbox.shaft_orders[gearbox.tachometer.shaft])
+
+        def compute(index: np.ndarray) -> np.ndarray:
+            out = np.empty((len(index), pulses.shape[1]))
+            for j, i in enumerate(index):
+                try:
+                    out[j] = shaft_angle_from_tachometer(pulses[i], self.fs_hz, wheel) / order
+                except InputError as error:
+                    reason = f"tachometer channel {self.tachometer_channel!r}: {error}"
+                    raise UndefinedRecordsError(
+                        f"record {i}: {reason}", [int(i)], self.tachometer_channel, reason
+                    ) from None
+            return out
+
+        return RecordAngles(pulse_keys, compute)
+
+    def _line_angles(self, blocks, speeds_hz, record_keys) -> RecordAngles:
+        """Without a tachometer: the input angle of every record from the phase of the mesh line
+        ``angle_tracking_`` chose at fit (its channel and order), for every channel's families."""
+        from .components import tracked_angle
+
+        channel, order = self.angle_tracking_["channel"], self.angle_tracking_["order"]
+        source, gearbox = blocks[channel], self._gearbox_object()
+        keys = None
+        if record_keys is not None:
+            keys = [(fp, float(order)) for fp in record_keys[channel]]
+        return RecordAngles(
+            keys, lambda index: tracked_angle(source[index], self.fs_hz, speeds_hz[index], order, gearbox)
+        )
+
     def measured_speeds_rpm(self, X) -> np.ndarray | None:
         """Input-shaft speed (rpm) of every record from the tachometer channel (fitted extractor), None
         without one: what lets a record's measured speed stand for its condition."""
@@ -356,9 +394,29 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         speeds = None
         if any(SPEED in family.fit_reads for family in templates):
             speeds = self._speeds_hz(blocks, conditions, self._gearbox_object())
+        angles = None
+        self.angle_tracking_ = None
+        if any(ANGLE in family.fit_reads for family in templates):
+            gearbox = self._gearbox_object()
+            if self.tachometer_channel is not None:
+                tach = self._tachometer_angles(blocks[self.tachometer_channel], gearbox)
+                angles = tach.rows(np.arange(len(X)))
+            elif gearbox is not None:
+                from .components import tracking_line
+
+                healthy = np.ones(len(X), dtype=bool) if y is None else y == np.min(y)
+                index, order, prominence = tracking_line(
+                    [blocks[c][healthy] for c in vibration], self.fs_hz, speeds[healthy], gearbox
+                )
+                self.angle_tracking_ = {"channel": vibration[index], "order": order, "prominence": prominence}
+                angles = self._line_angles(blocks, speeds, None).rows(np.arange(len(X)))
+
+        def fitted(family, block):
+            kwargs = {"angle_rev": angles} if ANGLE in family.fit_reads else {}
+            return clone(family).fit(block, y, speed_hz=speeds, **kwargs)
+
         self.families_ = {
-            channel: [clone(family).fit(blocks[channel], y, speed_hz=speeds) for family in templates]
-            for channel in vibration
+            channel: [fitted(family, blocks[channel]) for family in templates] for channel in vibration
         }
         fitted = self.families_[vibration[0]]
         _, tokens = _plan(self.features)
@@ -389,11 +447,24 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         speeds = None
         if any(SPEED in f.transform_reads for families in self.families_.values() for f in families):
             speeds = self._speeds_hz(blocks, conditions, self._gearbox_object(), record_keys)
+        angles = None
+        if any(ANGLE in f.transform_reads for families in self.families_.values() for f in families):
+            if self.tachometer_channel is not None:
+                tach_keys = None if record_keys is None else record_keys[self.tachometer_channel]
+                angles = _remembered(
+                    self._tachometer_angles(
+                        blocks[self.tachometer_channel], self._gearbox_object(), tach_keys
+                    )
+                )
+            elif getattr(self, "angle_tracking_", None) is not None:
+                angles = _remembered(self._line_angles(blocks, speeds, record_keys))
         identity = np.array_equal(self.column_order_, np.arange(len(self.column_order_)))
         out = []
         for channel, families in self.families_.items():
             block, block_keys = blocks[channel], None if record_keys is None else record_keys[channel]
-            values = np.hstack([family.transform_records(block, speeds, block_keys) for family in families])
+            values = np.hstack(
+                [family.transform_records(block, speeds, block_keys, angles) for family in families]
+            )
             out.append(values if identity else values[:, self.column_order_])
         return np.hstack(out)
 
@@ -406,6 +477,20 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.input_tags.allow_nan = self.on_invalid == "nan"
         return tags
+
+
+def _remembered(angles: RecordAngles) -> RecordAngles:
+    """``angles`` computing each record once for all the channels of one transform."""
+    done: dict[int, np.ndarray] = {}
+
+    def rows(index: np.ndarray) -> np.ndarray:
+        missing = [int(i) for i in index if int(i) not in done]
+        if missing:
+            for i, row in zip(missing, angles.rows(np.asarray(missing)), strict=True):
+                done[i] = row
+        return np.stack([done[int(i)] for i in index])
+
+    return RecordAngles(angles.keys, rows)
 
 
 def _gearbox(table: dict, source: str = "gearbox"):

@@ -23,6 +23,7 @@ FAMILIES: dict[str, str] = {
     "hz_bands": "gearml.features.families.bands.HzBands",
     "angle": "gearml.features.families.angle.AngleDomain",
     "spectral_kurtosis": "gearml.features.families.spectral_kurtosis.SpectralKurtosisBands",
+    "component_signatures": "gearml.features.families.components.ComponentSignatures",
 }
 
 #: Feature sets that combine families (every family's name is a set too).

@@ -9,14 +9,19 @@ needs at prediction is what ``transform`` reads):
 - ``"speed"``: the input shaft's speed of every record (``speed_hz``, Hz), which the union takes from a
   tachometer channel, the routed ``conditions["speed_rpm"]`` or the spectrum;
 - ``"healthy"``: which training records are healthy (``fit``'s ``y == min(y)``; all without ``y``);
-- ``"gear"`` / ``"gearbox"``: the union's ``gear`` / ``gearbox`` parameter, which must then be given.
+- ``"gear"`` / ``"gearbox"``: the union's ``gear`` / ``gearbox`` parameter, which must then be given;
+- ``"angle"``: the input shaft's angle at every sample (revolutions, (n_records, n_samples)), which the
+  union takes from its tachometer channel (``angle_rev``; None without a tachometer: the family then
+  finds it in the records themselves). At ``transform`` it comes as :class:`RecordAngles` (computed for
+  the records whose rows are not remembered; its per-record keys join the memo's).
 
 Its parameters are keywords of the union of the same name (``fs_hz``, ``band_offset``, the paper's
 conventions, ...) or its own (the union's ``family_params[<name>]``); ``members`` lists the features a
 feature list may name one by one (``"rms"``, ``"fm0"``). Its fitted state is every attribute ending in
 ``_``; :meth:`FeatureFamily.transform` remembers rows keyed by all of it (:mod:`gearml.features.memo`).
 A subclass implements ``_fit(X, healthy, speed_hz)`` (sets the fitted attributes, ``feature_names_out_``
-among them) and ``_compute(X, speed_hz)`` (the rows).
+among them) and ``_compute(X, speed_hz)`` (the rows); a family that reads the angle gets it as the
+keyword ``angle_rev`` of both (an array, or None).
 """
 
 from __future__ import annotations
@@ -31,9 +36,31 @@ from gearml.errors import InputError
 
 from ..memo import fingerprints, memoised_rows, state_key
 
-SPEED, HEALTHY, GEAR, GEARBOX = "speed", "healthy", "gear", "gearbox"
+SPEED, HEALTHY, GEAR, GEARBOX, ANGLE = "speed", "healthy", "gear", "gearbox", "angle"
 #: What a family may read beyond a channel's samples (see the module docstring).
-READS = (SPEED, HEALTHY, GEAR, GEARBOX)
+READS = (SPEED, HEALTHY, GEAR, GEARBOX, ANGLE)
+
+
+class RecordAngles:
+    """The input shaft's angle of records (revolutions), computed when first needed: ``keys`` (one memo
+    key per record, or None) and ``rows(indices) -> (len(indices), n_samples)``."""
+
+    def __init__(self, keys, compute):
+        self.keys = keys
+        self._compute = compute
+
+    @classmethod
+    def of(cls, angle_rev, n: int) -> RecordAngles | None:
+        """The angles of ``n`` records given as an array (n, n_samples) (None stays None)."""
+        if angle_rev is None or isinstance(angle_rev, RecordAngles):
+            return angle_rev
+        angle = np.asarray(angle_rev, dtype=np.float64)
+        if angle.ndim != 2 or len(angle) != n:
+            raise InputError(f"angle_rev must be (n_records, n_samples) for {n} records, got {angle.shape}")
+        return cls(fingerprints(np.ascontiguousarray(angle)), lambda index: angle[index])
+
+    def rows(self, index) -> np.ndarray:
+        return self._compute(np.asarray(index, dtype=np.int64))
 
 
 class FeatureFamily(TransformerMixin, BaseEstimator):
@@ -57,8 +84,9 @@ class FeatureFamily(TransformerMixin, BaseEstimator):
         return cls.fit_reads | cls.transform_reads
 
     # -- sklearn API ---------------------------------------------------------------------------------
-    def fit(self, X, y=None, speed_hz=None):
-        """Check the parameters and learn the family's state from the records (one channel)."""
+    def fit(self, X, y=None, speed_hz=None, angle_rev=None):
+        """Check the parameters and learn the family's state from the records (one channel); ``angle_rev``:
+        the input shaft's angle of every sample (families that read it)."""
         X = validate_data(self, X, ensure_all_finite=False, dtype=np.float64, ensure_min_features=2)
         self.check_params()
         if getattr(self, "on_invalid", "nan") == "raise":  # families without the choice give NaN rows
@@ -71,29 +99,49 @@ class FeatureFamily(TransformerMixin, BaseEstimator):
             if len(y) != len(X):
                 raise InputError(f"X has {len(X)} records but y has {len(y)}")
             healthy = y == np.min(y)
-        self._fit(X, healthy, self._speed(speed_hz, len(X), self.fit_reads))
+        speed = self._speed(speed_hz, len(X), self.fit_reads)
+        if ANGLE in self.fit_reads:
+            angles = RecordAngles.of(angle_rev, len(X))
+            self._fit(X, healthy, speed, angle_rev=None if angles is None else angles.rows(np.arange(len(X))))
+        else:
+            self._fit(X, healthy, speed)
         return self
 
-    def transform(self, X, speed_hz=None):
+    def transform(self, X, speed_hz=None, angle_rev=None):
         """The family's features of every record: (n_records, n_features) float64."""
         check_is_fitted(self, "feature_names_out_")
         X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
         speed = self._speed(speed_hz, len(X), self.transform_reads)
-        return self.transform_records(X, speed, fingerprints(X) if self.cache else None)
+        angles = RecordAngles.of(angle_rev, len(X)) if ANGLE in self.transform_reads else None
+        return self.transform_records(X, speed, fingerprints(X) if self.cache else None, angles)
 
-    def transform_records(self, X: np.ndarray, speed_hz, keys) -> np.ndarray:
+    def transform_records(
+        self, X: np.ndarray, speed_hz, keys, angles: RecordAngles | None = None
+    ) -> np.ndarray:
         """:meth:`transform` of checked float64 records, with their :func:`~gearml.features.memo.fingerprints`
-        (``keys``; computed once per channel by the union for all its families)."""
+        (``keys``; computed once per channel by the union for all its families) and, for a family that
+        reads it, the input shaft's angle (:class:`RecordAngles`, None: none measured)."""
         width = len(self.feature_names_out_)
         if len(X) == 0:
             return np.empty((0, width))
         speed = speed_hz if SPEED in self.transform_reads else None
+        angles = angles if ANGLE in self.transform_reads else None
+
+        def compute(index):
+            index = np.asarray(index, dtype=np.int64)
+            kwargs = {}
+            if ANGLE in self.transform_reads:
+                kwargs["angle_rev"] = None if angles is None else angles.rows(index)
+            return self._compute(X[index], None if speed is None else speed[index], **kwargs)
+
         if not self.cache:
-            return self._compute(X, speed)
+            return compute(np.arange(len(X)))
         owner = state_key(self, self.value_free_params)
         per_record = [None] * len(X) if speed is None else [float(s) for s in speed]
+        if angles is not None:
+            per_record = list(zip(per_record, angles.keys, strict=True))
         rows = [(owner, fp, s) for fp, s in zip(keys, per_record, strict=True)]
-        return memoised_rows(rows, width, lambda i: self._compute(X[i], None if speed is None else speed[i]))
+        return memoised_rows(rows, width, compute)
 
     def get_feature_names_out(self, input_features=None):
         check_is_fitted(self, "feature_names_out_")
