@@ -16,12 +16,21 @@ For every data set and scheme of the issue's target table, in one run:
 Every choice is made inside the training folds (gearml.learning.evaluation); reference records (the first
 half of every healthy recording) are never fitted or scored.
 
-    python benchmarks/bench_assessment.py [--only simulation|spectraquest_a4|phm09] [--no-train-time]
+Beside them, the damage index under leave-one-machine-out (``benchmarks/index_lomo.py``): for each of
+the simulation, SpectraQuest a4, PHM 2009 run 1 and run 2, the design and thresholds chosen on the other
+three, then (a) its label-free assessment and (b) the index classifier across the machine's conditions,
+and the PHM within-condition ceiling (run 1 -> run 2).
 
-prints the table and writes benchmarks/results/assessment.json (``{"rows": [...]}``, one row per data,
-scheme, mode, model and fold, plus the aggregate rows the targets are stated on); with ``--only``, the
-file's rows of the other data (and its train-time row) are kept. ``--no-train-time``
-skips the last row (``python -m gearml.train`` from scratch in a temporary folder).
+    python benchmarks/bench_assessment.py [--only simulation|spectraquest_a4|phm09|phm09_run2]
+        [--no-train-time] [--fit-thresholds]  # the last also writes gearml/learning/index_thresholds.json
+
+prints the tables and writes benchmarks/results/assessment.json (``{"rows": [...], "index_machines":
+{...}}``, one row per data, scheme, mode, model and fold, the aggregate rows the targets are stated on and
+the LOMO rows); with ``--only``, the file's rows of the other data (and its train-time row) and the other
+machines' index tables are kept (the LOMO rows are recomputed from all four). ``--no-train-time``
+skips the last row (``python -m gearml.train`` from scratch in a temporary folder). ``--fit-thresholds``
+fits the shipped thresholds on the four machines' index tables (after computing those asked for) and
+writes them, with this command, to the file the package reads.
 """
 
 from __future__ import annotations
@@ -39,6 +48,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # index_lomo beside this file
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "assessment.json"
@@ -320,27 +331,112 @@ def _print(frame: pd.DataFrame) -> None:
         print(shown.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
 
 
+LOMO_MARK = ("LOMO", "(b)", "(c)")
+
+
+def _lomo(names, datasets_dir, stored: dict, fit: bool) -> tuple[list[dict], dict, dict]:
+    """The damage index's tables of the machines in ``names`` (the others from ``stored``), the LOMO
+    rows when all four are there, and the cross-run rows of PHM 2009."""
+    import index_lomo
+
+    machines = dict(stored.get("index_machines", {}))
+    cross = stored.get("index_cross_run")
+    for name in names:
+        start = time.perf_counter()
+        machines[name] = index_lomo.machine_tables(name, REPO, datasets_dir)
+        print(f"damage index: {name} ({time.perf_counter() - start:.0f} s)", flush=True)
+    if {"phm09", "phm09_run2"} & set(names) or cross is None:
+        cross = index_lomo.phm_cross_run(REPO, datasets_dir)
+    missing = [n for n in index_lomo.MACHINES if n not in machines]
+    if missing:
+        print(f"LOMO rows need every machine: run without --only first (missing {missing})")
+        return [], machines, cross
+    machines = {n: machines[n] for n in index_lomo.MACHINES}
+    rows = index_lomo.lomo_rows(machines) + index_lomo.classifier_rows(machines, cross)
+    if fit:
+        from gearml.learning.damage_index import THRESHOLDS_FILE
+
+        THRESHOLDS_FILE.write_text(json.dumps(index_lomo.fit_thresholds(machines), indent=1) + "\n")
+        print(f"wrote {THRESHOLDS_FILE}")
+    return rows, machines, cross
+
+
+def _print_lomo(rows: list[dict]) -> None:
+    if not rows:
+        return
+    frame = pd.DataFrame(rows)
+    cols = [
+        c
+        for c in (
+            "data",
+            "scheme",
+            "model",
+            "fold",
+            "threshold",
+            "accuracy",
+            "balanced_accuracy",
+            "pair_order",
+            "pair_order_within_condition",
+            "accuracy_loaded",
+            "monotone_loaded",
+            "severity_accuracy",
+        )
+        if c in frame
+    ]
+    with pd.option_context("display.width", 250, "display.max_columns", 30, "display.max_colwidth", 60):
+        print(frame[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    for row in rows:
+        if row.get("named"):
+            for state, named in row["named"].items():
+                print(
+                    f"  {row['data']} {state}: largest component a damaged one in "
+                    f"{named['top_is_damaged']:.2f}, "
+                    f"every damaged one outside its band in {named['every_damaged_outside']:.2f}; "
+                    f"median C: {', '.join(named['ranking'])}"
+                )
+
+
 def main(argv: list[str] | None = None) -> int:
+    import index_lomo
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=sorted(DATA), action="append", default=None)
+    parser.add_argument(
+        "--only", choices=sorted(set(DATA) | set(index_lomo.MACHINES)), action="append", default=None
+    )
     parser.add_argument("--no-train-time", action="store_true")
+    parser.add_argument("--fit-thresholds", action="store_true", help="write the shipped index thresholds")
     parser.add_argument("--datasets-dir", default=None, help="folder of the datasets (default ./datasets)")
     args = parser.parse_args(argv)
+    stored = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     rows = []
     for name in args.only or list(DATA):
-        rows += run_data(name, datasets_dir=args.datasets_dir, **DATA[name])
+        if name in DATA:
+            rows += run_data(name, datasets_dir=args.datasets_dir, **DATA[name])
+    index_names = [n for n in (args.only or list(index_lomo.MACHINES)) if n in index_lomo.MACHINES]
+    lomo, machines, cross = _lomo(
+        index_names, args.datasets_dir, stored if args.only else {}, args.fit_thresholds
+    )
     if not args.no_train_time and not args.only:
         rows.append(train_time())
     frame = pd.DataFrame(rows)
     _print(frame)
+    _print_lomo(lomo)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    clean = json.loads(frame.to_json(orient="records"))
-    if args.only and RESULTS.exists():  # a partial run replaces only the data it ran
-        kept = json.loads(RESULTS.read_text())["rows"]
+    clean = json.loads(frame.to_json(orient="records")) if len(frame) else []
+    if args.only and stored:  # a partial run replaces only the data it ran
+        kept = [r for r in stored["rows"] if not str(r.get("scheme", "")).startswith(LOMO_MARK)]
         clean += [r for r in kept if r["data"] not in args.only or r["fold"] == "wall time"]
+    clean += json.loads(pd.DataFrame(lomo).to_json(orient="records")) if lomo else []
     RESULTS.write_text(
         json.dumps(
-            {"benchmark": __doc__.splitlines()[0], "cpu_count": os.cpu_count(), "rows": clean}, indent=1
+            {
+                "benchmark": __doc__.splitlines()[0],
+                "cpu_count": os.cpu_count(),
+                "rows": clean,
+                "index_machines": machines,
+                "index_cross_run": cross,
+            },
+            indent=1,
         )
         + "\n"
     )

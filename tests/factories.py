@@ -187,3 +187,66 @@ PAIR_GEARBOX = {
     ],
     "meshes": [{"name": "stage", "gears": ["pinion", "wheel"]}],
 }
+
+
+def gear_train_records(
+    gearbox,
+    n: int,
+    *,
+    fs_hz: float = 8192.0,
+    duration_s: float = 1.5,
+    speed_hz: float = 30.0,
+    load: float = 1.0,
+    fault: str | None = None,
+    depth: float = 0.25,
+    seed: int = 0,
+    tachometer: bool = True,
+    noise: float = 0.3,
+) -> np.ndarray:
+    """Synthetic vibration of a gear train (not physics, a test signal): every mesh of ``gearbox`` (a
+    ``Gearbox``) at its order of the input angle, three harmonics of amplitudes (1, 0.5, 0.3) × ``load``
+    (each record ±2 %, its own phases), a line at every shaft's speed, white noise of std ``noise``; the
+    input speed ``speed_hz`` ± 0.5 % per record with a 0.3 % ripple at 0.7 Hz. ``fault``: that gear's mesh
+    amplitude- and phase-modulated once per turn of its own rotation (its ``sync_order``), depth
+    ``depth`` (AM) and ``depth`` × harmonic rad (FM). Returns records (n, [1 or 2] × samples): the
+    channel ``vib`` and, with ``tachometer``, ``tach`` (10 pulses per input revolution, 0-5 V)."""
+    rng = np.random.default_rng(seed)
+    N = int(round(fs_hz * duration_s))
+    t = np.arange(N) / fs_hz
+    rows = []
+    for _ in range(n):
+        f = speed_hz * (1 + 0.005 * rng.standard_normal())
+        theta = f * t + 0.003 * f / (2 * np.pi * 0.7) * np.sin(2 * np.pi * 0.7 * t + rng.uniform(0, 6.3))
+        theta += rng.uniform(0, 1)
+        x = noise * rng.standard_normal(N)
+        for mesh, order in gearbox.mesh_orders.items():
+            env, pm = 1.0, 0.0
+            for h, a in zip((1, 2, 3), (1.0, 0.5, 0.3), strict=True):
+                if fault is not None and gearbox.gear_lines[fault].mesh == mesh:
+                    phase = 2 * np.pi * gearbox.gear_lines[fault].sync_order * theta + 0.4
+                    env, pm = 1 + depth * np.cos(phase), h * depth * np.sin(phase)
+                amp = a * load * (1 + 0.02 * rng.standard_normal())
+                x += amp * env * np.cos(2 * np.pi * h * order * theta + rng.uniform(0, 6.3) + pm)
+        for order in {abs(o) for o in gearbox.shaft_orders.values() if abs(o) > 0}:
+            x += 0.05 * load * np.cos(2 * np.pi * order * theta + 0.5)
+        channels = [x]
+        if tachometer:
+            channels.append(np.where(np.mod(10 * theta, 1.0) < 0.5, 5.0, 0.0))
+        rows.append(np.concatenate(channels))
+    return np.asarray(rows)
+
+
+def gear_train_conditions(
+    n: int, speed_hz: float, load_class: str, recording: str, start: int = 0
+) -> pd.DataFrame:
+    """Conditions of ``n`` records of one recording (``speed_rpm``, ``load_class``, ``recording_id``)."""
+    return pd.DataFrame(
+        {
+            "recording_id": [recording] * n,
+            "speed_rpm": np.full(n, 60.0 * speed_hz),
+            "load_nm": np.nan,
+            "load_percent": np.nan,
+            "load_class": [load_class] * n,
+            "segment_index": np.arange(start, start + n),
+        }
+    )

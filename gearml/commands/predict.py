@@ -9,7 +9,11 @@ unnamed channels), and the output says how. ``--model``: a model URI (``models:/
 ``runs:/<id>/model``, ``models:/m-...``) or a model folder; default ``models:/<--model-name>@champion``
 in the tracking store (never created). Conditions of the recordings: ``--speed-rpm``/``--speed-hz``,
 ``--load-nm``/``--load-percent``/``--load-class``; ``--baseline`` healthy recordings of the same machine
-for baseline-mode models.
+for baseline-mode models. A model with a damage index (component signatures against the healthy
+baseline) adds per record the index D, its healthy band, the state from the index alone, the severity and
+the components outside their bands, per recording a trend in the order ``--order-by`` gives, and with
+``--report DIR`` a report (figures and a page); ``--allow-interpolated-baseline`` assesses a record whose
+condition has no healthy reference against an interpolated one (marked) instead of refusing it.
 """
 
 from __future__ import annotations
@@ -76,6 +80,33 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "refusing them",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object per record on stdout")
+    _index_options(parser)
+
+
+def _index_options(parser: argparse.ArgumentParser) -> None:
+    """The damage index's options (models with one)."""
+    parser.add_argument(
+        "--report",
+        default=None,
+        metavar="DIR",
+        help="write the damage index's report to DIR: figures (index against the healthy band, trend, "
+        "components, spectrum around the moved orders), report.html and report.md",
+    )
+    parser.add_argument(
+        "--order-by",
+        default="name",
+        help="order of the recordings in the trend: mtime (file time), name (default), or a column of "
+        "--manifest",
+    )
+    parser.add_argument(
+        "--manifest", default=None, help="CSV with a 'file' column and the --order-by column (e.g. a date)"
+    )
+    parser.add_argument(
+        "--allow-interpolated-baseline",
+        action="store_true",
+        help="assess a record whose condition has no healthy reference against references interpolated "
+        "between neighbouring conditions (marked baseline=interpolated) instead of refusing it",
+    )
 
 
 def conditions_of(args: argparse.Namespace) -> dict:
@@ -117,6 +148,10 @@ def run(args: argparse.Namespace) -> int:
                 baseline=args.baseline,
                 channel_map=channel_map,
                 allow_out_of_range=args.allow_out_of_range,
+                interpolate_baseline=args.allow_interpolated_baseline,
+                order_by=args.order_by,
+                manifest=args.manifest,
+                report_dir=args.report,
             )
         except MissingConditionError as exc:
             raise MissingConditionError(f"{exc}{_condition_hint(exc.columns)}", exc.columns) from exc
@@ -142,7 +177,26 @@ def run(args: argparse.Namespace) -> int:
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         print("\nsummary:")
         print(result.summary().to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    _print_index(result)
     return 0
+
+
+def _print_index(result) -> None:
+    """The damage index's part of the output: the healthy band and the recordings' trend, the report."""
+    import pandas as pd
+
+    if result.index is None:
+        return
+    t = result.index.thresholds
+    print(
+        f"\ndamage index D against the machine's healthy baseline at the same condition, in healthy widths; "
+        f"healthy band D <= {t.healthy_band:.2f} (fitted on {', '.join(t.fitted_on) or 'other machines'})"
+    )
+    trend = result.trend().drop(columns=["min_index", "max_index"])
+    with pd.option_context("display.width", 200, "display.max_columns", 30, "display.max_colwidth", 60):
+        print(trend.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    if result.report is not None:
+        print(f"report: {result.report}")
 
 
 def _given_option(column: str, args: argparse.Namespace) -> str:

@@ -115,6 +115,9 @@ def print_summary(result, tracked, file=None) -> None:
         frame = frame.rename(columns={"champion": "best"})
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(frame.to_string(index=False, float_format=lambda v: f"{v:.3f}"), file=file)
+    for model in result.models:  # the damage index's label-free assessment, for the models with one
+        if getattr(model, "label_free", None) is not None:
+            print(f"\n{model.label}: " + "\n".join(model.label_free.summary_lines()), file=file)
     best = result.champion
     accuracy = best.metrics().get(f"{result.primary}_accuracy", float("nan"))
     kept = tracked.kept_champion

@@ -63,6 +63,7 @@ from gearml.signals.synchronous import (
     line_angle,
     line_prominence,
     synchronous_averages,
+    whole_revolutions,
 )
 
 __all__ = [
@@ -74,6 +75,7 @@ __all__ = [
     "component_signatures",
     "inseparable_groups",
     "signature_plan",
+    "speed_scale",
     "tracked_angle",
     "tracking_line",
 ]
@@ -242,16 +244,49 @@ def inseparable_groups(gearbox) -> dict[str, str]:
 TRACKED_HARMONICS = 39
 
 
-def tracking_line(blocks, fs_hz: float, speed_hz, gearbox) -> tuple[int, float, float]:
+def speed_scale(blocks, fs_hz: float, speed_hz, gearbox, search: float = 0.25) -> float:
+    """How much faster the shaft turns than the nominal ``speed_hz`` says (a speed read from a file name,
+    an undocumented sampling rate): the scale s in [1/(1 + search), 1 + search] that puts the gearbox's
+    mesh harmonics (orders h·m, h ≤ 10) on the most prominent lines of the records' mean spectrum, an
+    order axis per record, prominence = spectrum / its running median over ±5 %; 1 within ±1 %."""
+    from scipy.ndimage import maximum_filter1d, median_filter
+
+    speed = np.broadcast_to(np.asarray(speed_hz, dtype=float), (len(blocks[0]),))
+    step = 5e-4  # log-order grid
+    top = 0.9 * fs_hz / 2 / float(np.max(speed)) / (1 + search)
+    u = np.exp(np.arange(np.log(0.5), np.log(top * (1 + search)), step))
+    spectrum = np.zeros_like(u)
+    for X in blocks:
+        n = X.shape[1]
+        length = fast_length(4 * n)
+        S = np.abs(sfft.rfft((X - X.mean(axis=1, keepdims=True)) * np.hanning(n), n=length, axis=1))
+        f = sfft.rfftfreq(length, 1.0 / fs_hz)
+        spectrum += np.mean([np.interp(u * sp, f, row) for sp, row in zip(speed, S, strict=True)], axis=0)
+    log_p = np.log(spectrum + 1e-300) - np.log(median_filter(spectrum, size=int(0.1 / step) | 1) + 1e-300)
+    log_p = maximum_filter1d(log_p, size=5)  # ±0.1 %: the records' own scatter
+    orders = sorted({h * m for m in gearbox.mesh_orders.values() for h in range(1, 11) if h * m <= top})
+    if not orders:
+        return 1.0
+    base = np.round(np.log(np.asarray(orders) / u[0]) / step).astype(int)
+    shifts = np.arange(int(np.floor(-np.log(1 + search) / step)), int(np.ceil(np.log(1 + search) / step)) + 1)
+    score = [np.mean(log_p[np.clip(base + k, 0, len(u) - 1)]) for k in shifts]
+    scale = float(np.exp(shifts[int(np.argmax(score))] * step))
+    return 1.0 if abs(scale - 1.0) < 0.01 else scale
+
+
+def tracking_line(blocks, fs_hz: float, speed_hz, gearbox) -> tuple[int, float, float, float]:
     """No tachometer: which record block (e.g. channel) and mesh harmonic (input orders) to take the
     input angle from: the line standing highest above its neighbourhood (:func:`line_prominence`, median
-    over the records: give healthy ones). Returns (block index, order, prominence)."""
+    over the records: give healthy ones) at the nominal speed times :func:`speed_scale`. Returns (block
+    index, order, prominence, speed scale)."""
+    scale = speed_scale(blocks, fs_hz, speed_hz, gearbox)
+    speed = np.asarray(speed_hz, dtype=float) * scale
     candidates = sorted(
         {h * m for m in gearbox.mesh_orders.values() for h in range(1, TRACKED_HARMONICS + 1)}
     )
     best = (-1, float("nan"), -np.inf)
     for i, X in enumerate(blocks):
-        score = line_prominence(X, fs_hz, speed_hz, candidates)
+        score = line_prominence(X, fs_hz, speed, candidates)
         if np.isfinite(score).any() and np.nanmax(score) > best[2]:
             j = int(np.nanargmax(score))
             best = (i, float(candidates[j]), float(score[j]))
@@ -259,7 +294,7 @@ def tracking_line(blocks, fs_hz: float, speed_hz, gearbox) -> tuple[int, float, 
         raise InputError(
             "no mesh harmonic lies below the Nyquist frequency to track the shaft angle on (no tachometer)"
         )
-    return best
+    return (*best, scale)
 
 
 def tracked_angle(X, fs_hz: float, speed_hz, order: float, gearbox) -> np.ndarray:
@@ -427,22 +462,30 @@ def _bearing_lines(env2: np.ndarray, fs_hz: float, angle_rev: np.ndarray, plan: 
     faults = [v * h for fo in bearings.values() for v in fo.values() for h in (1, 2)]
     top = 1.2 * max(faults)
     spr = _pow2(2.5 * top)
-    xa = angle_domain(env2, fs_hz, angle_rev, 1.0, spr, min(top * 1.25, MAX_ORDER_FRACTION * spr))
-    orders, S = order_spectrum(xa, spr, window="hann")
-    n_rev = xa.shape[1] // spr
-    tol = 1.0 / n_rev
-    inside = (orders > 0.5) & (orders < top)
-    background = np.median(S[:, inside], axis=1)
+    n_rev = whole_revolutions(angle_rev)
+    names = [f"{b}__{k}" for b in bearings for k in BEARING_SIGNATURES]
+    out = {name: np.empty(len(env2)) for name in names}
+    for revs in np.unique(n_rev):  # each record over its own whole revolutions
+        rows = np.flatnonzero(n_rev == revs)
+        xa = angle_domain(
+            env2[rows], fs_hz, angle_rev[rows], 1.0, spr, min(top * 1.25, MAX_ORDER_FRACTION * spr), int(revs)
+        )
+        orders, S = order_spectrum(xa, spr, window="hann")
+        tol = 1.0 / revs
+        inside = (orders > 0.5) & (orders < top)
+        background = np.median(S[:, inside], axis=1)
 
-    def line(order):
-        sel = (orders >= order - tol) & (orders <= order + tol)
-        return S[:, sel].max(axis=1) / background
+        def line(order, S=S, orders=orders, tol=tol, background=background):
+            sel = (orders >= order - tol) & (orders <= order + tol)
+            return S[:, sel].max(axis=1) / background
 
-    out = {}
-    for name, fo in bearings.items():
-        out[f"{name}__bpfo"] = line(fo["bpfo"])
-        out[f"{name}__bpfi"] = line(fo["bpfi"])
-        out[f"{name}__bsf"] = line(fo["bsf"])
-        out[f"{name}__bsf2"] = line(2 * fo["bsf"])
-        out[f"{name}__ftf"] = line(fo["ftf"])
+        for name, fo in bearings.items():
+            for key, order in (
+                ("bpfo", fo["bpfo"]),
+                ("bpfi", fo["bpfi"]),
+                ("bsf", fo["bsf"]),
+                ("bsf2", 2 * fo["bsf"]),
+                ("ftf", fo["ftf"]),
+            ):
+                out[f"{name}__{key}"][rows] = line(order)
     return out

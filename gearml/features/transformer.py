@@ -351,10 +351,11 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
 
     def _line_angles(self, blocks, speeds_hz, record_keys) -> RecordAngles:
         """Without a tachometer: the input angle of every record from the phase of the mesh line
-        ``angle_tracking_`` chose at fit (its channel and order), for every channel's families."""
+        ``angle_tracking_`` chose at fit (its channel, order and speed scale), for every channel's families."""
         from .components import tracked_angle
 
         channel, order = self.angle_tracking_["channel"], self.angle_tracking_["order"]
+        speeds_hz = np.asarray(speeds_hz, dtype=float) * self.angle_tracking_.get("speed_scale", 1.0)
         source, gearbox = blocks[channel], self._gearbox_object()
         keys = None
         if record_keys is not None:
@@ -362,6 +363,29 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
         return RecordAngles(
             keys, lambda index: tracked_angle(source[index], self.fs_hz, speeds_hz[index], order, gearbox)
         )
+
+    def input_angles(self, X, conditions=None) -> np.ndarray | None:
+        """The input shaft's angle (revolutions, (n_records, n_samples)) of records X as the families that
+        read it get it (fitted extractor): the tachometer's, else the phase of the tracked mesh line; None
+        when no family reads the angle."""
+        check_is_fitted(self, "feature_names_out_")
+        X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
+        blocks = self._split(X)
+        if self.tachometer_channel is not None:
+            angles = self._tachometer_angles(blocks[self.tachometer_channel], self._gearbox_object())
+        elif getattr(self, "angle_tracking_", None) is not None:
+            speeds = self._speeds_hz(blocks, conditions, self._gearbox_object())
+            angles = self._line_angles(blocks, speeds, None)
+        else:
+            return None
+        if not any(ANGLE in f.transform_reads for families in self.families_.values() for f in families):
+            return None
+        return angles.rows(np.arange(len(X)))
+
+    def vibration_block(self, X, channel: str) -> np.ndarray:
+        """The samples of one channel of records X (n_records, n_samples)."""
+        X = validate_data(self, X, reset=False, ensure_all_finite=False, dtype=np.float64)
+        return self._split(X)[channel]
 
     def measured_speeds_rpm(self, X) -> np.ndarray | None:
         """Input-shaft speed (rpm) of every record from the tachometer channel (fitted extractor), None
@@ -405,10 +429,15 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
                 from .components import tracking_line
 
                 healthy = np.ones(len(X), dtype=bool) if y is None else y == np.min(y)
-                index, order, prominence = tracking_line(
+                index, order, prominence, scale = tracking_line(
                     [blocks[c][healthy] for c in vibration], self.fs_hz, speeds[healthy], gearbox
                 )
-                self.angle_tracking_ = {"channel": vibration[index], "order": order, "prominence": prominence}
+                self.angle_tracking_ = {
+                    "channel": vibration[index],
+                    "order": order,
+                    "prominence": prominence,
+                    "speed_scale": scale,
+                }
                 angles = self._line_angles(blocks, speeds, None).rows(np.arange(len(X)))
 
         def fitted(family, block):

@@ -7,7 +7,10 @@ model's channels are unnamed, ``ch0, ch1, ...``), cuts it into records of the mo
 The operating condition of the recordings (:data:`gearml.conditions.OPERATING_CONDITIONS`) goes with
 every record as the model's ``conditions``; in baseline mode the healthy
 ``baseline`` recordings of the same machine are read the same way and passed as the ``reference``.
-Returns an :class:`Assessment` (``to_dataframe()``, ``summary()``, ``to_records()``, ``plot()``).
+Returns an :class:`Assessment` (``to_dataframe()``, ``summary()``, ``to_records()``, ``plot()``). A
+model with a damage index (:mod:`gearml.learning.damage_index`) adds its columns per record, the
+recordings' ``trend()`` (:mod:`gearml.learning.index_report`; ordered by ``order_by``) and, with
+``report_dir``, the report's figures and page.
 """
 
 from __future__ import annotations
@@ -43,6 +46,22 @@ class Assessment:
     table: pd.DataFrame
     channel_notes: dict[str, str] = field(default_factory=dict)
     model_uri: str = ""
+    index: object = None
+    """The records' :class:`~gearml.learning.damage_index.DamageIndex` (a model with one), else None."""
+    order: dict = field(default_factory=dict)
+    """A sortable key per file (:func:`gearml.learning.index_report.order_keys`)."""
+    report: Path | None = None
+    """The report page written (``report_dir``), else None."""
+
+    def trend(self) -> pd.DataFrame:
+        """One row per recording in order (:func:`gearml.learning.index_report.trend`); needs the index."""
+        from .index_report import trend
+
+        if self.index is None:
+            raise InputError(
+                "the trend is the damage index's: the model has none, or no --baseline was given"
+            )
+        return trend(self.table, self.order)
 
     def to_dataframe(self) -> pd.DataFrame:
         return self.table.copy()
@@ -62,6 +81,7 @@ class Assessment:
                     if "in_training_range" in row
                     else {}
                 ),
+                **_index_record(row),
             }
             for _, row in self.table.iterrows()
         ]
@@ -90,6 +110,21 @@ class Assessment:
         ax.legend(fontsize=7)
         fig.tight_layout()
         return fig
+
+
+def _index_record(row) -> dict:
+    """The damage index's fields of one record (the ``--json`` objects), if the table has them."""
+    if "damage_index" not in row:
+        return {}
+    return {
+        "damage_index": float(row["damage_index"]),
+        "healthy_band": float(row["healthy_band"]),
+        "index_state": str(row["index_state"]),
+        "severity": str(row["severity"]),
+        "damaged_component": str(row["damaged_component"]),
+        "moved_components": str(row["moved_components"]),
+        "baseline": str(row["baseline"]),
+    }
 
 
 def recording_files(sources: Sequence[str | os.PathLike]) -> list[Path]:
@@ -269,6 +304,10 @@ def assess_recordings(
     baseline: Sequence[str | os.PathLike] | None = None,
     channel_map: Mapping[str, str | int] | None = None,
     allow_out_of_range: bool = False,
+    interpolate_baseline: bool = False,
+    order_by: str = "name",
+    manifest: str | os.PathLike | None = None,
+    report_dir: str | os.PathLike | None = None,
 ) -> Assessment:
     """Classify every record of every recording in ``paths`` (files, folders, globs) with ``model``.
 
@@ -276,7 +315,11 @@ def assess_recordings(
     :data:`gearml.conditions.OPERATING_CONDITIONS`), the same for all; ``baseline``: healthy recordings
     of the same machine (baseline-mode models need them), read with the same channels and conditions;
     ``allow_out_of_range``: assess records outside the model's training envelope too (marked
-    ``in_training_range`` False) instead of refusing them. See the module docstring.
+    ``in_training_range`` False) instead of refusing them; ``interpolate_baseline``: a record whose
+    condition has no healthy reference is compared with an interpolated one (marked) instead of being
+    refused (a damage-index model). ``order_by`` / ``manifest``: the recordings' order in the trend
+    (:func:`gearml.learning.index_report.order_keys`); ``report_dir``: write the report there (a model
+    with a damage index). See the module docstring.
     """
     from gearml.features.conditioned import ReferenceRecords
 
@@ -325,6 +368,7 @@ def assess_recordings(
             reference=reference,
             fs_hz=fs_hz,
             allow_out_of_range=allow_out_of_range,
+            interpolate_baseline=interpolate_baseline,
         )
     except RecordsError as exc:
         raise _named(exc, table["file"].tolist(), first) from exc
@@ -341,4 +385,43 @@ def assess_recordings(
         ],
         axis=1,
     )
-    return Assessment(class_names=list(model.class_names), table=out, channel_notes=notes)
+    result = Assessment(class_names=list(model.class_names), table=out, channel_notes=notes)
+    if reference is not None and model.has_damage_index():
+        _add_index(
+            result,
+            model,
+            records,
+            table.drop(columns="file"),
+            reference,
+            files,
+            order_by,
+            manifest,
+            report_dir,
+            interpolate_baseline,
+        )
+    elif report_dir is not None:
+        raise InputError(
+            "--report: the report is the damage index's; the model has none (its features are not "
+            "component signatures against the healthy baseline)"
+        )
+    return result
+
+
+def _add_index(
+    result, model, records, conditions, reference, files, order_by, manifest, report_dir, interpolate
+):
+    """The damage index of the assessed records (its rows are remembered: no signature is computed twice),
+    the recordings' order and, with ``report_dir``, the report."""
+    from .index_report import order_keys, worst_recording_panels, write_report
+
+    result.order = order_keys(files, order_by, manifest)
+    result.index = model.damage_index(
+        records, conditions=conditions, reference=reference, interpolate_baseline=interpolate
+    )
+    if report_dir is not None:
+        components, spectrum = worst_recording_panels(
+            model, records, conditions, reference, result.table, result.index
+        )
+        result.report = write_report(
+            report_dir, result.table, result.index, result.order, spectrum, components
+        )

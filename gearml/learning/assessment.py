@@ -307,8 +307,12 @@ class AssessmentModel:
         reference=None,
         fs_hz: float | None = None,
         allow_out_of_range: bool = False,
+        interpolate_baseline: bool = False,
     ) -> pd.DataFrame:
-        """Label (str), damage level (int) and class probabilities (``proba_<label>``) per record.
+        """Label (str), damage level (int) and class probabilities (``proba_<label>``) per record; for a
+        model with a damage index (component signatures against the healthy baseline) given ``reference``,
+        also its columns (:meth:`damage_index`: ``damage_index``, ``healthy_band``, ``index_state``,
+        ``severity``, ``damaged_component``, ``moved_components``, ``baseline``).
 
         ``conditions``: DataFrame, one row per record (columns such as ``speed_rpm``, ``load_nm``,
         ``load_class``, ``recording_id``), required when the model has ``condition_inputs``;
@@ -317,13 +321,19 @@ class AssessmentModel:
         not passed). ``fs_hz``: the records' rate, checked against the training rate. Records outside
         the training ``envelope`` raise :class:`~gearml.errors.OutOfRangeError`; with
         ``allow_out_of_range`` they are assessed and the column ``in_training_range`` says which.
+        ``interpolate_baseline``: a record whose condition has no reference is compared with references
+        interpolated between neighbouring conditions (marked in ``baseline``) instead of being refused
+        (the distances from the healthy baseline; other baseline representations interpolate anyway).
         """
         import sklearn
 
         x = self.check_input(records, fs_hz)
         outside = self.screen(x, conditions, allow_out_of_range)
         routed = self._routed(len(x), conditions, reference)
-        with sklearn.config_context(enable_metadata_routing=True):
+        with (
+            sklearn.config_context(enable_metadata_routing=True),
+            _baseline_match(self, interpolate_baseline),
+        ):
             raw = np.asarray(self.pipeline.predict_proba(x, **routed), dtype=float)
         classes = [int(c) for c in np.asarray(self.pipeline.classes_).tolist()]
         unknown = sorted(set(classes) - set(self.levels))
@@ -341,7 +351,56 @@ class AssessmentModel:
             out[proba_column(name)] = proba[:, j]
         if allow_out_of_range and outside is not None:
             out["in_training_range"] = ~np.isin(np.arange(len(x)), outside)
+        if reference is not None and self.has_damage_index():
+            index = self.damage_index(
+                x, conditions=conditions, reference=reference, interpolate_baseline=interpolate_baseline
+            )
+            out = pd.concat([out, index.to_dataframe()], axis=1)
         return out
+
+    # -- the damage index ------------------------------------------------------------------------------
+    def has_damage_index(self) -> bool:
+        """Whether the model's features are component signatures against the healthy baseline (so it has a
+        damage index: :mod:`gearml.learning.damage_index`)."""
+        from .damage_index import index_features_step
+
+        return index_features_step(self.pipeline) is not None
+
+    def damage_index(
+        self, records, *, conditions=None, reference=None, thresholds=None, interpolate_baseline=False
+    ):
+        """The :class:`~gearml.learning.damage_index.DamageIndex` of checked records against ``reference``
+        (the machine's healthy records), with the shipped thresholds unless ``thresholds`` is given."""
+        from .damage_index import damage_index
+
+        if reference is None:
+            raise InputError(
+                "the damage index compares records with healthy reference records: pass reference"
+            )
+        x = self.check_input(records)
+        with _baseline_match(self, interpolate_baseline):
+            return damage_index(self.pipeline, x, conditions, reference, thresholds)
+
+
+class _baseline_match:
+    """Context: the model's healthy-distance steps interpolate a missing condition's baseline (marked)."""
+
+    def __init__(self, model: AssessmentModel, interpolate: bool):
+        from gearml.features.conditioned import ConditionAwareFeatures
+
+        self.steps = find(model.pipeline, ConditionAwareFeatures) if interpolate else []
+        self.before = []
+
+    def __enter__(self):
+        for step in self.steps:
+            self.before.append(getattr(step, "baseline_match", "same"))
+            step.baseline_match = "interpolate"
+        return self
+
+    def __exit__(self, *exc):
+        for step, value in zip(self.steps, self.before, strict=True):
+            step.baseline_match = value
+        return False
 
 
 def _names(values, what: str, allow_empty: bool = False) -> tuple[str, ...]:

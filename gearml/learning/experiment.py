@@ -49,6 +49,9 @@ class ModelResult:
     seconds: float
     tuned: dict[str, Any] = field(default_factory=dict)
     n_features: int = 0
+    label_free: Any = None
+    """The damage index's label-free assessment of the dataset (a model with component signatures against
+    the healthy baseline, :mod:`gearml.learning.label_free`), else None."""
 
     @property
     def label(self) -> str:
@@ -69,6 +72,8 @@ class ModelResult:
         out["train_seconds"] = self.seconds
         if "best_score" in self.tuned:
             out["tune_inner_cv_accuracy"] = float(self.tuned["best_score"])
+        if self.label_free is not None:
+            out.update(self.label_free.metrics())
         return out
 
 
@@ -126,8 +131,10 @@ class ExperimentResult:
 
     @property
     def champion(self) -> ModelResult:
-        """The best model: highest primary-scheme accuracy, then lowest MAE (levels), then grouped CV."""
-        return min(self.models, key=self.ranking_key)
+        """The best model: highest primary-scheme accuracy, then lowest MAE (levels), then grouped CV,
+        among the models that may be the champion (``champion = false`` in a model's table: never)."""
+        eligible = [m for m in self.models if m.spec.champion] or self.models
+        return min(eligible, key=self.ranking_key)
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per model: mode, accuracy and MAE (levels) per scheme, seconds, champion flag."""
@@ -349,6 +356,8 @@ class _ModelJob:
         fit_start = time.perf_counter()
         set_inner(pipeline, spec, config.primary)
         exported = _fit_final(pipeline, X, y, metadata, mask)
+        fit_seconds = time.perf_counter() - fit_start
+        label_free = _label_free(exported, X, metadata, mask, class_names)
         if progress is not None:
             progress()
         return ModelResult(
@@ -357,11 +366,23 @@ class _ModelJob:
             evaluations=evaluations,
             noise_curves=curves,
             exported=exported,
-            fit_seconds=time.perf_counter() - fit_start,
+            fit_seconds=fit_seconds,
             seconds=time.perf_counter() - t0,
             tuned=_tuned(exported),
             n_features=_n_features(exported),
+            label_free=label_free,
         )
+
+
+def _label_free(model, X, metadata: pd.DataFrame, mask: np.ndarray | None, class_names):
+    """The label-free assessment of the dataset by the model's damage index, if it has one."""
+    if mask is None:
+        return None
+    from .label_free import label_free_assessment
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return label_free_assessment(model, X, metadata, mask, class_names)
 
 
 def _run_job(job: _ModelJob, spec: ModelSpec) -> ModelResult:

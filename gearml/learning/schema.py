@@ -25,7 +25,8 @@ Config (TOML; relative paths against the repository, the parent of ``experiments
                   [ranking]; {} = none), features = {...} (overrides [features] keys), tune = true |
                   {<param> = [...]} (chosen by an inner CV inside every fit), inner = "recording" | a
                   condition ("load", ...), members = [{...}, ...] (a soft vote), schemes = [...] (a
-                  subset of [evaluation] schemes holding the primary; default all)
+                  subset of [evaluation] schemes holding the primary; default all), champion = false
+                  (never the champion)
 """
 
 from __future__ import annotations
@@ -64,7 +65,9 @@ class ModelSpec:
     conditions (the first with 3 or more values left out), or "auto" (the outer scheme's condition first,
     then load and speed). ``members``: feature overrides, one per member of a soft-vote ensemble of the
     model (each member its own features and, when tuned, its own in-fold choice). ``schemes``: the
-    experiment's evaluation schemes this model is scored on (empty = all; the primary is always one)."""
+    experiment's evaluation schemes this model is scored on (empty = all; the primary is always one).
+    ``champion``: whether the model may become the experiment's champion (false: trained, scored and
+    logged, never registered as the champion)."""
 
     name: str
     run_name: str | None = None
@@ -75,6 +78,7 @@ class ModelSpec:
     inner: str | tuple[str, ...] = "recording"
     members: tuple[dict, ...] = ()
     schemes: tuple[str, ...] = ()
+    champion: bool = True
 
     def __post_init__(self) -> None:
         from .models import MODEL_NAMES, TUNING_GRIDS, check_step_candidates

@@ -42,6 +42,7 @@ from .order_tracking import _check_fs, _records, cubic_interpolate
 
 __all__ = [
     "angle_domain",
+    "whole_revolutions",
     "fast_length",
     "line_angle",
     "line_prominence",
@@ -77,47 +78,49 @@ def _positions(angle: np.ndarray, ratio: float, points_per_rev: int, n_rev: int)
     return np.stack([np.interp(grid + row[0], row, index) for row in angle])
 
 
-def _whole_revolutions(angle: np.ndarray, ratio: float) -> int:
-    span = ratio * float(np.min(angle[:, -1] - angle[:, 0]))
-    whole = int(math.floor(span + 1e-9))
-    if whole < 1:
+def whole_revolutions(angle_rev, ratio: float = 1.0) -> np.ndarray:
+    """Whole revolutions of a rotation (``ratio`` × the input angle) in every record: (n,) int;
+    ``InputError`` for a record holding less than one."""
+    angle = np.atleast_2d(np.asarray(angle_rev, dtype=float))
+    span = ratio * (angle[:, -1] - angle[:, 0])
+    whole = np.floor(span + 1e-9).astype(np.int64)
+    if (whole < 1).any():
+        worst = int(np.argmin(span))
         raise InputError(
-            f"a rotation at {ratio:g} orders of the input shaft turns {span:.3f} times in the shortest "
-            "record; a time-synchronous average needs at least one whole revolution"
+            f"a rotation at {ratio:g} orders of the input shaft turns {span[worst]:.3f} times in record "
+            f"{worst}; a time-synchronous average needs at least one whole revolution"
         )
     return whole
 
 
-def _low_passed(F: np.ndarray, length: int, fs_hz: float, cutoff_hz: np.ndarray) -> tuple[np.ndarray, float]:
-    """Records of rFFT ``F`` (records zero-padded to ``length``) low-passed at ``cutoff_hz`` per record
-    (raised-cosine edge from 0.8 of it; NaN = none) and resampled band-limited at a rate of at least
-    four times the highest cutoff (2× the time rate without one): (records at ``rate``, rate / fs)."""
-    F = F.copy()
-    f_bin = fs_hz / length
-    finite = np.isfinite(cutoff_hz)
-    for r in np.flatnonzero(finite):
-        lo, hi = int(0.8 * cutoff_hz[r] / f_bin), int(math.ceil(cutoff_hz[r] / f_bin))
-        k = np.arange(lo, min(hi, F.shape[1]))
-        F[r, k] *= 0.5 * (1.0 + np.cos(np.pi * (k * f_bin - 0.8 * cutoff_hz[r]) / (0.2 * cutoff_hz[r])))
-        F[r, hi:] = 0.0
-    top = float(np.max(cutoff_hz)) if finite.all() else fs_hz / 2
-    out_length = max(fast_length(int(math.ceil(UPSAMPLE * 2 * top / f_bin))), 2 * (F.shape[1] - 1) // 4)
-    out_length = min(out_length, UPSAMPLE * length)
-    keep = out_length // 2 + 1
-    if keep < F.shape[1]:
-        F = F[:, :keep]
-    scale = out_length / length
-    return sfft.irfft(F, n=out_length, axis=1) * scale, scale
+def _band_limit(F: np.ndarray, f_bin: float, cutoff_hz: float) -> None:
+    """Low-pass one record's rFFT ``F`` in place at ``cutoff_hz`` (raised-cosine edge from 0.8 of it)."""
+    lo, hi = int(0.8 * cutoff_hz / f_bin), int(math.ceil(cutoff_hz / f_bin))
+    k = np.arange(lo, min(hi, F.shape[-1]))
+    F[..., k] *= 0.5 * (1.0 + np.cos(np.pi * (k * f_bin - 0.8 * cutoff_hz) / (0.2 * cutoff_hz)))
+    F[..., hi:] = 0.0
+
+
+def _output_length(length: int, n_bins: int, f_bin: float, cutoff_hz: float) -> int:
+    """Samples of a record resampled at four times its cutoff (2x the time rate without one)."""
+    if not np.isfinite(cutoff_hz):
+        return UPSAMPLE * length
+    out = max(fast_length(int(math.ceil(UPSAMPLE * 2 * cutoff_hz / f_bin))), 2 * (n_bins - 1) // 4)
+    return min(out, UPSAMPLE * length)
 
 
 def synchronous_averages(X, fs_hz: float, angle_rev, rotations) -> list[np.ndarray]:
     """TSA of every rotation (module docstring): one (n, samples_per_rev) array per entry of
     ``rotations`` = ``[(ratio, samples_per_rev), ...]`` (the rotation turns ``ratio`` times per input
-    revolution), from records X (n, N) and the input angle ``angle_rev`` (revolutions, (n, N))."""
+    revolution), from records X (n, N) and the input angle ``angle_rev`` (revolutions, (n, N)). Every
+    record is averaged over its own whole revolutions: its TSA does not depend on the other records."""
     X = _records(X)
     fs_hz = _check_fs(fs_hz)
     angle = _check_angle(angle_rev, X.shape)
     n, N = X.shape
+    length = fast_length(N)
+    f_bin = fs_hz / length
+    n_bins = length // 2 + 1
     slowest = np.min(np.diff(angle, axis=1), axis=1) * fs_hz  # input Hz, per record
     plans = []
     for ratio, spr in rotations:
@@ -125,46 +128,51 @@ def synchronous_averages(X, fs_hz: float, angle_rev, rotations) -> list[np.ndarr
         if not (ratio > 0 and spr >= 8):
             raise InputError(f"rotation {ratio!r}: need ratio > 0 and samples_per_rev >= 8, got {spr!r}")
         cutoff = MAX_ORDER_FRACTION * spr * ratio * slowest
-        plans.append(
-            (
-                float(ratio),
-                spr,
-                _whole_revolutions(angle, ratio),
-                np.where(cutoff < fs_hz / 2, cutoff, np.nan),
-            )
-        )
-    out = [np.empty((n, spr)) for _, spr, _, _ in plans]
-    length = fast_length(N)
+        cutoff = np.where(cutoff < fs_hz / 2, cutoff, np.nan)
+        out_length = np.array([_output_length(length, n_bins, f_bin, c) for c in cutoff])
+        plans.append((float(ratio), spr, whole_revolutions(angle, ratio), cutoff, out_length))
+    out = [np.empty((n, spr)) for _, spr, _, _, _ in plans]
     for start in range(0, n, _CHUNK):
-        rows = slice(start, start + _CHUNK)
+        rows = np.arange(start, min(start + _CHUNK, n))
         F = sfft.rfft(X[rows], n=length, axis=1)
         if length % 2 == 0:
             F[:, -1] *= 0.5  # the Nyquist line splits into +/- fs/2 of the upsampled record
-        for k, (ratio, spr, n_rev, cutoff) in enumerate(plans):
-            Y, scale = _low_passed(F, length, fs_hz, cutoff[rows])
-            pos = _positions(angle[rows], ratio, spr, n_rev)
-            out[k][rows] = cubic_interpolate(Y, scale * pos).reshape(len(Y), n_rev, spr).mean(axis=1)
+        for k, (ratio, spr, n_rev, cutoff, out_length) in enumerate(plans):
+            G = F.copy()
+            for j, r in enumerate(rows):
+                if np.isfinite(cutoff[r]):
+                    _band_limit(G[j], f_bin, cutoff[r])
+            for revs, size in sorted({(int(n_rev[r]), int(out_length[r])) for r in rows}):
+                sel = np.flatnonzero((n_rev[rows] == revs) & (out_length[rows] == size))
+                Y = sfft.irfft(G[sel, : size // 2 + 1], n=size, axis=1) * (size / length)
+                pos = _positions(angle[rows[sel]], ratio, spr, revs)
+                tsa = cubic_interpolate(Y, (size / length) * pos).reshape(len(sel), revs, spr).mean(axis=1)
+                out[k][rows[sel]] = tsa
     return out
 
 
-def angle_domain(X, fs_hz: float, angle_rev, ratio: float, samples_per_rev: int, max_order: float):
-    """Records on a uniform grid of one rotation (``ratio`` × the input angle): (n, n_rev · samples_per_rev),
-    low-passed to ``max_order`` orders (raised-cosine edge from 0.8 of it) before the cubic reading, so
-    nothing above the grid's Nyquist order folds (``max_order`` < samples_per_rev / 2)."""
+def angle_domain(
+    X, fs_hz: float, angle_rev, ratio: float, samples_per_rev: int, max_order: float, n_revolutions: int
+):
+    """Records on a uniform grid of one rotation (``ratio`` × the input angle) over ``n_revolutions`` from
+    their start: (n, n_revolutions · samples_per_rev), each low-passed to ``max_order`` orders at its own
+    fastest speed (raised-cosine edge from 0.8 of it) before the cubic reading, so nothing above the
+    grid's Nyquist order folds (``max_order`` < samples_per_rev / 2)."""
     X = _records(X)
     fs_hz = _check_fs(fs_hz)
     angle = _check_angle(angle_rev, X.shape)
     if not 0 < max_order < samples_per_rev / 2:
         raise InputError("angle_domain: need 0 < max_order < samples_per_rev / 2")
+    if (whole_revolutions(angle, ratio) < n_revolutions).any():
+        raise InputError(f"angle_domain: a record holds fewer than {n_revolutions} revolutions")
     n, N = X.shape
-    n_rev = _whole_revolutions(angle, ratio)
     length = fast_length(N)
     f = sfft.rfftfreq(length, 1.0 / fs_hz)
     fastest = ratio * np.max(np.diff(angle, axis=1), axis=1) * fs_hz  # per record, Hz per order
     cut = max_order * fastest[:, None]
     edge = np.clip((f[None, :] - 0.8 * cut) / (0.2 * cut), 0.0, 1.0)
     low = sfft.irfft(sfft.rfft(X, n=length, axis=1) * (0.5 * (1.0 + np.cos(np.pi * edge))), n=length, axis=1)
-    pos = _positions(angle, ratio, int(samples_per_rev), n_rev)
+    pos = _positions(angle, ratio, int(samples_per_rev), int(n_revolutions))
     return cubic_interpolate(low[:, :N], pos)
 
 

@@ -150,6 +150,8 @@ class ExperimentTracker:
                 mlflow.log_figure(curve.plot(), f"figures/noise_{name}.png")
                 mlflow.log_text(curve.to_dataframe().to_csv(index=False), f"tables/noise_{name}.csv")
                 plt.close("all")
+            if getattr(model, "label_free", None) is not None:
+                _log_label_free(model.label_free)
             if result.sensitivity is not None and result.config.reads_experiment_features(model.spec):
                 mlflow.log_figure(result.sensitivity.plot(), "figures/change_percentage.png")
                 mlflow.log_text(
@@ -316,6 +318,22 @@ class ExperimentTracker:
             "accuracy": float(old_acc),
             "mae_levels": float(old_mae),
         }
+
+
+def _log_label_free(label_free) -> None:
+    """The damage index's label-free assessment of the dataset: its figures (the index per state against
+    the healthy band, the components per state, the spectrum around the most often named component) and
+    tables (one row per record; the components named per state). Its metrics are the model's."""
+    import matplotlib.pyplot as plt
+    import mlflow
+
+    mlflow.log_figure(label_free.plot(), "figures/index_label_free.png")
+    mlflow.log_figure(label_free.plot_components(), "figures/index_components.png")
+    if label_free.spectrum is not None:
+        mlflow.log_figure(label_free.spectrum.plot(), "figures/index_spectrum.png")
+    plt.close("all")
+    mlflow.log_text(label_free.to_dataframe().to_csv(index=False), "tables/label_free_records.csv")
+    mlflow.log_text(label_free.named().to_csv(index=False), "tables/label_free_components.csv")
 
 
 def _self_sufficient_example(exported, example):

@@ -73,19 +73,20 @@ class ComponentSignatures(FeatureFamily):
     def _fit(self, X, healthy, speed_hz, angle_rev=None) -> None:
         gearbox = self._gearbox()
         record_s = (X.shape[1] - 1) / self.fs_hz
-        slowest = float(np.min(speed_hz))
-        if angle_rev is not None:
+        self.tracking_order_ = None
+        self.tracking_prominence_ = None
+        self.speed_scale_ = 1.0
+        if angle_rev is None:
+            _, self.tracking_order_, self.tracking_prominence_, self.speed_scale_ = tracking_line(
+                [X[healthy]], self.fs_hz, speed_hz[healthy], gearbox
+            )
+            slowest = float(np.min(speed_hz)) * self.speed_scale_
+        else:
             slowest = float(np.min((angle_rev[:, -1] - angle_rev[:, 0]) / record_s))
         plan = signature_plan(
             gearbox, slowest_hz=slowest, record_s=record_s, min_revolutions=self.min_revolutions
         )
         self.synchronous_components_ = tuple(c for r in plan.rotations for c in r.gears + r.shafts)
-        self.tracking_order_ = None
-        self.tracking_prominence_ = None
-        if angle_rev is None:
-            _, self.tracking_order_, self.tracking_prominence_ = tracking_line(
-                [X[healthy]], self.fs_hz, speed_hz[healthy], gearbox
-            )
         self.feature_names_out_ = names(self._plan().names())
 
     def _compute(self, X, speed_hz, angle_rev=None) -> np.ndarray:
@@ -94,7 +95,8 @@ class ComponentSignatures(FeatureFamily):
                 raise InputError(
                     "component_signatures was fitted with the tachometer's angle: the records need it too"
                 )
-            angle_rev = tracked_angle(X, self.fs_hz, speed_hz, self.tracking_order_, self._gearbox())
+            speed = np.asarray(speed_hz, dtype=float) * self.speed_scale_
+            angle_rev = tracked_angle(X, self.fs_hz, speed, self.tracking_order_, self._gearbox())
         values = component_signatures(X, self.fs_hz, angle_rev, self._plan())
         return np.column_stack([values[n] for n in self.feature_names_out_])
 
