@@ -345,8 +345,11 @@ def _lomo(names, datasets_dir, stored: dict, fit: bool) -> tuple[list[dict], dic
         start = time.perf_counter()
         machines[name] = index_lomo.machine_tables(name, REPO, datasets_dir)
         print(f"damage index: {name} ({time.perf_counter() - start:.0f} s)", flush=True)
-    if {"phm09", "phm09_run2"} & set(names) or cross is None:
+    both = {"phm09", "phm09_run2"}
+    if both <= set(machines) and (both & set(names) or cross is None):
+        start = time.perf_counter()
         cross = index_lomo.phm_cross_run(REPO, datasets_dir)
+        print(f"PHM 2009 run 1 -> run 2 ({time.perf_counter() - start:.0f} s)", flush=True)
     missing = [n for n in index_lomo.MACHINES if n not in machines]
     if missing:
         print(f"LOMO rows need every machine: run without --only first (missing {missing})")

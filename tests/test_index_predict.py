@@ -204,3 +204,16 @@ def test_report_needs_a_model_with_a_damage_index(recordings, capsys, tmp_path):
                                         tachometer_channel="tach"), tmp_path / "plain")  # fmt: skip
     rc, _, err = _run(capsys, trend / "week_2.npz", "--model", folder, "--report", tmp_path / "r")
     assert rc == 1 and "the report is the damage index's" in err
+
+
+def test_no_baseline_or_a_baseline_of_other_channels_is_one_line_on_stderr(index_model, recordings, capsys, tmp_path):
+    baseline, trend = recordings
+    rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--load-class", "high")
+    assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "baseline" in err
+    X = gear_train_records(load_gearbox(SPUR), 4, seed=60)
+    np.savez(tmp_path / "vib_only.npz", vib=X[:, : X.shape[1] // 2].ravel(), fs_hz=FS)
+    rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--baseline",
+                        tmp_path / "vib_only.npz", "--load-class", "high")  # fmt: skip
+    assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "tach" in err
