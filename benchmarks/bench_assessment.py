@@ -334,22 +334,38 @@ def _print(frame: pd.DataFrame) -> None:
 LOMO_MARK = ("LOMO", "(b)", "(c)")
 
 
-def _lomo(names, datasets_dir, stored: dict, fit: bool) -> tuple[list[dict], dict, dict]:
+def _cached(cache: Path | None, name: str, compute):
+    """``compute()``, or its JSON in ``cache`` (written there the first time)."""
+    path = None if cache is None else cache / f"{name}.json"
+    if path is not None and path.exists():
+        print(f"damage index: {name} from {path}", flush=True)
+        return json.loads(path.read_text())
+    start = time.perf_counter()
+    value = compute()
+    print(f"damage index: {name} ({time.perf_counter() - start:.0f} s)", flush=True)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(value) + "\n")
+    return value
+
+
+def _lomo(
+    names, datasets_dir, stored: dict, fit: bool, cache: Path | None = None
+) -> tuple[list[dict], dict, dict]:
     """The damage index's tables of the machines in ``names`` (the others from ``stored``), the LOMO
-    rows when all four are there, and the cross-run rows of PHM 2009."""
+    rows when all four are there, and the cross-run rows of PHM 2009. ``cache``: a folder holding each
+    machine's tables as JSON (read when there, written when computed)."""
     import index_lomo
 
     machines = dict(stored.get("index_machines", {}))
     cross = stored.get("index_cross_run")
     for name in names:
-        start = time.perf_counter()
-        machines[name] = index_lomo.machine_tables(name, REPO, datasets_dir)
-        print(f"damage index: {name} ({time.perf_counter() - start:.0f} s)", flush=True)
+        machines[name] = _cached(
+            cache, name, lambda name=name: index_lomo.machine_tables(name, REPO, datasets_dir)
+        )
     both = {"phm09", "phm09_run2"}
     if both <= set(machines) and (both & set(names) or cross is None):
-        start = time.perf_counter()
-        cross = index_lomo.phm_cross_run(REPO, datasets_dir)
-        print(f"PHM 2009 run 1 -> run 2 ({time.perf_counter() - start:.0f} s)", flush=True)
+        cross = _cached(cache, "phm09_cross_run", lambda: index_lomo.phm_cross_run(REPO, datasets_dir))
     missing = [n for n in index_lomo.MACHINES if n not in machines]
     if missing:
         print(f"LOMO rows need every machine: run without --only first (missing {missing})")
@@ -409,26 +425,43 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-train-time", action="store_true")
     parser.add_argument("--fit-thresholds", action="store_true", help="write the shipped index thresholds")
     parser.add_argument("--datasets-dir", default=None, help="folder of the datasets (default ./datasets)")
+    parser.add_argument(
+        "--index-only",
+        action="store_true",
+        help="only the damage index's rows (LOMO, classifier, cross-run); the file's other rows are kept",
+    )
+    parser.add_argument(
+        "--index-cache",
+        type=Path,
+        default=None,
+        help="folder of each machine's index tables as JSON: read when there, written when computed",
+    )
     args = parser.parse_args(argv)
     stored = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     rows = []
-    for name in args.only or list(DATA):
+    for name in [] if args.index_only else args.only or list(DATA):
         if name in DATA:
             rows += run_data(name, datasets_dir=args.datasets_dir, **DATA[name])
     index_names = [n for n in (args.only or list(index_lomo.MACHINES)) if n in index_lomo.MACHINES]
     lomo, machines, cross = _lomo(
-        index_names, args.datasets_dir, stored if args.only else {}, args.fit_thresholds
+        index_names,
+        args.datasets_dir,
+        stored if args.only else {},
+        args.fit_thresholds,
+        args.index_cache,
     )
-    if not args.no_train_time and not args.only:
+    if not args.no_train_time and not args.only and not args.index_only:
         rows.append(train_time())
     frame = pd.DataFrame(rows)
-    _print(frame)
+    if len(frame):
+        _print(frame)
     _print_lomo(lomo)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     clean = json.loads(frame.to_json(orient="records")) if len(frame) else []
-    if args.only and stored:  # a partial run replaces only the data it ran
+    if (args.only or args.index_only) and stored:  # a partial run replaces only the data it ran
         kept = [r for r in stored["rows"] if not str(r.get("scheme", "")).startswith(LOMO_MARK)]
-        clean += [r for r in kept if r["data"] not in args.only or r["fold"] == "wall time"]
+        ran = set() if args.index_only else set(args.only)
+        clean += [r for r in kept if r["data"] not in ran or r["fold"] == "wall time"]
     clean += json.loads(pd.DataFrame(lomo).to_json(orient="records")) if lomo else []
     RESULTS.write_text(
         json.dumps(

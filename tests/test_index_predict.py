@@ -206,7 +206,7 @@ def test_report_needs_a_model_with_a_damage_index(recordings, capsys, tmp_path):
     assert rc == 1 and "the report is the damage index's" in err
 
 
-def test_no_baseline_or_a_baseline_of_other_channels_is_one_line_on_stderr(index_model, recordings, capsys, tmp_path):
+def test_no_baseline_or_a_baseline_of_other_channels_is_one_line(index_model, recordings, capsys, tmp_path):
     baseline, trend = recordings
     rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--load-class", "high")
     assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
@@ -217,3 +217,20 @@ def test_no_baseline_or_a_baseline_of_other_channels_is_one_line_on_stderr(index
                         tmp_path / "vib_only.npz", "--load-class", "high")  # fmt: skip
     assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "tach" in err
+
+
+def test_a_baseline_too_small_or_all_zero_is_refused_in_one_line(index_model, recordings, capsys, tmp_path):
+    """One healthy record gives no healthy spread (the index's null needs two references at a condition);
+    an all-zero baseline recording is not a healthy machine."""
+    _, trend = recordings
+    one = _recording(tmp_path / "one.npz", seed=40, n=1)
+    rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--baseline", one,
+                        "--load-class", "high")  # fmt: skip
+    assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "two" in err and "reference" in err
+    n = gear_train_records(load_gearbox(SPUR), 3, seed=41).shape[1] // 2
+    np.savez(tmp_path / "zero.npz", vib=np.zeros(3 * n), tach=np.zeros(3 * n), fs_hz=FS)
+    rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--baseline",
+                        tmp_path / "zero.npz", "--load-class", "high")  # fmt: skip
+    assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert "zero.npz" in err

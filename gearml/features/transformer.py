@@ -351,7 +351,8 @@ class FeatureExtractor(TransformerMixin, BaseEstimator):
 
     def _line_angles(self, blocks, speeds_hz, record_keys) -> RecordAngles:
         """Without a tachometer: the input angle of every record from the phase of the mesh line
-        ``angle_tracking_`` chose at fit (its channel, order and speed scale), for every channel's families."""
+        ``angle_tracking_`` chose at fit (its channel, order and speed scale), for every channel's
+        families."""
         from .components import tracked_angle
 
         channel, order = self.angle_tracking_["channel"], self.angle_tracking_["order"]
