@@ -1,6 +1,6 @@
 """The damage index under leave-one-machine-out (LOMO): the rows ``benchmarks/bench_assessment.py`` adds.
 
-Machines: the simulated planetary set (experiments/default.toml, its loads as conditions), SpectraQuest
+Machines: the simulated planetary set (experiments/default_index.toml, its loads as conditions), SpectraQuest
 channel a4 (experiments/spectraquest.toml, the gearbox as its healthy spectra show it), the PHM 2009
 spur gearbox run 1 (experiments/phm09.toml) and run 2 (the same experiment on ../shared/data/phm09-run2).
 Each machine's healthy baseline: the first half of every healthy recording (``reference_fraction``); the
@@ -15,9 +15,9 @@ machine and reuses the others'):
   the healthy baseline, representation chosen inside every training fold, shrinkage LDA) scored on the
   machine's conditions it was not trained on (PHM: across load and speed; SpectraQuest: across load;
   simulation: across load, the loaded folds and the 0 N·m fold apart);
-- PHM: the within-condition ceiling (trained on run 1 at a condition, tested on run 2 at the same
-  condition against run 2's own baseline, z direction + shrinkage LDA) and across acquisitions (all of
-  run 1 -> run 2).
+- PHM: the within-condition ceiling (trained on run 1 at a condition, speed and load, tested on run 2 at
+  the same condition against run 2's own baseline, z direction + shrinkage LDA), the same at one load
+  (every speed of it) and across acquisitions (the index classifier on all of run 1 -> run 2).
 
 LOMO (:func:`lomo_rows`): for every held-out machine, on the *other* machines: the design among
 :data:`VARIANTS` with the best mean of (balanced accuracy at their threshold, pair order), the threshold T
@@ -58,7 +58,7 @@ DAMAGED = {
 EARLY = {"simulation": (1, 2, 3), "phm09": (1,), "phm09_run2": (1,)}
 MACHINES = {
     "simulation": dict(
-        config="experiments/default.toml", model="index_assessment", schemes=("leave_one_load_out",)
+        config="experiments/default_index.toml", model="index_assessment", schemes=("leave_one_load_out",)
     ),
     "spectraquest_a4": dict(
         config="experiments/spectraquest.toml",
@@ -244,6 +244,16 @@ def phm_cross_run(repo, datasets_dir=None) -> dict:
         pred, truth = fit_predict(pipeline, (key1 == key).to_numpy(), (key2 == key).to_numpy())
         correct += int(np.sum(pred == truth))
         total += len(truth)
+    load_correct = load_total = 0
+    for load in sorted(set(m1["load_class"].astype(str))):
+        pipeline = make_model("slda", features=features_step(c1, fspec, d1.fs_hz, ch, d1.tachometer_channel))
+        pred, truth = fit_predict(
+            pipeline,
+            (m1["load_class"].astype(str) == load).to_numpy(),
+            (m2["load_class"].astype(str) == load).to_numpy(),
+        )
+        load_correct += int(np.sum(pred == truth))
+        load_total += len(truth)
     pred, truth = fit_predict(
         build_pipeline(c1, spec, d1.fs_hz, ch, d1.tachometer_channel),
         np.ones(len(m1), bool),
@@ -252,6 +262,7 @@ def phm_cross_run(repo, datasets_dir=None) -> dict:
     return {
         "within_condition": correct / total,
         "within_condition_records": total,
+        "within_load": load_correct / load_total,
         "all_run1_to_run2": float(np.mean(pred == truth)),
     }
 
@@ -447,6 +458,17 @@ def classifier_rows(machines: dict, cross_run: dict | None) -> list[dict]:
                 "accuracy": cross_run["within_condition"],
             }
         )
+        if "within_load" in cross_run:
+            rows.append(
+                {
+                    "data": "phm09 run 1 -> run 2",
+                    "scheme": "(c) within-load ceiling",
+                    "mode": "baseline",
+                    "model": "z direction + shrinkage LDA",
+                    "fold": "each load, every speed",
+                    "accuracy": cross_run["within_load"],
+                }
+            )
         rows.append(
             {
                 "data": "phm09 run 1 -> run 2",
