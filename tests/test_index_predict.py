@@ -20,7 +20,7 @@ from gearml.features import FeatureExtractor
 from gearml.features.conditioned import ConditionAwareFeatures, ReferenceRecords
 from gearml.learning import make_model
 from gearml.learning.assessment import AssessmentModel
-from gearml.learning.damage_index import shipped_thresholds
+from gearml.learning.damage_index import MIN_REFERENCES, shipped_thresholds
 from gearml.learning.schema import REPO_ROOT
 from gearml.physics.gearbox import load_gearbox
 from gearml.tracking.export import save_model
@@ -220,14 +220,19 @@ def test_no_baseline_or_a_baseline_of_other_channels_is_one_line(index_model, re
 
 
 def test_a_baseline_too_small_or_all_zero_is_refused_in_one_line(index_model, recordings, capsys, tmp_path):
-    """One healthy record gives no healthy spread (the index's null needs two references at a condition);
-    an all-zero baseline recording is not a healthy machine."""
+    """One or two healthy records give no healthy spread (the index needs MIN_REFERENCES references at
+    conditions with two or more); an all-zero baseline recording is not a healthy machine."""
     _, trend = recordings
     one = _recording(tmp_path / "one.npz", seed=40, n=1)
     rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--baseline", one,
                         "--load-class", "high")  # fmt: skip
     assert rc == 1 and out == "" and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "two" in err and "reference" in err
+    two = _recording(tmp_path / "two.npz", seed=42, n=2)
+    rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--baseline", two,
+                        "--load-class", "high")  # fmt: skip
+    assert rc == 1 and out == "" and len(err.strip().splitlines()) == 1
+    assert f"at least {MIN_REFERENCES} healthy reference records" in err and "gives 2" in err
     n = gear_train_records(load_gearbox(SPUR), 3, seed=41).shape[1] // 2
     np.savez(tmp_path / "zero.npz", vib=np.zeros(3 * n), tach=np.zeros(3 * n), fs_hz=FS)
     rc, out, err = _run(capsys, trend / "week_2.npz", "--model", index_model, "--baseline",

@@ -21,7 +21,8 @@ machines we have and on simulation, never on the machine assessed, and shipped i
 A component is *outside its band* when its own C_k exceeds T; gears whose lines coincide in their TSA
 (``gearml.features.components.inseparable_groups``: two gears on one shaft whose mesh orders are
 multiples) are named as one group. :func:`damage_index` gives a :class:`DamageIndex` (``to_dataframe()``,
-``plot()``); :func:`index_from_z` is the arithmetic alone (the benchmark's LOMO study calls it).
+``plot()``) and refuses a baseline of fewer than :data:`MIN_REFERENCES` usable reference records;
+:func:`index_from_z` is the arithmetic alone (the benchmark's LOMO study calls it).
 """
 
 from __future__ import annotations
@@ -36,6 +37,11 @@ import pandas as pd
 from gearml.errors import InputError
 
 THRESHOLDS_FILE = Path(__file__).with_name("index_thresholds.json")
+#: The fewest healthy reference records (at conditions holding two or more) :func:`damage_index` takes:
+#: the healthy spread and the null's 95th percentile come from them, and from two records at one
+#: condition both are a single difference per feature (a healthy record of the PHM 2009 gearbox read
+#: D = 8.8 against two references of its own recording, 0.76 against ten over five speeds).
+MIN_REFERENCES = 6
 #: Families of the label-free index (``gearml.features.components.SIGNATURE_GROUPS``).
 INDEX_GROUPS = ("local", "modulation", "bearing", "machine_stats")
 SEVERITIES = ("healthy", "early", "advanced")
@@ -269,8 +275,15 @@ def damage_index(
             "the model has no damage index: its features are not component signatures against the healthy "
             'baseline (features set with "component_signatures", representation "z" or "z_direction")'
         )
-    Z, how, _ = step.healthy_z(X, conditions, reference)
     Z_null = step.reference_null_z(reference)
+    usable = int(np.isfinite(np.asarray(Z_null, dtype=float)).any(axis=1).sum())
+    if usable < MIN_REFERENCES:
+        raise InputError(
+            f"the damage index needs at least {MIN_REFERENCES} healthy reference records, two or more at "
+            f"each condition they cover, for the healthy spread (the baseline gives {usable}): give more "
+            "healthy records, e.g. healthy recordings at several speeds or loads"
+        )
+    Z, how, _ = step.healthy_z(X, conditions, reference)
     table = feature_table(step)
     D, C, D_null = index_from_z(Z, Z_null, table, design)
     from gearml.features.components import inseparable_groups
