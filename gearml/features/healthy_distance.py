@@ -18,8 +18,7 @@ healthy reference records of the machine **at the record's own condition**:
   1.4826 · median over all reference records of |log F − median of its condition| · √(n_c / (n_c − 1))
   (conditions with a single reference give none; at least one condition needs two). A spread pooled
   over conditions keeps the unit of z the same at every condition even with two references at each;
-  a robust one keeps one odd reference from shrinking every distance (``docs/learning.md`` compares
-  them).
+  a robust one keeps one odd reference from shrinking every distance.
 - :func:`leave_one_out_z`: each reference against the other references of its condition, scaled by
   √((1 + 1/n_c)/(1 + 1/(n_c − 1))) to the variance a new record has against all n_c: the healthy null
   of the index (what "inside the healthy band" is measured against).

@@ -100,7 +100,7 @@ def plot_index(
     ax.set_xlabel(xlabel)
     ax.set_ylabel("damage index D (healthy widths)")
     ax.set_title(title or "damage index against the machine's healthy band", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.25, which="both")
     fig.tight_layout()
     return fig
@@ -237,7 +237,7 @@ def plot_trend(trend: pd.DataFrame, thresholds, xlabel="recording", title=None, 
     ax.set_xlabel(xlabel)
     ax.set_ylabel("median damage index D")
     ax.set_title(title or "damage index over time (green: inside the healthy band, red: outside)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="best")
     ax.grid(alpha=0.25, which="both")
     fig.tight_layout()
     return fig

@@ -236,7 +236,7 @@ def _verdict(index, rows) -> str:
     damaged = rows[rows["index_state"] == "damaged"]
     t = index.thresholds
     text = (
-        f"{len(rows)} recording(s); healthy band D ≤ {t.healthy_band:.2f} (fitted on other machines: "
+        f"{len(rows)} recording(s); healthy band D ≤ {t.healthy_band:.2f} (fitted on the machines: "
         f"{', '.join(t.fitted_on) or 'shipped'}). "
     )
     if damaged.empty:
