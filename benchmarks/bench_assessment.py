@@ -23,6 +23,7 @@ and the PHM within-condition ceiling (run 1 -> run 2).
 
     python benchmarks/bench_assessment.py [--only simulation|spectraquest_a4|phm09|phm09_run2]
         [--no-train-time] [--fit-thresholds]  # the last also writes gearml/learning/index_thresholds.json
+        [--index-only] [--index-cache DIR]
 
 prints the tables and writes benchmarks/results/assessment.json (``{"rows": [...], "index_machines":
 {...}}``, one row per data, scheme, mode, model and fold, the aggregate rows the targets are stated on and
@@ -30,7 +31,11 @@ the LOMO rows); with ``--only``, the file's rows of the other data (and its trai
 machines' index tables are kept (the LOMO rows are recomputed from all four). ``--no-train-time``
 skips the last row (``python -m gearml.train`` from scratch in a temporary folder). ``--fit-thresholds``
 fits the shipped thresholds on the four machines' index tables (after computing those asked for) and
-writes them, with this command, to the file the package reads.
+writes them, with this command, to the file the package reads. ``--index-only`` runs only the damage
+index's rows and keeps the file's other rows (the quick mode: about 14 min on 2 shared cores, the
+simulated dataset's generation included); ``--index-cache DIR`` keeps each machine's index tables (and PHM's
+run 1 -> run 2) as JSON in DIR and reads them back on a rerun, so ``--index-only --index-cache DIR
+--fit-thresholds`` refits the thresholds in seconds once the tables exist.
 """
 
 from __future__ import annotations

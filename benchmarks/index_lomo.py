@@ -339,7 +339,7 @@ def fit_thresholds(machines: dict) -> dict:
         else round(_advanced(machines, names, SHIPPED), 4),
         "fitted_on": names,
         "design": SHIPPED,
-        "command": "python benchmarks/bench_assessment.py --fit-thresholds",
+        "command": "python benchmarks/bench_assessment.py --index-only --fit-thresholds",
     }
 
 

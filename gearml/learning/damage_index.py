@@ -16,7 +16,8 @@ record's own condition, in units of their pooled spread (:mod:`gearml.features.h
 T (``healthy_band``) and the severity threshold (``advanced``: early vs advanced damage) are fitted on the
 machines we have and on simulation, never on the machine assessed, and shipped in
 ``gearml/learning/index_thresholds.json`` (:func:`shipped_thresholds`); regenerate with
-``python benchmarks/bench_assessment.py --fit-thresholds`` (it writes the file from the machines' indices).
+``python benchmarks/bench_assessment.py --index-only --fit-thresholds`` (it writes the file from the
+machines' indices).
 
 A component is *outside its band* when its own C_k exceeds T; gears whose lines coincide in their TSA
 (``gearml.features.components.inseparable_groups``: two gears on one shaft whose mesh orders are
