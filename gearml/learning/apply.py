@@ -369,6 +369,7 @@ def assess_recordings(
             fs_hz=fs_hz,
             allow_out_of_range=allow_out_of_range,
             interpolate_baseline=interpolate_baseline,
+            index=False,  # _add_index computes it once, with the trend and report
         )
     except RecordsError as exc:
         raise _named(exc, table["file"].tolist(), first) from exc
@@ -418,6 +419,7 @@ def _add_index(
     result.index = model.damage_index(
         records, conditions=conditions, reference=reference, interpolate_baseline=interpolate
     )
+    result.table = pd.concat([result.table, result.index.to_dataframe()], axis=1)
     if report_dir is not None:
         components, spectrum = worst_recording_panels(
             model, records, conditions, reference, result.table, result.index

@@ -308,6 +308,7 @@ class AssessmentModel:
         fs_hz: float | None = None,
         allow_out_of_range: bool = False,
         interpolate_baseline: bool = False,
+        index: bool = True,
     ) -> pd.DataFrame:
         """Label (str), damage level (int) and class probabilities (``proba_<label>``) per record; for a
         model with a damage index (component signatures against the healthy baseline) given ``reference``,
@@ -324,6 +325,7 @@ class AssessmentModel:
         ``interpolate_baseline``: a record whose condition has no reference is compared with references
         interpolated between neighbouring conditions (marked in ``baseline``) instead of being refused
         (the distances from the healthy baseline; other baseline representations interpolate anyway).
+        ``index=False``: no damage index columns (the caller computes the index itself).
         """
         import sklearn
 
@@ -351,11 +353,11 @@ class AssessmentModel:
             out[proba_column(name)] = proba[:, j]
         if allow_out_of_range and outside is not None:
             out["in_training_range"] = ~np.isin(np.arange(len(x)), outside)
-        if reference is not None and self.has_damage_index():
-            index = self.damage_index(
+        if index and reference is not None and self.has_damage_index():
+            found = self.damage_index(
                 x, conditions=conditions, reference=reference, interpolate_baseline=interpolate_baseline
             )
-            out = pd.concat([out, index.to_dataframe()], axis=1)
+            out = pd.concat([out, found.to_dataframe()], axis=1)
         return out
 
     # -- the damage index ------------------------------------------------------------------------------
