@@ -20,6 +20,9 @@ torsional supports (``u`` to ground), couplings between two bodies (shaft torsio
 the housing) and meshes (deflection along the line of action, ``δ = g·q``, positive in
 compression). The mesh row vectors ``g`` follow from the positions of the bodies and the pressure
 angle; for Lin & Parker's single-stage set they reproduce their Eq. (1).
+
+Above 600 lines (about 630): the assembly checks (planets that overlap, supports, meshes) stay with
+the gear set they validate, so a gear set cannot be built without them.
 """
 
 from __future__ import annotations

@@ -15,6 +15,10 @@ Example::
     result = simulate(paper_gearset(crack_level=0.5), OperatingCondition(speed_rpm=700.0, load_nm=500.0))
     result.sensors["sun2_accel"]          # (10240,) m/s²
     result.plot()
+
+Above 600 lines (about 640): the options, the checks that refuse them before any step (sampling,
+speed, substeps, tachometer rate) and the runners that rely on those checks are kept in one module so
+no runner can skip a check.
 """
 
 from __future__ import annotations
