@@ -79,6 +79,25 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         help="assess records unlike the training data too (marked in_training_range false) instead of "
         "refusing them",
     )
+    parser.add_argument(
+        "--gearbox",
+        default=None,
+        metavar="MACHINE_FILE",
+        help="machine (or gearbox) file of the recordings' machine: its rated_torque_nm converts a load "
+        "given in another unit than the model's (--load-percent for a model trained in N·m, or back)",
+    )
+    parser.add_argument(
+        "--sample-scale",
+        default=None,
+        help="the physical value of one count of integer samples (WAV PCM, integer .npy/.npz/.mat) in the "
+        "model's units, e.g. 9.81/32768 when full scale is 1 g in m/s²",
+    )
+    parser.add_argument(
+        "--max-memory-gb",
+        type=float,
+        default=None,
+        help="memory the run may hold in samples and records, GiB (default $GEARML_MAX_MEMORY_GB or 4)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object per record on stdout")
     _index_options(parser)
 
@@ -121,6 +140,11 @@ def conditions_of(args: argparse.Namespace) -> dict:
 
 
 def model_uri(args: argparse.Namespace) -> str:
+    from gearml.errors import InputError
+
+    for name, value in (("--model", args.model), ("--model-name", args.model_name)):
+        if value is not None and not value.strip():  # never silently the default champion
+            raise InputError(f"{name} is empty: give a model folder or URI, or leave {name} out")
     return args.model or f"models:/{args.model_name}@champion"
 
 
@@ -129,25 +153,38 @@ def run(args: argparse.Namespace) -> int:
 
     import pandas as pd
 
-    from gearml.errors import MissingConditionError, UnreadConditionError
+    from gearml.datasets.budget import memory_budget
+    from gearml.datasets.readers import check_sample_scale
+    from gearml.errors import InputError, MissingConditionError, UnreadConditionError
     from gearml.learning.apply import assess_recordings, parse_channel_map
+    from gearml.learning.condition_checks import machine_rated_torque_nm, resolve_conditions
     from gearml.tracking.loading import load_model
 
     uri = model_uri(args)
     channel_map = parse_channel_map(args.channel_map)
+    budget, scale = memory_budget(args.max_memory_gb), check_sample_scale(args.sample_scale)  # before loading
+    rated = None if args.gearbox is None else machine_rated_torque_nm(args.gearbox)
     model = load_model(uri, tracking_uri=args.tracking_uri)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
+            conditions, converted = resolve_conditions(model, conditions_of(args), rated)
+            if rated is not None and not converted:
+                raise InputError(_unused_gearbox(args.gearbox, model, conditions))
+            if converted:
+                print(f"{uri}: note: {converted}", file=sys.stderr)
             result = assess_recordings(
                 args.recordings,
                 model,
                 fs_hz=args.fs_hz,
                 overlap=args.overlap,
-                conditions=conditions_of(args),
+                conditions=conditions,
                 baseline=args.baseline,
                 channel_map=channel_map,
                 allow_out_of_range=args.allow_out_of_range,
+                sample_scale=scale,
+                budget=budget,
+                rated_torque_nm=rated,
                 interpolate_baseline=args.allow_interpolated_baseline,
                 order_by=args.order_by,
                 manifest=args.manifest,
@@ -179,6 +216,21 @@ def run(args: argparse.Namespace) -> int:
         print(result.summary().to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     _print_index(result)
     return 0
+
+
+def _unused_gearbox(path: str, model, conditions: dict) -> str:
+    """Why ``--gearbox`` would change nothing: it only converts a load given in another unit."""
+    from gearml.conditions import NUMERIC_LOADS
+
+    if not any(c in model.conditions_read() for c in NUMERIC_LOADS):
+        why = "the model reads no load"
+    else:
+        given = [c for c in NUMERIC_LOADS if c in conditions]
+        why = f"the load is given in the model's unit ({option(given[0])})" if given else "no load is given"
+    return (
+        f"--gearbox {path}: the machine file only converts a load given in another unit than the "
+        f"model's, and {why}, so it would change nothing; leave --gearbox out"
+    )
 
 
 def _print_index(result) -> None:

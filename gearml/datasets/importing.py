@@ -84,13 +84,18 @@ def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> 
 
     A folder's or glob's files must lie inside its folder, and a file given alone inside its own folder
     (:func:`_check_inside`): a symbolic link to a file elsewhere is refused."""
+    more = ""
     if isinstance(source, (str, os.PathLike)):
+        if not str(source).strip():  # Path("") is the current folder: never read what was not named
+            raise InputError("a recording path is empty (''): give a file, folder or glob")
         path = Path(source)
         if path.is_dir():
             files = sorted(p for p in path.iterdir() if p.is_file() and p.name.lower().endswith(SUFFIXES))
             for file in files:
                 check_inside(file, path)
-        elif _is_glob(str(source)):
+            if not files and any(p.is_dir() for p in path.iterdir()):
+                more = "; its subfolders are not searched: give them"
+        elif _is_glob(str(source)) and not path.exists():  # a file named 'a[1].csv' is taken as named
             files = sorted(Path(p) for p in glob.glob(str(source)) if Path(p).is_file())
             for file in files:
                 check_inside(file, _glob_root(str(source)))
@@ -100,8 +105,22 @@ def find_recordings(source: str | os.PathLike | Sequence[str | os.PathLike]) -> 
     else:
         files = [Path(p) for p in source]
     if not files:
-        raise FileNotFoundError(f"{source}: no recordings found (supported: {', '.join(SUFFIXES)})")
+        raise FileNotFoundError(f"{source}: no recordings found (supported: {', '.join(SUFFIXES)}){more}")
     return files
+
+
+def _check_pulses(file, name: str, tach: np.ndarray, fs_hz: float) -> None:
+    """:class:`InputError` unless the tachometer channel ``name`` of ``file`` is a regular pulse train
+    (:func:`gearml.signals.tachometer.pulse_times`): a vibration channel named as the tachometer would
+    give every order feature a wrong shaft speed."""
+    from gearml.signals.tachometer import pulse_times
+
+    try:
+        pulse_times(tach, fs_hz)
+    except InputError as exc:
+        raise InputError(
+            f"{file}: tachometer_channel {name!r}: {exc}; is it the tachometer (--tachometer-channel)?"
+        ) from exc
 
 
 def _check_exist(files: Sequence[str | os.PathLike], what: str) -> None:
@@ -284,6 +303,8 @@ def import_recordings(
                 budget=budget,
             )
             held = budget.charge(array_bytes(rec.n_samples, len(rec.channels)), f"{file}: its samples")
+            if tachometer_channel is not None:
+                _check_pulses(file, rec.tachometer_channel, rec.signals[rec.tachometer_channel], rec.fs_hz)
             if fs_seen is None:
                 fs_seen = (rec.fs_hz, file)
             elif not np.isclose(rec.fs_hz, fs_seen[0], rtol=1e-9):

@@ -169,6 +169,8 @@ class AssessmentModel:
         if fs_hz is None:
             return
         fs_hz = float(fs_hz)
+        if not (np.isfinite(fs_hz) and fs_hz > 0):
+            raise InputError(f"fs_hz must be a positive finite sampling rate in Hz, got {fs_hz:g}")
         if not np.isclose(fs_hz, self.fs_hz, rtol=FS_REL_TOL, atol=0.0):
             raise InputError(
                 f"fs_hz: the recording is sampled at {fs_hz:g} Hz but the model was trained at "
@@ -212,18 +214,27 @@ class AssessmentModel:
     def screen(self, x: np.ndarray, conditions=None, allow_out_of_range: bool = False) -> np.ndarray | None:
         """Check checked records ``x`` (and their ``conditions``) before they are assessed:
         :class:`~gearml.errors.UndefinedRecordsError` for a constant or all-zero vibration channel;
-        :class:`~gearml.errors.OutOfRangeError` for records outside the training ``envelope`` unless
-        ``allow_out_of_range``. Returns the indices of the records outside (None without an envelope)."""
+        :class:`~gearml.errors.OutOfRangeError` for records with a clipped channel or two channels of one
+        signal (:func:`~.condition_checks.faulty_channels`), outside the training ``envelope``, or whose
+        stated conditions or channel names the signal contradicts (:mod:`.condition_checks`), unless
+        ``allow_out_of_range``. Returns the indices of the records outside (None without an envelope and
+        nothing faulty)."""
         self._check_not_constant(x)
-        if self.envelope is None:
+        from .condition_checks import faulty_channels
+        from .condition_checks import outside as outside_envelope  # also the stated conditions vs signal
+
+        records = x.reshape(len(x), self.n_channels, self.record_length)
+        vibration = [c for c in self.channel_names if c != self.tachometer_channel]
+        faulty = faulty_channels(records, self.channel_names, vibration)
+        if self.envelope is None and not len(faulty):
             return None
-        outside = self.envelope.outside(x, conditions if isinstance(conditions, pd.DataFrame) else None)
+        if self.envelope is not None:
+            table = conditions if isinstance(conditions, pd.DataFrame) else None
+            faulty = pd.concat([faulty, outside_envelope(self.envelope, x, table)], ignore_index=True)
+        outside = faulty.drop_duplicates("record").sort_values("record", kind="stable")  # first reason each
         if len(outside) and not allow_out_of_range:
             first = outside.iloc[0]
-            reason = (
-                f"{first['what']} = {first['value']:.4g} where the training data allow "
-                f"[{first['lowest']:.4g}, {first['highest']:.4g}]"
-            )
+            reason = str(first["reason"])
             records_out = outside["record"].astype(int).tolist()
             raise OutOfRangeError(
                 f"records {records_out[:10]}{' ...' if len(records_out) > 10 else ''} lie outside the "

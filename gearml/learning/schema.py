@@ -201,6 +201,8 @@ class ExperimentConfig:
         if not self.registered_model:
             object.__setattr__(self, "registered_model", self.name)
         check_name(self.registered_model, "[experiment] registered_model")
+        if not 0 <= self.seed < 2**32:
+            raise InputError(f"[experiment] seed must be an integer in [0, 2**32 - 1], got {self.seed}")
         schemes = self.evaluation.schemes
         if not self.primary:
             object.__setattr__(
@@ -317,6 +319,9 @@ def config_from_dict(
             features.updated({**spec.features, **member}, f"{where}.members[{j}]", source)
         models.append(spec)
     name = exp.get("name", f"gearml-{dataset.name}")
+    for key in ("name", "registered_model", "primary"):
+        if isinstance(exp.get(key), str) and not exp[key].strip():  # never silently the default
+            raise InputError(f"{source}: [experiment] {key} is empty; give one or leave the key out")
     try:
         return ExperimentConfig(
             name=convert(name, str, "experiment.name", source),
@@ -334,7 +339,7 @@ def config_from_dict(
             source=source,
         )
     except ValueError as exc:
-        raise InputError(f"{source}: {exc}") from exc
+        raise InputError(exc if str(exc).startswith(f"{source}:") else f"{source}: {exc}") from exc
 
 
 def _check_ranking(ranking: dict, where: str, source: str) -> None:
@@ -389,10 +394,29 @@ def select_models(config: ExperimentConfig, models: list[str] | None) -> list[Mo
     return [m for m in specs if m.label in models]
 
 
+def _reads_a_gearbox(fspec: FeatureSpec) -> bool:
+    """Whether features of ``fspec`` read what a gearbox file gives: a family reading the shaft speed, a
+    gear or the gearbox, or a tachometer channel (its pulses per revolution)."""
+    from gearml.features.families import family_class
+    from gearml.features.transformer import resolve_features
+
+    reads = set()
+    for name, _ in resolve_features(fspec.set):
+        cls = family_class(name)
+        reads |= set(cls.fit_reads) | set(cls.transform_reads)
+    return bool(reads & {"speed", "gear", "gearbox"}) or fspec.extractor.get("tachometer_channel") is not None
+
+
 def with_gearbox(config: ExperimentConfig, gearbox: str | os.PathLike) -> ExperimentConfig:
     """``config`` with another gearbox file for the features (``--gearbox FILE``)."""
     path = Path(gearbox)
     if not path.is_file():
         raise FileNotFoundError(f"--gearbox {path}: no such file")
+    if not any(_reads_a_gearbox(f) for spec in config.models for f in config.member_features(spec)):
+        raise InputError(
+            f"--gearbox {path}: no model of {config.source} reads a gearbox (its features "
+            f"{sorted({str(f.set) for spec in config.models for f in config.member_features(spec)})} need no "
+            "shaft speed, gear or gearbox), so the file would change nothing; leave --gearbox out"
+        )
     table = {**config.features.as_table(), "gearbox": str(path.resolve())}
     return replace(config, features=_feature_spec(table, "features", f"--gearbox {path}"))

@@ -20,6 +20,9 @@ torsional supports (``u`` to ground), couplings between two bodies (shaft torsio
 the housing) and meshes (deflection along the line of action, ``δ = g·q``, positive in
 compression). The mesh row vectors ``g`` follow from the positions of the bodies and the pressure
 angle; for Lin & Parker's single-stage set they reproduce their Eq. (1).
+
+Above 600 lines (about 630): the assembly checks (planets that overlap, supports, meshes) stay with
+the gear set they validate, so a gear set cannot be built without them.
 """
 
 from __future__ import annotations
@@ -329,6 +332,7 @@ class GearSet:
             for body_name in (c.body_a, c.body_b):
                 if body_name not in by_name:
                     raise ValueError(f"coupling: body {body_name!r} is not a body of {self.name!r}")
+        _check_planets_apart(self.name, [b for b in self.bodies if b.kind == "planet"], self.meshes)
         for sensor in self.sensor_list:
             if sensor.body not in by_name:
                 raise ValueError(
@@ -575,6 +579,37 @@ class GearSet:
             )
             gs = replace(gs, meshes=meshes)
         raise ValueError(f"gear set {self.name!r}: could not find loaded flanks consistent with the load")
+
+
+def _check_planets_apart(name: str, planets: list[Body], meshes) -> None:
+    """``ValueError`` when two planets of one carrier and stage (one plane: the stage of their meshes)
+    sit inside each other: one's centre within the other's base circle, as 403 planets on one orbit
+    would. Lumped parameters may overlap less than that (Lin & Parker's planet-count study puts six
+    planets on the geometry of three), so a partial overlap of the base circles is let through."""
+    stage_of: dict[str, str] = {}
+    for m in meshes:
+        for body in (m.body_a, m.body_b):
+            stage_of.setdefault(body, m.stage)
+    by_carrier: dict[tuple, list[Body]] = {}
+    for p in planets:
+        by_carrier.setdefault((p.carrier, stage_of.get(p.name, "")), []).append(p)
+    for group in by_carrier.values():
+        if len(group) < 2:
+            continue
+        xy = np.array([p.position_m for p in group])
+        radius = np.array([p.radius_m for p in group])
+        distance = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(distance, np.inf)
+        overlapping = np.argwhere(distance < np.maximum(radius[:, None], radius[None]))
+        if len(overlapping):
+            i, j = overlapping[0]  # the first pair, in the bodies' order
+            inside = max(radius[i], radius[j]) * 1e3
+            raise ValueError(
+                f"gear set {name!r}: planets {group[i].name!r} and {group[j].name!r} overlap: their centres "
+                f"are {distance[i, j] * 1e3:.4g} mm apart, inside the {inside:.4g} mm "
+                f"base radius ({len(group)} planets on the carrier); fewer planets, smaller ones or a larger "
+                "orbit"
+            )
 
 
 def gearset_from_dict(data: dict, source: str = "<dict>") -> GearSet:
