@@ -7,8 +7,10 @@ other records and the held-out records are checked (:func:`gearml.learning.condi
 four times: as they are, with their true conditions (``truthful``: a refusal other than the condition
 range's is a false refusal); with half the true speed stated (``speed x 0.5``); with the training load
 farthest from the true one stated (``load far``); and with the first two vibration channels' names
-swapped (``swapped``). Refusals are counted per kind (``range``: the condition outside the training
-range, expected for a value beyond the others; ``speed``, ``level``, ``channels``; ``features``: the
+swapped (``swapped``); and with every vibration channel replaced by white noise at its level (``white
+noise``). Refusals are counted per kind (``range``: the condition outside the training
+range, expected for a value beyond the others; ``speed``, ``level``, ``channels``, ``lines`` (none of
+the machine's lines); ``features``: the
 envelope's indicators).
 
     python benchmarks/condition_margin.py      # a few minutes; needs datasets/ (python -m gearml.train
@@ -42,8 +44,8 @@ STATED = ("speed_rpm", "load_nm", "load_percent", "recording_id")
 
 
 def _kind(what: str, reason: str) -> str:
-    if what == "channels":
-        return "channels"
+    if what in ("channels", "lines"):
+        return what
     if what not in NUMERIC_CONDITIONS:
         return "features"
     if "where the training data allow" in reason or "it assesses" in reason:
@@ -53,12 +55,15 @@ def _kind(what: str, reason: str) -> str:
 
 def _counts(found: pd.DataFrame) -> dict[str, int]:
     kinds = [_kind(w, r) for w, r in zip(found["what"], found["reason"], strict=True)]
-    return {k: kinds.count(k) for k in ("features", "channels", "speed", "level", "range") if k in kinds}
+    return {
+        k: kinds.count(k) for k in ("features", "channels", "lines", "speed", "level", "range") if k in kinds
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", RuntimeWarning)
     rows = []
+    rng = np.random.default_rng(0)
     for name, channels, tach, columns in CASES:
         dataset = load(name)
         vibration = list(channels or [c for c in dataset.channels if c != tach])
@@ -76,7 +81,15 @@ def main(argv: list[str] | None = None) -> int:
                 held = (meta[column] == value).to_numpy()
                 env = TrainingEnvelope.fit(X[~held], dataset.fs_hz, record_channels, tach, meta[~held])
                 truth = stated[held].reset_index(drop=True)
-                cases = {"truthful": (X[held], truth), "swapped": (swapped[held], truth)}
+                noise = X[held].copy()  # every vibration channel white noise at its own level
+                for i in range(len(vibration)):
+                    part = noise[:, i * n : (i + 1) * n]
+                    part[:] = rng.standard_normal(part.shape) * part.std(axis=1, keepdims=True)
+                cases = {
+                    "truthful": (X[held], truth),
+                    "swapped": (swapped[held], truth),
+                    "white noise": (noise, truth),
+                }
                 if truth["speed_rpm"].notna().any():
                     cases["speed x 0.5"] = (X[held], truth.assign(speed_rpm=truth["speed_rpm"] / 2))
                 for column_load in ("load_nm", "load_percent"):

@@ -266,3 +266,24 @@ def test_a_model_not_told_the_speed_refuses_lines_far_from_its_training_speeds(t
     assert (
         found["reason"].str.contains(r"the mesh-order lines say 3[45]\d rpm .* trained at 700-700 rpm").all()
     )
+
+
+def test_white_noise_at_the_training_level_is_refused_as_no_vibration_of_the_machine(trained, capsys):
+    """Every channel of a recording replaced by white noise of its own RMS: its lines match the training
+    lines at no speed, so it is refused (it was assessed with p = 1.000); the recording itself passes."""
+    _, folder, _, _, files = trained
+    frame = pd.read_csv(files / "crack50_600nm.csv")
+    rng = np.random.default_rng(3)
+    for c in CHANNELS:
+        frame[c] = rng.standard_normal(len(frame)) * frame[c].std()
+    noise = files.parent / "noise_600nm.csv"
+    frame.to_csv(noise, index=False)
+    rc, out, err = _predict(capsys, noise, "--model", folder, "--speed-rpm", 700, "--load-nm", 600)
+    assert rc == 1 and out == "" and len(err.strip().splitlines()) == 1, err
+    assert "shows none of the machine's spectral lines" in err and "--allow-out-of-range" in err
+    rc, out, err = _predict(capsys, files / "crack50_600nm.csv", "--model", folder, "--speed-rpm", 700,
+                            "--load-nm", 600)  # fmt: skip
+    assert rc == 0, err
+    model, *_ = trained
+    signature = model.envelope.signature
+    assert 0.3 < signature.line_match < 1.0  # the training records' own lines: what noise is judged against

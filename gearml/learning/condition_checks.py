@@ -18,6 +18,10 @@ ranges of indicators and conditions:
   its name; when another assignment of the names fits better by :data:`SWAP_MARGIN` (mean squared
   z-score, summed over the channels; the mean over a recording's records), the names are refused as
   swapped.
+- **lines at all**: a record whose lines match the template at no speed (the training and stated
+  speeds × / ÷ 4) nearly as well as the worst training record
+  did at its own (below :data:`LINE_SHARE` of it) is no vibration of this machine: white noise at the
+  training level, another machine, a disconnected sensor.
 - **load (or any numeric condition with two or more training values)**: each channel's RMS against
   the training records at the stated value (between two training values: either's range), widened by
   :data:`LEVEL_MARGIN`: ``the vibration levels fit load_nm 600 of the training data, load_nm
@@ -47,6 +51,10 @@ SPEED_TOLERANCE = 0.10
 SPEED_EVIDENCE = 0.30
 #: ... and the stated speed matches at most this share of the best match.
 SPEED_CONTRAST = 0.75
+#: A record's best line match below this share of the worst training record's (at its own speed) shows
+#: none of the machine's lines (held-out conditions of the three datasets: 0.94 and above; white noise
+#: at their level: 0.71 and below; ``python benchmarks/condition_margin.py``, case ``white noise``).
+LINE_SHARE = 0.82
 #: A channel's RMS may lie this factor beyond the training range at the stated condition.
 LEVEL_MARGIN = 2.0
 #: Another assignment of the channel names must fit better by this much to call them swapped.
@@ -225,6 +233,7 @@ def outside(envelope, records: np.ndarray, conditions: pd.DataFrame | None = Non
         base[stated][_COLUMNS].itertuples(index=False),  # a stated condition beyond the training range
         _levels(signature, records, envelope, conditions),
         _unstated_speed(envelope, signature, measures, conditions),
+        _no_lines(signature, measures, conditions),  # last: a record at another speed says so first
     ):
         for row in rows:
             first.setdefault(int(row[0]), tuple(row))
@@ -305,6 +314,30 @@ def _stated_speed(signature, measures, conditions):
                 b * (1 + SPEED_TOLERANCE),
                 reason,
             )
+
+
+def _no_lines(signature, measures, conditions):
+    """Rows for the records whose lines match the training lines at no speed (the training and stated
+    speeds × / ÷ 4)."""
+    if signature.template is None or signature.line_match is None:
+        return
+    stated = _known(conditions, "speed_rpm", measures.level.shape[1])
+    low, high = signature.speeds_rpm
+    given = stated[np.isfinite(stated) & (stated > 0)]
+    match = signature.speed_match(
+        measures.lines, (float(np.min([low, *given])), float(np.max([high, *given])))
+    )
+    speeds, score = match.best()
+    first, last = match.speeds_rpm[0], match.speeds_rpm[-1]
+    floor = LINE_SHARE * signature.line_match
+    for r in np.flatnonzero(score < floor):
+        reason = (
+            f"the recording shows none of the machine's spectral lines (its best match with the training "
+            f"records' lines is r = {score[r]:.2f}, at {speeds[r]:.0f} rpm, of {first:.0f}-{last:.0f} rpm; "
+            f"every training record matched at least {signature.line_match:.2f} at its own speed): "
+            "noise, another machine or a loose or disconnected sensor; check the recording"
+        )
+        yield (int(r), "lines", float(score[r]), floor, math.nan, reason)
 
 
 def _unstated_speed(envelope, signature, measures, conditions):
