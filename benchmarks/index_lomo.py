@@ -39,7 +39,13 @@ import numpy as np
 import pandas as pd
 
 from gearml.learning.damage_index import INDEX_GROUPS, IndexDesign, feature_table, index_from_z
-from gearml.learning.label_free import pair_order
+from gearml.learning.label_free import (
+    advanced_threshold,
+    balanced_accuracy,
+    best_threshold,  # noqa: F401  (re-exported: the tests call it here)
+    healthy_band_threshold,
+    pair_order,
+)
 
 VARIANTS = {
     "shipped: local+modulation+bearing+machine stats": IndexDesign(),
@@ -268,21 +274,7 @@ def phm_cross_run(repo, datasets_dir=None) -> dict:
 
 
 # -- LOMO ------------------------------------------------------------------------------------------------
-def _bacc(damaged, called) -> float:
-    damaged, called = np.asarray(damaged, bool), np.asarray(called, bool)
-    return float(0.5 * (called[damaged].mean() + (~called[~damaged]).mean()))
-
-
-def best_threshold(scores, labels) -> float:
-    """The threshold maximising the mean balanced accuracy over machines (each machine weighs the same):
-    the geometric centre of the best plateau over a grid of every score's quantiles."""
-    every = np.concatenate([np.asarray(s, float) for s in scores])
-    grid = np.unique(np.quantile(every, np.linspace(0, 1, 801)))
-    value = np.array(
-        [np.mean([_bacc(lb, np.asarray(s) > t) for s, lb in zip(scores, labels, strict=True)]) for t in grid]
-    )
-    best = grid[np.abs(value - value.max()) < 1e-12]
-    return float(np.exp(np.mean(np.log(np.clip(best, 1e-12, None)))))
+_bacc = balanced_accuracy  # the procedure lives in gearml.learning.label_free (one fit for every user)
 
 
 def _levels(machine: dict) -> np.ndarray:
@@ -290,8 +282,8 @@ def _levels(machine: dict) -> np.ndarray:
 
 
 def _threshold(machines: dict, names, variant) -> float:
-    return best_threshold(
-        [machines[n]["variants"][variant]["D"] for n in names], [_levels(machines[n]) > 0 for n in names]
+    return healthy_band_threshold(
+        [machines[n]["variants"][variant]["D"] for n in names], [_levels(machines[n]) for n in names]
     )
 
 
@@ -299,13 +291,11 @@ def _advanced(machines: dict, names, variant) -> float | None:
     names = [n for n in names if n in EARLY]
     if not names:
         return None
-    scores, labels = [], []
-    for n in names:
-        lv, D = _levels(machines[n]), np.asarray(machines[n]["variants"][variant]["D"])
-        dmg = lv > 0
-        scores.append(D[dmg])
-        labels.append(~np.isin(lv[dmg], EARLY[n]))
-    return best_threshold(scores, labels)
+    return advanced_threshold(
+        [machines[n]["variants"][variant]["D"] for n in names],
+        [_levels(machines[n]) for n in names],
+        [EARLY[n] for n in names],
+    )
 
 
 def select_variant(machines: dict, names) -> tuple[str, float]:

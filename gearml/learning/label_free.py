@@ -22,7 +22,14 @@ import pandas as pd
 from .damage_index import IndexThresholds, damage_index, index_features_step, shipped_thresholds
 from .evaluation import metric_key
 
-__all__ = ["LabelFreeResult", "label_free_assessment", "pair_order"]
+__all__ = [
+    "LabelFreeResult",
+    "balanced_accuracy",
+    "best_threshold",
+    "fit_thresholds",
+    "label_free_assessment",
+    "pair_order",
+]
 
 
 def pair_order(score, level, within=None) -> float:
@@ -42,6 +49,60 @@ def pair_order(score, level, within=None) -> float:
         good += np.sum(d_s[m] > 0) + 0.5 * np.sum(d_s[m] == 0)
         total += m.sum()
     return float(good / total) if total else float("nan")
+
+
+def balanced_accuracy(damaged, called) -> float:
+    """Mean of the recall of the damaged and of the healthy records (``called``: said damaged)."""
+    damaged, called = np.asarray(damaged, bool), np.asarray(called, bool)
+    return float(0.5 * (called[damaged].mean() + (~called[~damaged]).mean()))
+
+
+def best_threshold(scores, labels) -> float:
+    """The threshold maximising the mean balanced accuracy over machines (each machine weighs the same):
+    the geometric centre of the best plateau over a grid of every score's quantiles."""
+    every = np.concatenate([np.asarray(s, float) for s in scores])
+    grid = np.unique(np.quantile(every, np.linspace(0, 1, 801)))
+    value = np.array(
+        [
+            np.mean([balanced_accuracy(lb, np.asarray(s) > t) for s, lb in zip(scores, labels, strict=True)])
+            for t in grid
+        ]
+    )
+    best = grid[np.abs(value - value.max()) < 1e-12]
+    return float(np.exp(np.mean(np.log(np.clip(best, 1e-12, None)))))
+
+
+def healthy_band_threshold(indices, levels) -> float:
+    """T of the healthy band fitted on machines: per machine the damage index D of its scored records
+    and their damage levels (0 = healthy); :func:`best_threshold` of healthy vs damaged."""
+    return best_threshold([np.asarray(d, float) for d in indices], [np.asarray(lv) > 0 for lv in levels])
+
+
+def advanced_threshold(indices, levels, early) -> float | None:
+    """The severity threshold (early vs advanced damage) fitted on the damaged records of the machines
+    whose ``early`` (the damage levels counted as early; None: the machine has no severity split) is
+    given: :func:`best_threshold` of advanced vs early; None without such a machine."""
+    scores, labels = [], []
+    for d, lv, e in zip(indices, levels, early, strict=True):
+        if e is None:
+            continue
+        d, lv = np.asarray(d, float), np.asarray(lv)
+        dmg = lv > 0
+        scores.append(d[dmg])
+        labels.append(~np.isin(lv[dmg], list(e)))
+    return best_threshold(scores, labels) if scores else None
+
+
+def fit_thresholds(indices, levels, early, fitted_on=(), command: str = "") -> IndexThresholds:
+    """The label-free thresholds fitted on machines (the procedure of the shipped ones): the healthy band
+    :func:`healthy_band_threshold` and the severity threshold :func:`advanced_threshold`, from each
+    machine's D of its scored records, their levels and its early levels (or None)."""
+    return IndexThresholds(
+        healthy_band_threshold(indices, levels),
+        advanced_threshold(indices, levels, early),
+        tuple(fitted_on),
+        command,
+    )
 
 
 @dataclass
