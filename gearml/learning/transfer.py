@@ -10,7 +10,12 @@ of B (:func:`~gearml.learning.splits.reference_mask`), given as ``reference=`` a
 model scores the same records of B (all others). Nothing of B is fitted or chosen on.
 
 Results (:class:`TransferResult`): per model the accuracy over B's damage states, the healthy-vs-damaged
-accuracy (a level above 0 against 0), the recall of every state and the confusion matrix; and
+accuracy (a level above 0 against 0), the recall of every state and the confusion matrix; per model with
+a damage index (component signatures against the healthy baseline, :mod:`gearml.learning.damage_index`)
+its label-free assessment of B (:class:`IndexTransfer`): the index's thresholds, the healthy band and the
+severity split (early vs advanced damage), fitted on A alone (A's damage index of its scored records
+against A's own healthy references, :func:`~gearml.learning.label_free.fit_thresholds`: the procedure of
+the shipped thresholds), then applied to B's index against B's own references; and
 :func:`signatures`, per feature the damage effect of every state in A and in B, each relative to its
 own healthy spread: which signatures carry from A to B (the same sign) and which do not.
 """
@@ -29,6 +34,7 @@ import pandas as pd
 
 from gearml.errors import InputError
 
+from .damage_index import IndexThresholds
 from .evaluation import confusion
 from .schema import ExperimentConfig, FeatureSpec
 
@@ -85,6 +91,103 @@ class TransferModel:
 
 
 @dataclass
+class IndexTransfer:
+    """The label-free assessment of B by one model's damage index (module docstring): the ``thresholds``
+    fitted on A alone, the ``early`` levels of the severity split (A's first damaged state when A holds
+    three or more, the rest advanced), A's scored records' index and levels (``index_train``,
+    ``levels_train``: what the thresholds were fitted on) and B's :class:`~gearml.learning.label_free.
+    LabelFreeResult` (``test``). States read from the index: healthy (D ≤ T), early (T < D ≤ advanced),
+    advanced (D > advanced)."""
+
+    label: str
+    thresholds: IndexThresholds
+    early: tuple[int, ...]
+    class_names: list[str]
+    index_train: np.ndarray
+    levels_train: np.ndarray
+    test: Any
+
+    def _severity_true(self, levels) -> np.ndarray:
+        levels = np.asarray(levels)
+        if self.thresholds.advanced is None:  # no severity split: healthy or damaged
+            return (levels > 0).astype(np.int64)
+        return np.where(levels == 0, 0, np.where(np.isin(levels, list(self.early)), 1, 2))
+
+    def _severity_called(self, index) -> np.ndarray:
+        index = np.asarray(index, dtype=float)
+        called = (index > self.thresholds.healthy_band).astype(np.int64)
+        if self.thresholds.advanced is not None:
+            called[index > self.thresholds.advanced] = 2
+        return called
+
+    @property
+    def y_true(self) -> np.ndarray:
+        """B's scored records as healthy 0 / early 1 / advanced 2."""
+        return self._severity_true(self.test.table["damage_level"])
+
+    @property
+    def y_pred(self) -> np.ndarray:
+        return self._severity_called(self.test.table["damage_index"])
+
+    @property
+    def accuracy(self) -> float:
+        """Healthy / early / advanced right (with B's three states healthy, chipped, broken: the 3-state
+        accuracy)."""
+        return float(np.mean(self.y_true == self.y_pred))
+
+    @property
+    def damage_accuracy(self) -> float:
+        return float(np.mean((self.y_true > 0) == (self.y_pred > 0)))
+
+    def recall(self) -> dict[str, float]:
+        """Per state of B, the share of its records given their own severity (healthy, early, advanced)."""
+        levels = self.test.table["damage_level"].to_numpy()
+        right = self.y_true == self.y_pred
+        return {
+            name: float(np.mean(right[levels == level])) if (levels == level).any() else math.nan
+            for level, name in enumerate(self.class_names)
+        }
+
+    def named(self) -> dict[str, dict[str, Any]]:
+        """Per damaged state of B: the component most often the largest (and in which share of its
+        records), the components outside their band in most records, the median component indices."""
+        frame = self.test.named()
+        out = {}
+        for state, part in frame.groupby("state", sort=False) if not frame.empty else []:
+            physical = part[part["component"] != "machine"].sort_values("top", ascending=False)
+            out[state] = {
+                "largest": str(physical["component"].iloc[0]) if len(physical) else "",
+                "largest_share": float(physical["top"].iloc[0]) if len(physical) else math.nan,
+                "outside_in_most": part.loc[part["outside"] >= 0.5, "component"].tolist(),
+                "median_index": {
+                    r.component: round(r.median_index, 3)
+                    for r in part.sort_values("median_index", ascending=False).itertuples()
+                },
+            }
+        return out
+
+    def metrics(self) -> dict[str, Any]:
+        train_called = self._severity_called(self.index_train)
+        train_true = self._severity_true(self.levels_train)
+        test = self.test.metrics()
+        return {
+            "accuracy": self.accuracy,
+            "damage_accuracy": self.damage_accuracy,
+            "balanced_accuracy": test.get("label_free_balanced_accuracy", math.nan),
+            "pair_order": test["label_free_pair_order"],
+            "recall": self.recall(),
+            "confusion": confusion(self.y_true, self.y_pred, [0, 1, 2]).tolist(),
+            "healthy_band": self.thresholds.healthy_band,
+            "advanced": self.thresholds.advanced,
+            "fitted_on": list(self.thresholds.fitted_on),
+            "early_states": [self.class_names[k] for k in self.early],
+            "train_accuracy": float(np.mean(train_called == train_true)),
+            "train_damage_accuracy": float(np.mean((train_called > 0) == (train_true > 0))),
+            "named": self.named(),
+        }
+
+
+@dataclass
 class TransferResult:
     """Outcome of :func:`run_transfer`: the two datasets, the scored and reference records of B, every
     model's :class:`TransferModel`, the champion (chosen on A) and the experiment on A."""
@@ -99,6 +202,7 @@ class TransferResult:
     models: list[TransferModel]
     champion: str
     experiment: Any = field(default=None, repr=False)
+    indices: list[IndexTransfer] = field(default_factory=list)
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per model: mode, A's primary-scheme accuracy, B's accuracy, healthy-vs-damaged
@@ -109,6 +213,13 @@ class TransferResult:
             row |= {"accuracy": m.accuracy, "damage_accuracy": m.damage_accuracy}
             row |= {f"recall_{k}": v for k, v in m.recall().items()}
             row["champion"] = m.label == self.champion
+            rows.append(row)
+        for m in self.indices:
+            row = {"model": f"{m.label} index", "mode": "label_free",
+                   f"train_{self.primary}_accuracy": m.metrics()["train_accuracy"]}  # fmt: skip
+            row |= {"accuracy": m.accuracy, "damage_accuracy": m.damage_accuracy}
+            row |= {f"recall_{k}": v for k, v in m.recall().items()}
+            row["champion"] = False
             rows.append(row)
         return pd.DataFrame(rows)
 
@@ -123,6 +234,7 @@ class TransferResult:
             "class_names": self.class_names,
             "champion": self.champion,
             "models": {m.label: {"mode": m.mode, **m.metrics()} for m in self.models},
+            "index": {m.label: m.metrics() for m in self.indices},
         }
 
 
@@ -161,6 +273,7 @@ def run_transfer(
     data_dir: str | os.PathLike | None = None,
     models: list[str] | None = None,
     test_scale: dict[str, float] | None = None,
+    early_states: tuple[str, ...] | None = None,
     workers: int | None = None,
     progress: bool = True,
 ) -> TransferResult:
@@ -168,7 +281,9 @@ def run_transfer(
     :class:`~gearml.datasets.provision.DatasetSpec`, e.g. another experiment's ``[dataset]``) with every
     model (see the module docstring). ``data_dir``: B's recordings folder (replaces its import path);
     ``test_scale``: channel -> factor applied to B's records (its recorder unit into A's, e.g. V into
-    m/s²); ``models``: only these run names. Checked before any work: A's config
+    m/s²); ``models``: only these run names; ``early_states``: A's damaged states counted as early damage
+    for the index's severity split (default A's first damaged state when A holds three states or more,
+    else none: no severity threshold). Checked before any work: A's config
     (:func:`~gearml.learning.pipelines.check_experiment`) and B's request
     (:func:`~gearml.datasets.provision.dataset_facts`: a rate or record length unlike A's refused)."""
     from sklearn import config_context
@@ -232,10 +347,44 @@ def run_transfer(
             model.label, model.mode, list(experiment.levels), list(experiment.class_names), y[scored], y_pred,
             float(model.metrics().get(f"{config.primary}_accuracy", math.nan)), time.perf_counter() - start,
         ))  # fmt: skip
+    early = _early_levels(experiment.class_names, experiment.levels, early_states, where)
+    indices = [
+        _index_transfer(model, a.name, X, meta.assign(damage_level=y), mask, experiment.class_names, early)
+        for model in experiment.models
+        if model.label_free is not None
+    ]
     return TransferResult(
         a.name, b.name, config.primary, experiment.n_records, len(scored), int(mask.sum()),
-        list(experiment.class_names), out, experiment.champion.label, experiment,
+        list(experiment.class_names), out, experiment.champion.label, experiment, indices,
     )  # fmt: skip
+
+
+def _early_levels(class_names, levels, early_states, where) -> tuple[int, ...] | None:
+    """The levels of the early damaged states (``run_transfer``'s ``early_states``)."""
+    level_of = dict(zip(class_names, levels, strict=True))
+    if early_states is None:
+        return (int(levels[1]),) if len(levels) >= 3 else None
+    unknown = [s for s in early_states if s not in level_of or level_of[s] == levels[0]]
+    if unknown:
+        raise InputError(f"{where}: early_states {unknown} are not damaged states of {list(class_names)}")
+    return tuple(int(level_of[s]) for s in early_states)
+
+
+def _index_transfer(model, train_name, X, meta, mask, class_names, early) -> IndexTransfer:
+    """The index's thresholds fitted on A's scored records (the experiment's label-free assessment of A,
+    against A's own references) and B assessed with them against B's references (module docstring)."""
+    from .label_free import fit_thresholds, label_free_assessment
+
+    table = model.label_free.table
+    D, levels = table["damage_index"].to_numpy(dtype=float), table["damage_level"].to_numpy()
+    thresholds = fit_thresholds(
+        [D], [levels], [early], fitted_on=(train_name,),
+        command="run_transfer: fitted on the training dataset's index alone",
+    )  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        test = label_free_assessment(model.exported, X, meta, mask, class_names, thresholds)
+    return IndexTransfer(model.label, thresholds, early or (), list(class_names), D, levels, test)
 
 
 def _scored(config: ExperimentConfig, dataset, channels, levels, class_names, scale):
