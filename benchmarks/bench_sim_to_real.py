@@ -31,6 +31,15 @@ CONFIG = REPO / "experiments" / "sim_to_real.toml"
 REAL = REPO / "experiments" / "phm09.toml"
 #: Signatures listed per verdict in the printed summary (the file holds all of them).
 SHOWN = 12
+#: Where every choice of the index rows was made (written to the results file).
+INDEX_CHOICES = (
+    "Every choice on the simulation alone, none on the real recordings: the index model and its design are "
+    "experiments/phm09.toml's assessment_baseline and the shipped index design, unchanged; its healthy band "
+    "and severity threshold (healthy < chipped < broken: chipped early, broken advanced) are fitted on the "
+    "simulation's damage index against the simulation's own healthy references (the procedure of the shipped "
+    "thresholds, gearml.learning.label_free.fit_thresholds); the real recordings are scored once with them "
+    "against the real machine's healthy references (the first half of every healthy recording, never scored)."
+)
 
 
 def _signature_summary(table) -> dict:
@@ -96,6 +105,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {state}: {counts}")
         print(f"    carries: {', '.join(verdicts['carries'][:SHOWN]) or '-'}")
         print(f"    opposite: {', '.join(verdicts['opposite'][:SHOWN]) or '-'}")
+    for index in result.indices:
+        m = index.metrics()
+        print(
+            f"\ndamage index of {index.label} (label-free; thresholds fitted on the simulation alone: "
+            f"healthy band T = {m['healthy_band']:.3f}, advanced > {m['advanced']:.3f}): healthy vs damaged "
+            f"{m['damage_accuracy']:.3f}, 3 states {m['accuracy']:.3f}, pair order {m['pair_order']:.3f} "
+            f"(on the simulation: {m['train_damage_accuracy']:.3f}, {m['train_accuracy']:.3f})"
+        )
+        for state, named in m["named"].items():
+            outside = ", ".join(named["outside_in_most"]) or "-"
+            print(
+                f"  {state}: largest component {named['largest']} in {named['largest_share']:.0%} of its "
+                f"records; outside their band in most: {outside}"
+            )
     best = max(result.models, key=lambda m: m.damage_accuracy)
     champ = next(m for m in result.models if m.label == result.champion)
     print(f"\nchampion (chosen on the simulation) {champ.label}: healthy vs damaged "
@@ -107,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": str(CONFIG.relative_to(REPO)),
         "real_dataset": str(REAL.relative_to(REPO)),
         **result.to_dict(),
+        "index_choices": INDEX_CHOICES,
         "shown_effect_std": SHOWN_EFFECT,
         "signatures_of": result.champion,
         "signatures": summary,
