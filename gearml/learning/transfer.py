@@ -183,8 +183,22 @@ class IndexTransfer:
             "early_states": [self.class_names[k] for k in self.early],
             "train_accuracy": float(np.mean(train_called == train_true)),
             "train_damage_accuracy": float(np.mean((train_called > 0) == (train_true > 0))),
+            "median_index_train": _medians(self.index_train, self.levels_train, self.class_names),
+            "median_index_test": _medians(
+                self.test.table["damage_index"], self.test.table["damage_level"], self.class_names
+            ),
             "named": self.named(),
         }
+
+
+def _medians(index, levels, class_names) -> dict[str, float]:
+    """The median damage index of every state present."""
+    index, levels = np.asarray(index, dtype=float), np.asarray(levels)
+    return {
+        name: float(np.median(index[levels == level]))
+        for level, name in enumerate(class_names)
+        if (levels == level).any()
+    }
 
 
 @dataclass
