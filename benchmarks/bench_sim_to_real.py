@@ -113,12 +113,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{m['damage_accuracy']:.3f}, 3 states {m['accuracy']:.3f}, pair order {m['pair_order']:.3f} "
             f"(on the simulation: {m['train_damage_accuracy']:.3f}, {m['train_accuracy']:.3f})"
         )
-        for state, named in m["named"].items():
-            outside = ", ".join(named["outside_in_most"]) or "-"
-            print(
-                f"  {state}: largest component {named['largest']} in {named['largest_share']:.0%} of its "
-                f"records; outside their band in most: {outside}"
-            )
+        for where, key in (("real", "named"), ("simulation", "named_train")):
+            for state, named in m[key].items():
+                outside = ", ".join(named["outside_in_most"]) or "-"
+                print(
+                    f"  {where} {state}: largest component {named['largest']} in "
+                    f"{named['largest_share']:.0%} of its records; outside their band in most: {outside}"
+                )
     best = max(result.models, key=lambda m: m.damage_accuracy)
     champ = next(m for m in result.models if m.label == result.champion)
     print(f"\nchampion (chosen on the simulation) {champ.label}: healthy vs damaged "

@@ -132,6 +132,7 @@ def test_index_thresholds_come_from_a_alone_and_call_bs_moved_records_damaged(da
     m = index.metrics()
     assert m["pair_order"] > 0.95 and m["fitted_on"] == ["sim_a"] and m["early_states"] == ["chipped"]
     assert m["named"]["broken"]["largest"] == "pinion" and m["named"]["broken"]["largest_share"] == 1.0
+    assert m["named_train"]["broken"]["largest"] == "pinion"
     # the index rows in the table and the dict beside the classifier's
     frame = result.to_dataframe().set_index("model")
     assert frame.loc["index_classifier index", "mode"] == "label_free"

@@ -95,9 +95,9 @@ class IndexTransfer:
     """The label-free assessment of B by one model's damage index (module docstring): the ``thresholds``
     fitted on A alone, the ``early`` levels of the severity split (A's first damaged state when A holds
     three or more, the rest advanced), A's scored records' index and levels (``index_train``,
-    ``levels_train``: what the thresholds were fitted on) and B's :class:`~gearml.learning.label_free.
-    LabelFreeResult` (``test``). States read from the index: healthy (D ≤ T), early (T < D ≤ advanced),
-    advanced (D > advanced)."""
+    ``levels_train``: what the thresholds were fitted on), B's :class:`~gearml.learning.label_free.
+    LabelFreeResult` (``test``) and A's read with the fitted thresholds (``train``). States read from
+    the index: healthy (D ≤ T), early (T < D ≤ advanced), advanced (D > advanced)."""
 
     label: str
     thresholds: IndexThresholds
@@ -106,6 +106,7 @@ class IndexTransfer:
     index_train: np.ndarray
     levels_train: np.ndarray
     test: Any
+    train: Any = None
 
     def _severity_true(self, levels) -> np.ndarray:
         levels = np.asarray(levels)
@@ -148,10 +149,11 @@ class IndexTransfer:
             for level, name in enumerate(self.class_names)
         }
 
-    def named(self) -> dict[str, dict[str, Any]]:
-        """Per damaged state of B: the component most often the largest (and in which share of its
+    def named(self, result=None) -> dict[str, dict[str, Any]]:
+        """Per damaged state of B (``result``: of another :class:`~gearml.learning.label_free.
+        LabelFreeResult`, e.g. ``train``): the component most often the largest (and in which share of its
         records), the components outside their band in most records, the median component indices."""
-        frame = self.test.named()
+        frame = (self.test if result is None else result).named()
         out = {}
         for state, part in frame.groupby("state", sort=False) if not frame.empty else []:
             physical = part[part["component"] != "machine"].sort_values("top", ascending=False)
@@ -188,6 +190,7 @@ class IndexTransfer:
                 self.test.table["damage_index"], self.test.table["damage_level"], self.class_names
             ),
             "named": self.named(),
+            "named_train": {} if self.train is None else self.named(self.train),
         }
 
 
@@ -398,7 +401,8 @@ def _index_transfer(model, train_name, X, meta, mask, class_names, early) -> Ind
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         test = label_free_assessment(model.exported, X, meta, mask, class_names, thresholds)
-    return IndexTransfer(model.label, thresholds, early or (), list(class_names), D, levels, test)
+    train = replace(model.label_free, thresholds=thresholds)
+    return IndexTransfer(model.label, thresholds, early or (), list(class_names), D, levels, test, train)
 
 
 def _scored(config: ExperimentConfig, dataset, channels, levels, class_names, scale):
