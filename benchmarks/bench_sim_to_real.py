@@ -10,11 +10,14 @@ fitted or chosen on (gearml.learning.transfer).
     python benchmarks/bench_sim_to_real.py [--datasets-dir DIR] [--data DIR] [--models NAME ...]
 
 prints one row per model (3-state accuracy, healthy-vs-damaged accuracy, recall per state on the real
-recordings; the model's accuracy on the simulation beside) and which signatures carry from the simulation
-to the real gearbox (same sign of the damage effect against healthy, both at least one healthy standard
-deviation), and writes benchmarks/results/sim_to_real.json. The simulated dataset is generated on the
-first run (90 s on 2 cores) and reused from ``datasets/`` (or ``--datasets-dir``) after that,
-as long as its config is unchanged; the real recordings are imported once the same way.
+recordings; the model's accuracy on the simulation beside), for every model with a damage index a row of its
+index alone (label-free: the healthy band and the severity split, healthy < chipped < broken, fitted on the
+simulation's index against the simulation's own healthy references, then applied to the real index against
+the real machine's; pair order and the components named per state printed beside), and which signatures
+carry from the simulation to the real gearbox (same sign of the damage effect against healthy, both at least
+one healthy standard deviation), and writes benchmarks/results/sim_to_real.json. The simulated dataset is
+generated on the first run (90 s on 2 cores) and reused from ``datasets/`` (or ``--datasets-dir``) after
+that, as long as its config is unchanged; the real recordings are imported once the same way.
 """
 
 from __future__ import annotations
