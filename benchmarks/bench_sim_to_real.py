@@ -10,11 +10,14 @@ fitted or chosen on (gearml.learning.transfer).
     python benchmarks/bench_sim_to_real.py [--datasets-dir DIR] [--data DIR] [--models NAME ...]
 
 prints one row per model (3-state accuracy, healthy-vs-damaged accuracy, recall per state on the real
-recordings; the model's accuracy on the simulation beside) and which signatures carry from the simulation
-to the real gearbox (same sign of the damage effect against healthy, both at least one healthy standard
-deviation), and writes benchmarks/results/sim_to_real.json. The simulated dataset is generated on the
-first run (90 s on 2 cores) and reused from ``datasets/`` (or ``--datasets-dir``) after that,
-as long as its config is unchanged; the real recordings are imported once the same way.
+recordings; the model's accuracy on the simulation beside), for every model with a damage index a row of its
+index alone (label-free: the healthy band and the severity split, healthy < chipped < broken, fitted on the
+simulation's index against the simulation's own healthy references, then applied to the real index against
+the real machine's; pair order and the components named per state printed beside), and which signatures
+carry from the simulation to the real gearbox (same sign of the damage effect against healthy, both at least
+one healthy standard deviation), and writes benchmarks/results/sim_to_real.json. The simulated dataset is
+generated on the first run (90 s on 2 cores) and reused from ``datasets/`` (or ``--datasets-dir``) after
+that, as long as its config is unchanged; the real recordings are imported once the same way.
 """
 
 from __future__ import annotations
@@ -31,6 +34,15 @@ CONFIG = REPO / "experiments" / "sim_to_real.toml"
 REAL = REPO / "experiments" / "phm09.toml"
 #: Signatures listed per verdict in the printed summary (the file holds all of them).
 SHOWN = 12
+#: Where every choice of the index rows was made (written to the results file).
+INDEX_CHOICES = (
+    "Every choice on the simulation alone, none on the real recordings: the index model and its design are "
+    "experiments/phm09.toml's assessment_baseline and the shipped index design, unchanged; its healthy band "
+    "and severity threshold (healthy < chipped < broken: chipped early, broken advanced) are fitted on the "
+    "simulation's damage index against the simulation's own healthy references (the procedure of the shipped "
+    "thresholds, gearml.learning.label_free.fit_thresholds); the real recordings are scored once with them "
+    "against the real machine's healthy references (the first half of every healthy recording, never scored)."
+)
 
 
 def _signature_summary(table) -> dict:
@@ -96,6 +108,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {state}: {counts}")
         print(f"    carries: {', '.join(verdicts['carries'][:SHOWN]) or '-'}")
         print(f"    opposite: {', '.join(verdicts['opposite'][:SHOWN]) or '-'}")
+    for index in result.indices:
+        m = index.metrics()
+        print(
+            f"\ndamage index of {index.label} (label-free; thresholds fitted on the simulation alone: "
+            f"healthy band T = {m['healthy_band']:.3f}, advanced > {m['advanced']:.3f}): healthy vs damaged "
+            f"{m['damage_accuracy']:.3f}, 3 states {m['accuracy']:.3f}, pair order {m['pair_order']:.3f} "
+            f"(on the simulation: {m['train_damage_accuracy']:.3f}, {m['train_accuracy']:.3f})"
+        )
+        for where, key in (("real", "named"), ("simulation", "named_train")):
+            for state, named in m[key].items():
+                outside = ", ".join(named["outside_in_most"]) or "-"
+                print(
+                    f"  {where} {state}: largest component {named['largest']} in "
+                    f"{named['largest_share']:.0%} of its records; outside their band in most: {outside}"
+                )
     best = max(result.models, key=lambda m: m.damage_accuracy)
     champ = next(m for m in result.models if m.label == result.champion)
     print(f"\nchampion (chosen on the simulation) {champ.label}: healthy vs damaged "
@@ -107,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": str(CONFIG.relative_to(REPO)),
         "real_dataset": str(REAL.relative_to(REPO)),
         **result.to_dict(),
+        "index_choices": INDEX_CHOICES,
         "shown_effect_std": SHOWN_EFFECT,
         "signatures_of": result.champion,
         "signatures": summary,
