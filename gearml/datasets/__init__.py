@@ -2,22 +2,40 @@
 
 ``load(name_or_path) -> Dataset`` reads one back (see :mod:`gearml.datasets.store` for the format);
 ``import_recordings`` / ``import_spectraquest`` bring recordings in; ``generate`` runs a simulated sweep
-(:mod:`gearml.datasets.generation`, imported lazily since it pulls in the simulator).
+(:mod:`gearml.datasets.generation`). Every name is imported on first use (the simulator, h5py and
+the importers only when needed).
 """
 
 from __future__ import annotations
 
-from .config import GenerationConfig, config_from_dict, load_config
-from .importing import (
-    SPECTRAQUEST_ASSUMED_FS_HZ,
-    import_recordings,
-    import_spectraquest,
-    labels_from_manifest,
-    labels_from_pattern,
-)
-from .readers import Recording, read_recording
-from .segment import record_length, segment, segment_channels, segment_starts
-from .store import Dataset, datasets_root, load, write_dataset
+import importlib
+
+#: Where each name lives; imported on first use (a prediction reads recordings without the HDF5 store,
+#: the importers and the generation config, h5py among them).
+_HOMES = {
+    "GenerationConfig": "config",
+    "config_from_dict": "config",
+    "load_config": "config",
+    "SPECTRAQUEST_ASSUMED_FS_HZ": "importing",
+    "import_recordings": "importing",
+    "import_spectraquest": "importing",
+    "labels_from_manifest": "importing",
+    "labels_from_pattern": "importing",
+    "Recording": "readers",
+    "read_recording": "readers",
+    "record_length": "segment",
+    "segment": "segment",
+    "segment_channels": "segment",
+    "segment_starts": "segment",
+    "Dataset": "store",
+    "datasets_root": "store",
+    "load": "store",
+    "write_dataset": "store",
+    "generate": "generation",
+    "ensure": "generation",
+    "run_generation": "generation",
+    "GenerationReport": "generation",
+}
 
 __all__ = [
     "Dataset",
@@ -46,8 +64,13 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    if name in ("generate", "ensure", "run_generation", "GenerationReport"):
-        from . import generation
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'gearml.datasets' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
 
-        return getattr(generation, name)
-    raise AttributeError(f"module 'gearml.datasets' has no attribute {name!r}")
+
+def __dir__():
+    return sorted(set(globals()) | set(_HOMES))

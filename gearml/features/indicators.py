@@ -20,9 +20,10 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import get_window
+import scipy.fft as sfft
 
 from gearml.errors import InputError
+from gearml.signals.windows import get_window
 
 __all__ = [
     "PAPER_FEATURES",
@@ -180,11 +181,11 @@ def paper_indicators(
             res["impulse"] = np.where(zero, np.nan, peak / mean_abs)
             if need_spec:
                 if boxcar:  # the mean only sits in the DC line
-                    F = np.fft.rfft(x, axis=1)
+                    F = sfft.rfft(x, axis=1)
                     if conv.remove_mean:
                         F[:, 0] = 0.0
                 else:
-                    F = np.fft.rfft((x - mean[:, None] if conv.remove_mean else x) * window, axis=1)
+                    F = sfft.rfft((x - mean[:, None] if conv.remove_mean else x) * window, axis=1)
                 sums = np.empty((len(x), 4))
                 _spectral_sums(F, freqs, gain, window_sum, conv.spectrum == "power", sums)
                 del F

@@ -266,7 +266,8 @@ def check_conditions_read(model, conditions: Mapping[str, object] | None) -> Non
 def read_records(path, model, *, fs_hz=None, overlap=0.0, channel_map=None, conditions=None):
     """Records (n, n_channels * record_length), their start times (s), conditions and the channel note
     of one recording for ``model`` (an :class:`~gearml.learning.assessment.AssessmentModel`)."""
-    from gearml.datasets import read_recording, segment_channels
+    from gearml.datasets.readers import read_recording
+    from gearml.datasets.segment import segment_channels
 
     model.check_fs(fs_hz)  # before reading: a wrong rate is an error, not a prediction
     try:

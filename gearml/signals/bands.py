@@ -14,6 +14,7 @@ for a 1 s record at 5120 Hz).
 from __future__ import annotations
 
 import numpy as np
+import scipy.fft as sfft
 
 from gearml.errors import InputError
 
@@ -77,7 +78,7 @@ def band_powers(X, fs_hz: float, edges, scale_hz=1.0) -> np.ndarray:
         )
     n = X.shape[1]
     w = np.hanning(n + 1)[:-1]  # periodic Hann
-    spectrum = np.fft.rfft((X - X.mean(axis=1, keepdims=True)) * w, axis=1)
+    spectrum = sfft.rfft((X - X.mean(axis=1, keepdims=True)) * w, axis=1)
     psd = np.abs(spectrum) ** 2 * (2.0 / (fs_hz * np.sum(w**2)))
     df = fs_hz / n
     cumulative = np.concatenate([np.zeros((len(X), 1)), np.cumsum(psd * df, axis=1)], axis=1)

@@ -7,7 +7,9 @@ doubled); power spectrum: the mean power on the bin (``A²/2`` for that sinusoid
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import get_window
+import scipy.fft as sfft
+
+from .windows import get_window
 
 SPECTRUM_KINDS = ("amplitude", "power")
 
@@ -31,7 +33,7 @@ def one_sided_spectrum(
     n = X.shape[1]
     w = get_window(window, n, fftbins=True)
     y = X - X.mean(axis=1, keepdims=True) if remove_mean else X
-    spec = np.abs(np.fft.rfft(y * w, axis=1)) / w.sum()
+    spec = np.abs(sfft.rfft(y * w, axis=1)) / w.sum()
     interior = slice(1, None) if n % 2 else slice(1, -1)
     if spectrum == "power":
         spec **= 2
