@@ -812,3 +812,46 @@ def test_tracking_imports_no_feature_or_model_code():
         "gearml.features",
         "gearml.features.families",
     }
+
+
+def test_skops_trusted_defaults_are_the_same_with_the_fast_module_lookup():
+    """skops_io's import-time module search (_fast_whichmodule) gives skops' own default trusted types
+    (the scipy and numpy ufuncs, dtypes, scikit-learn internals), each process importing skops one way."""
+    code = (
+        "import sys, json, sklearn.base, pandas\n"
+        "from gearml.tracking.loading import skops_io\n"
+        "skops_io(fast_lookup=sys.argv[1] == 'fast')\n"
+        "import skops.io._trusted_types as T\n"
+        "print(json.dumps([T.SCIPY_UFUNC_TYPE_NAMES, T.NUMPY_UFUNC_TYPE_NAMES, T.NUMPY_DTYPE_TYPE_NAMES,"
+        " T.SKLEARN_INTERNAL_TYPE_NAMES, T.PRIMITIVE_TYPE_NAMES, T.CONTAINER_TYPE_NAMES]))\n"
+    )
+    lists = {
+        how: json.loads(
+            subprocess.run(
+                [sys.executable, "-c", code, how], capture_output=True, text=True, check=True
+            ).stdout
+        )  # fmt: skip
+        for how in ("fast", "skops")
+    }
+    assert lists["fast"] == lists["skops"]
+    assert len(lists["fast"][0]) > 100  # the scipy.special ufuncs were found, not left out
+
+
+def test_the_fast_module_lookup_answers_as_skops():
+    import types
+
+    import numpy as np
+    import scipy.special
+
+    from gearml.tracking.loading import _fast_whichmodule, skops_io
+
+    skops_io()
+    from skops.io._utils import whichmodule
+
+    for name in ("gamma", "erf", "xlogy", "expit"):
+        ufunc = getattr(scipy.special, name)
+        assert _fast_whichmodule(ufunc, ufunc.__name__, whichmodule) == whichmodule(ufunc, ufunc.__name__)
+    assert _fast_whichmodule(np.add, "add", whichmodule) == "numpy"
+    lonely = types.SimpleNamespace(__name__="gearml_no_such_object")
+    lonely.__module__ = None
+    assert _fast_whichmodule(lonely, "gearml_no_such_object", whichmodule) == "__main__"

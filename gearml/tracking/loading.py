@@ -261,10 +261,13 @@ def _check_pipeline_file(path: Path, source: str) -> None:
         too_large("has a schema.json of", schema.file_size, MAX_SCHEMA_BYTES, "MAX_SCHEMA_BYTES")
 
 
-def skops_io():
+def skops_io(fast_lookup: bool = True):
     """``skops.io``, imported without building its default list of every scikit-learn estimator (that
     walk imports all of scikit-learn, torch included: about 3.5 s of every prediction's start-up).
-    The estimators gearml's pipelines hold are in :data:`TRUSTED_TYPES` instead."""
+    The estimators gearml's pipelines hold are in :data:`TRUSTED_TYPES` instead. ``fast_lookup``: while
+    it is imported, skops' search of the module holding each scipy ufunc (one ``getattr`` on every loaded
+    module per ufunc, 0.3-1 s) skips by a dictionary look-up the plain modules that cannot hold it
+    (:func:`_fast_whichmodule`: the same answers, tests/test_export.py)."""
     import sys
 
     if "skops.io" in sys.modules:
@@ -273,11 +276,87 @@ def skops_io():
 
     walk = sklearn.utils.all_estimators
     sklearn.utils.all_estimators = lambda *args, **kwargs: []
+    finder = _SkopsLookupPatch() if fast_lookup else None
+    if finder is not None:
+        sys.meta_path.insert(0, finder)
     try:
         import skops.io
     finally:
         sklearn.utils.all_estimators = walk
+        if finder is not None:
+            sys.meta_path.remove(finder)
+            finder.restore()
     return skops.io
+
+
+class _SkopsLookupPatch:
+    """Import hook: ``skops.io._utils.whichmodule`` is :func:`_fast_whichmodule` until :meth:`restore`."""
+
+    NAME = "skops.io._utils"
+
+    def __init__(self):
+        self.module = None
+        self.original = None
+
+    def find_spec(self, fullname, path, target=None):
+        if fullname != self.NAME:
+            return None
+        from importlib.machinery import PathFinder
+
+        spec = PathFinder.find_spec(fullname, path)
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            run(module)
+            original = getattr(module, "whichmodule", None)
+            if callable(original):
+                self.module, self.original = module, original
+                module.whichmodule = lambda obj, name: _fast_whichmodule(obj, name, original)
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+    def restore(self) -> None:
+        if self.module is not None:
+            self.module.whichmodule = self.original
+
+
+def _fast_whichmodule(obj, name: str, original):
+    """What skops' ``whichmodule(obj, name)`` answers (its ``__module__``, else the first loaded module, in
+    ``sys.modules`` order, whose attribute ``name`` is ``obj``), without a failing ``getattr`` on every
+    plain module: a module of type ``ModuleType`` without a module ``__getattr__`` has the attribute
+    exactly when its ``__dict__`` holds it (``name`` being no attribute of ``ModuleType`` itself). Any
+    other entry (a module ``__getattr__``, a module subclass or object, a dotted name) is asked as skops
+    asks it."""
+    import sys
+    import types
+    import warnings
+
+    module_name = getattr(obj, "__module__", None)
+    if module_name is not None:
+        return module_name
+    if not isinstance(name, str) or "." in name or hasattr(types.ModuleType, name):
+        return original(obj, name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # as skops: numpy.core's warnings
+        for module_name, module in sys.modules.copy().items():
+            if module_name in ("__main__", "__mp_main__") or module is None:
+                continue
+            if type(module) is types.ModuleType:
+                namespace = module.__dict__
+                if "__getattr__" not in namespace:
+                    if namespace.get(name) is obj:
+                        return module_name
+                    continue
+            try:
+                found = getattr(module, name, None)
+            except (AttributeError, ImportError):
+                continue
+            if found is obj:
+                return module_name
+    return "__main__"
 
 
 def load_data_folder(data_dir: Path, source: str):
