@@ -181,3 +181,21 @@ def test_order_band_power_is_the_same_at_two_shaft_speeds():
     low, high = hz_names.index("ch0__band_hz99.2"), hz_names.index("ch0__band_hz157")
     np.testing.assert_allclose([out_hz[0, low], out_hz[1, high]], amplitude**2 / 2, rtol=1e-12)
     assert abs(out_hz[0, high]) < 1e-12 and abs(out_hz[1, low]) < 1e-12
+
+
+def test_the_remembered_spectrum_is_the_records_own():
+    """band_powers remembers the last records' spectrum (the order and Hz band families of one channel
+    share it): the same records give the same powers, records changed in place their own."""
+    from gearml.signals.bands import band_powers as powers
+
+    fs = 1000.0
+    t = np.arange(2000) / fs
+    X = np.vstack([np.sin(2 * np.pi * 50 * t), np.sin(2 * np.pi * 120 * t)])
+    edges = np.array([[40.0, 60.0], [110.0, 130.0]])
+    first = powers(X, fs, edges)
+    assert np.array_equal(powers(X.copy(), fs, edges), first)
+    X[0] *= 2.0  # the same array, other samples: four times the power
+    again = powers(X, fs, edges)
+    assert again[0, 0] == pytest.approx(4 * first[0, 0], rel=1e-12)
+    assert again[1, 1] == pytest.approx(first[1, 1], rel=1e-12)
+    assert first[0, 0] == pytest.approx(0.5, rel=1e-3) and first[1, 1] == pytest.approx(0.5, rel=1e-3)

@@ -77,13 +77,36 @@ def band_powers(X, fs_hz: float, edges, scale_hz=1.0) -> np.ndarray:
             f"reaches {nyquist / edges[-1, 1] * 60:.0f} rpm at most"
         )
     n = X.shape[1]
-    w = np.hanning(n + 1)[:-1]  # periodic Hann
-    spectrum = sfft.rfft((X - X.mean(axis=1, keepdims=True)) * w, axis=1)
-    psd = np.abs(spectrum) ** 2 * (2.0 / (fs_hz * np.sum(w**2)))
-    df = fs_hz / n
-    cumulative = np.concatenate([np.zeros((len(X), 1)), np.cumsum(psd * df, axis=1)], axis=1)
+    cumulative = _cumulative_psd(X, float(fs_hz))
     freqs = np.fft.rfftfreq(n, d=1.0 / fs_hz)
     lo = np.searchsorted(freqs, edges[None, :, 0] * speed[:, None], side="left")
     hi = np.searchsorted(freqs, edges[None, :, 1] * speed[:, None], side="left")
     rows = np.arange(len(X))[:, None]
     return cumulative[rows, hi] - cumulative[rows, lo]
+
+
+#: The last records' cumulative power spectra (:func:`_cumulative_psd`), keyed by a digest of their
+#: samples: the order and Hz band families of a channel read the same spectrum of the same records.
+_SPECTRA: dict[tuple, np.ndarray] = {}
+
+
+def _cumulative_psd(X: np.ndarray, fs_hz: float) -> np.ndarray:
+    """(n_records, n_lines + 1): the cumulative one-sided PSD × line width of every record (periodic Hann,
+    mean removed), starting at 0; computed once for records seen by the previous call."""
+    import hashlib
+
+    X = np.ascontiguousarray(X)
+    key = (X.shape, fs_hz.hex(), hashlib.blake2b(X.view(np.uint8), digest_size=20).digest())
+    found = _SPECTRA.get(key)
+    if found is not None:
+        return found
+    n = X.shape[1]
+    w = np.hanning(n + 1)[:-1]  # periodic Hann
+    spectrum = sfft.rfft((X - X.mean(axis=1, keepdims=True)) * w, axis=1)
+    psd = np.abs(spectrum) ** 2 * (2.0 / (fs_hz * np.sum(w**2)))
+    df = fs_hz / n
+    cumulative = np.concatenate([np.zeros((len(X), 1)), np.cumsum(psd * df, axis=1)], axis=1)
+    cumulative.setflags(write=False)
+    _SPECTRA.clear()  # one entry: the next family of the same channel and records reads it
+    _SPECTRA[key] = cumulative
+    return cumulative
