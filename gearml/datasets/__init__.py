@@ -10,8 +10,13 @@ from __future__ import annotations
 
 import importlib
 
-#: Where each name lives; imported on first use (a prediction reads recordings without the HDF5 store,
-#: the importers and the generation config, h5py among them).
+# eager: what reading a recording needs; and ``segment`` is also the name of its module, which would
+# shadow the function once the module is imported
+from .readers import Recording, read_recording
+from .segment import record_length, segment, segment_channels, segment_starts
+
+#: Where each other name lives; imported on first use (reading a recording needs neither the generation
+#: config nor the store).
 _HOMES = {
     "GenerationConfig": "config",
     "config_from_dict": "config",
@@ -21,12 +26,6 @@ _HOMES = {
     "import_spectraquest": "importing",
     "labels_from_manifest": "importing",
     "labels_from_pattern": "importing",
-    "Recording": "readers",
-    "read_recording": "readers",
-    "record_length": "segment",
-    "segment": "segment",
-    "segment_channels": "segment",
-    "segment_starts": "segment",
     "Dataset": "store",
     "datasets_root": "store",
     "load": "store",
