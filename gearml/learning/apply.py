@@ -272,9 +272,9 @@ def read_records(
     of one recording for ``model`` (an :class:`~gearml.learning.assessment.AssessmentModel`);
     ``sample_scale``: the physical value of one count of integer samples; ``budget``: the run's memory
     budget (:mod:`gearml.datasets.budget`), charged with the samples and the records before they are cut."""
-    from gearml.datasets import read_recording, segment_channels
     from gearml.datasets.budget import array_bytes, budget_of
-    from gearml.datasets.segment import segment_starts
+    from gearml.datasets.readers import read_recording
+    from gearml.datasets.segment import segment_channels, segment_starts
 
     model.check_fs(fs_hz)  # before reading: a wrong rate is an error, not a prediction
     budget = budget_of(budget)
