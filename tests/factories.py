@@ -189,6 +189,36 @@ PAIR_GEARBOX = {
 }
 
 
+def pair_gearbox_toml(
+    speed_min_rpm: float, speed_max_rpm: float, teeth=(20, 40), tachometer_pulses: int | None = None
+) -> str:
+    """A one-pair gearbox file (pinion on the input shaft, wheel on the output), as TOML text; with
+    ``tachometer_pulses`` a tachometer on the input shaft."""
+    tachometer = (
+        f'[tachometer]\nshaft = "input"\npulses_per_rev = {tachometer_pulses}\n' if tachometer_pulses else ""
+    )
+    return f"""name = "pair"
+input_shaft = "input"
+speed_min_rpm = {float(speed_min_rpm)}
+speed_max_rpm = {float(speed_max_rpm)}
+{tachometer}[[shafts]]
+name = "input"
+[[shafts]]
+name = "output"
+[[gears]]
+name = "pinion"
+teeth = {teeth[0]}
+shaft = "input"
+[[gears]]
+name = "wheel"
+teeth = {teeth[1]}
+shaft = "output"
+[[meshes]]
+name = "stage"
+gears = ["pinion", "wheel"]
+"""
+
+
 def gear_train_records(
     gearbox,
     n: int,

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from factories import pair_gearbox_toml
 
 from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
 from gearml.datasets.provision import DatasetSpec
@@ -27,27 +28,7 @@ FS_HZ = 4096.0
 N_SAMPLES = 4096
 SPEEDS_RPM = (600.0, 900.0)
 SPEED_MAX_RPM = 960.0  # the gearbox's: the band plan's Nyquist order (leave-one-speed-out trains at 600 rpm)
-GEARBOX = f"""
-name = "pair"
-input_shaft = "input"
-speed_min_rpm = 540.0
-speed_max_rpm = {SPEED_MAX_RPM}
-[[shafts]]
-name = "input"
-[[shafts]]
-name = "output"
-[[gears]]
-name = "pinion"
-teeth = 20
-shaft = "input"
-[[gears]]
-name = "wheel"
-teeth = 40
-shaft = "output"
-[[meshes]]
-name = "stage"
-gears = ["pinion", "wheel"]
-"""
+GEARBOX = pair_gearbox_toml(540.0, SPEED_MAX_RPM)
 RECORDS = 4  # per recording: the first half of a healthy one is its reference
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from factories import pair_gearbox_toml
 
 from gearml.datasets.metadata import RecordingInfo, metadata_table, record_metadata
 from gearml.datasets.provision import DatasetSpec
@@ -25,30 +26,7 @@ from gearml.learning.transfer import run_transfer
 FS_HZ = 4096.0
 N_SAMPLES = 4096
 SPEEDS_RPM = (1800.0, 2400.0)
-GEARBOX = """
-name = "pair"
-input_shaft = "input"
-speed_min_rpm = 1620.0
-speed_max_rpm = 2640.0
-[tachometer]
-shaft = "input"
-pulses_per_rev = 10
-[[shafts]]
-name = "input"
-[[shafts]]
-name = "output"
-[[gears]]
-name = "pinion"
-teeth = 20
-shaft = "input"
-[[gears]]
-name = "wheel"
-teeth = 40
-shaft = "output"
-[[meshes]]
-name = "stage"
-gears = ["pinion", "wheel"]
-"""
+GEARBOX = pair_gearbox_toml(1620.0, 2640.0, tachometer_pulses=10)
 RECORDS = 4  # per recording: the first half of a healthy one is its reference
 STATES = (("healthy", 0, 0.0), ("chipped", 1, 0.06), ("broken", 2, 0.3))  # label, level, sideband amplitude
 
