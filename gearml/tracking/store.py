@@ -272,13 +272,8 @@ def check_artifacts_inside(db: Path, experiment_name: str) -> None:
         return  # another schema: MLflow itself says what is wrong when it opens the store
     if len(rows) != 1 or not isinstance(rows[0][0], str):
         return
-    location = rows[0][0]
-    parsed = urlparse(location)
-    if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
-        folder = Path(unquote(parsed.path))
-    elif parsed.scheme == "" and Path(location).is_absolute():
-        folder = Path(location)
-    else:
+    folder = _local_folder(rows[0][0])
+    if folder is None:
         return  # remote artifacts (s3:, a server's): not a copied folder
     store_dir = db.resolve().parent
     if not folder.resolve().is_relative_to(store_dir):
@@ -321,15 +316,18 @@ def registered_model_folder(uri: str, name: str, *, alias: str | None = None, ve
         return None
     if len(rows) != 1 or rows[0][1] != "READY" or not isinstance(rows[0][0], str):
         return None
-    location = rows[0][0]
+    folder = _local_folder(rows[0][0])
+    return folder if folder is not None and folder.is_dir() else None
+
+
+def _local_folder(location: str) -> Path | None:
+    """The local folder an artifact location names (``file:`` URI or absolute path); None for a remote one."""
     parsed = urlparse(location)
     if parsed.scheme == "file" and parsed.netloc in ("", "localhost"):
-        folder = Path(unquote(parsed.path))
-    elif parsed.scheme == "" and Path(location).is_absolute():
-        folder = Path(location)
-    else:
-        return None
-    return folder if folder.is_dir() else None
+        return Path(unquote(parsed.path))
+    if parsed.scheme == "" and Path(location).is_absolute():
+        return Path(location)
+    return None
 
 
 def _nearest_existing(path: Path) -> Path:
